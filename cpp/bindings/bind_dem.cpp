@@ -23,22 +23,33 @@ namespace {
 using V3 = std::array<float, 3>;
 inline Vec3 vec(const V3& a) { return {a[0], a[1], a[2]}; }
 
-CArray<float> rows3(const std::vector<Vec3>& v) {
-  CArray<float> out({static_cast<py::ssize_t>(v.size()), static_cast<py::ssize_t>(3)});
-  if (!v.empty()) std::memcpy(out.mutable_data(), v.data(), v.size() * sizeof(Vec3));
+// Per-grain arrays are stored in spatial order (simulation.h); users see their own order:
+// stored grain i is user grain ids[i].
+template <class T>
+CArray<float> to_user(const Simulation& sim, const std::vector<T>& v, py::ssize_t cols) {
+  constexpr size_t width = sizeof(T) / sizeof(float);
+  std::vector<py::ssize_t> shape{static_cast<py::ssize_t>(v.size())};
+  if (cols > 0) shape.push_back(cols);
+  CArray<float> out(shape);
+  float* o = out.mutable_data();
+  for (size_t i = 0; i < v.size(); ++i) std::memcpy(o + width * static_cast<size_t>(sim.ids[i]), &v[i], sizeof(T));
   return out;
 }
+
+template <class T>
+void from_user(const Simulation& sim, std::vector<T>& dst, const float* a) {
+  constexpr size_t width = sizeof(T) / sizeof(float);
+  for (size_t i = 0; i < dst.size(); ++i) std::memcpy(&dst[i], a + width * static_cast<size_t>(sim.ids[i]), sizeof(T));
+}
+
+CArray<float> rows3(const Simulation& sim, const std::vector<Vec3>& v) { return to_user(sim, v, 3); }
 
 void set_rows3(Simulation& sim, std::vector<Vec3>& dst, const CArray<float>& a, const char* name) {
   require_shape(a, name, sim.size(), 3);
-  if (sim.size() > 0) std::memcpy(dst.data(), a.data(), dst.size() * sizeof(Vec3));
+  from_user(sim, dst, a.data());
 }
 
-CArray<float> column(const std::vector<float>& v) {
-  CArray<float> out(static_cast<py::ssize_t>(v.size()));
-  if (!v.empty()) std::memcpy(out.mutable_data(), v.data(), v.size() * sizeof(float));
-  return out;
-}
+CArray<float> column(const Simulation& sim, const std::vector<float>& v) { return to_user(sim, v, 0); }
 
 // step() is transactional for the grain state, but the wall loads (and the per-step
 // contact counts) are written before check_state() decides; a refused step puts them
@@ -124,37 +135,33 @@ void bind_dem(py::module_& m) {
              if (n != s.size()) s.resize(n);
              s.cache_start.assign(static_cast<size_t>(n) + 1, 0);
              s.cache.clear();
-             if (n > 0) std::memcpy(s.x.data(), a.data(), static_cast<size_t>(n) * sizeof(Vec3));
+             from_user(s, s.x, a.data());
            })
-      .def("get_positions", [](const Simulation& s) { return rows3(s.x); })
-      .def("get_velocities", [](const Simulation& s) { return rows3(s.v); })
-      .def("get_angular_velocities", [](const Simulation& s) { return rows3(s.w); })
+      .def("get_positions", [](const Simulation& s) { return rows3(s, s.x); })
+      .def("get_velocities", [](const Simulation& s) { return rows3(s, s.v); })
+      .def("get_angular_velocities", [](const Simulation& s) { return rows3(s, s.w); })
       .def("set_velocities", [](Simulation& s, const CArray<float>& a) { set_rows3(s, s.v, a, "velocities"); })
       .def("set_angular_velocities",
            [](Simulation& s, const CArray<float>& a) { set_rows3(s, s.w, a, "angular velocities"); })
       .def("get_orientations",
-           [](const Simulation& s) {
-             CArray<float> out({static_cast<py::ssize_t>(s.q.size()), static_cast<py::ssize_t>(4)});
-             if (!s.q.empty()) std::memcpy(out.mutable_data(), s.q.data(), s.q.size() * sizeof(Quat));
-             return out;
-           })
+           [](const Simulation& s) { return to_user(s, s.q, 4); })
       .def("set_inv_mass",
            [](Simulation& s, const CArray<float>& a) {
              require_shape(a, "inv_mass", s.size(), -1);
-             if (!s.inv_mass.empty()) std::memcpy(s.inv_mass.data(), a.data(), s.inv_mass.size() * sizeof(float));
+             from_user(s, s.inv_mass, a.data());
            })
-      .def("get_inv_mass", [](const Simulation& s) { return column(s.inv_mass); })
+      .def("get_inv_mass", [](const Simulation& s) { return column(s, s.inv_mass); })
       .def("set_scales",
            [](Simulation& s, const CArray<float>& a) {
              require_shape(a, "scales", s.size(), -1);
-             if (!s.scale.empty()) std::memcpy(s.scale.data(), a.data(), s.scale.size() * sizeof(float));
+             from_user(s, s.scale, a.data());
            })
-      .def("get_scales", [](const Simulation& s) { return column(s.scale); })
+      .def("get_scales", [](const Simulation& s) { return column(s, s.scale); })
       .def("get_radii",
            [](const Simulation& s) {
              std::vector<float> r(s.scale.size());
              for (size_t i = 0; i < r.size(); ++i) r[i] = s.radius_of(static_cast<std::int64_t>(i));
-             return column(r);
+             return column(s, r);
            })
       .def("set_inv_inertia",
            [](Simulation& s, py::object a) {
@@ -164,7 +171,8 @@ void bind_dem(py::module_& m) {
              }
              auto arr = a.cast<CArray<float>>();
              require_shape(arr, "inv_inertia", s.size(), -1);
-             s.inv_inertia.assign(arr.data(), arr.data() + s.size());
+             s.inv_inertia.resize(static_cast<size_t>(s.size()));
+             from_user(s, s.inv_inertia, arr.data());
            })
       .def("get_inv_inertia",
            [](const Simulation& s) {
@@ -173,7 +181,7 @@ void bind_dem(py::module_& m) {
                const float r = s.radius_of(static_cast<std::int64_t>(i));
                ii[i] = s.inv_inertia.empty() ? 2.5f * s.inv_mass[i] / (r * r) : s.inv_inertia[i];
              }
-             return column(ii);
+             return column(s, ii);
            })
       .def("step", [](Simulation& s, float dt) {
         py::gil_scoped_release release;
@@ -291,6 +299,7 @@ void bind_dem(py::module_& m) {
         d["particle_contacts"] = s.stats.particle_contacts;
         d["wall_contacts"] = s.stats.wall_contacts;
         d["slabs"] = s.stats.slabs;
+        d["rows"] = s.stats.rows;
         d["relax_sweeps"] = s.stats.relax_sweeps;
         d["restitution_sweeps"] = s.stats.restitution_sweeps;
         d["margin"] = s.s.margin;

@@ -17,14 +17,17 @@
 // per-step statistics (contact counts, partition sizes) are not: they describe the next
 // step once it has run, and leaving them out keeps this file independent of them.
 //
-// Format (version 1), little-endian, no padding:
+// Format (version 2), little-endian, no padding:
 //
 //   header  magic "\x89PECLCK\n" (8 bytes; the high byte and newline catch text-mode
 //           mangling), u32 version, u32 byte-order mark 0x0A0B0C0D, u64 payload size,
 //           u64 checksum of the payload (FNV-1a, 64-bit)
 //   payload sections in a fixed order, each: 4-byte tag, u64 byte length, bytes:
-//           MODL model settings; WALL one per wall; GRNS grains; WARM warm-start memory;
-//           DIAG diagnostics
+//           MODL model settings; WALL one per wall; GRNS grains, in storage order with
+//           their user indices; WARM warm-start memory; DIAG diagnostics
+//
+// Version 1 files (before spatial storage, so without user indices) load with every grain
+// stored at its user index.
 //
 // Arrays are a u64 element count followed by the elements, written field by field (never
 // a struct memcpy, so compiler padding never reaches the file). Loading checks the
@@ -213,6 +216,7 @@ std::string save_checkpoint(const Simulation& sim) {
   w.put(sim.time);
   w.put_array(sim.x), w.put_array(sim.v), w.put_array(sim.w), w.put_array(sim.q);
   w.put_array(sim.inv_mass), w.put_array(sim.scale), w.put_array(sim.inv_inertia);
+  w.put_array(sim.ids);
   w.end();
 
   w.begin("WARM");
@@ -336,6 +340,15 @@ std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) 
   sim->inv_mass = g.array<float>("inv_mass");
   sim->scale = g.array<float>("scale");
   sim->inv_inertia = g.array<float>("inv_inertia");
+  if (version >= 2) {
+    sim->ids = g.array<std::int32_t>("user indices");
+    if (sim->ids.size() != static_cast<std::size_t>(n)) g.fail("per-grain arrays of different lengths");
+    std::vector<char> seen(static_cast<std::size_t>(n), 0);
+    for (const std::int32_t id : sim->ids) {
+      if (id < 0 || id >= n || seen[static_cast<std::size_t>(id)]) g.fail("the user indices are not a permutation");
+      seen[static_cast<std::size_t>(id)] = 1;
+    }
+  }
   g.finish();
   const auto un = static_cast<std::size_t>(n);
   if (sim->v.size() != un || sim->w.size() != un || sim->q.size() != un || sim->inv_mass.size() != un ||

@@ -18,7 +18,7 @@ namespace {
 
 std::string describe(const Simulation& sim, std::int64_t i) {
   const Vec3 p = sim.s.pos[i].x;
-  return "grain " + std::to_string(i) + " at (" + std::to_string(p.x) + ", " + std::to_string(p.y) +
+  return "grain " + std::to_string(sim.ids[i]) + " at (" + std::to_string(p.x) + ", " + std::to_string(p.y) +
          ", " + std::to_string(p.z) + ")";
 }
 
@@ -31,7 +31,8 @@ void check_state(Simulation& sim, const StepContext& ctx) {
   const std::int64_t n = sim.size();
   const float lo[3] = {sim.domain_lo.x, sim.domain_lo.y, sim.domain_lo.z};
   const float hi[3] = {sim.domain_hi.x, sim.domain_hi.y, sim.domain_hi.z};
-  // per fixed block: first non-finite grain, first escaped grain, escaped count
+  // per fixed block: the non-finite and the escaped grain of lowest user index, escaped
+  // count (storage order is spatial, so "first" means the user's numbering)
   constexpr std::int64_t kBlock = 4096;
   const std::int64_t n_blocks = (n + kBlock - 1) / kBlock;
   std::vector<std::int64_t> first_bad(static_cast<size_t>(n_blocks), -1), first_out(first_bad), count_out(first_bad);
@@ -40,13 +41,13 @@ void check_state(Simulation& sim, const StepContext& ctx) {
     for (std::int64_t i = i0; i < i1; ++i) {
       const Vec3 p = s.pos[i].x;
       if (!finite3(p) || !finite3(s.body[i].v) || !finite3(s.body[i].w)) {
-        if (bad < 0) bad = i;
+        if (bad < 0 || sim.ids[i] < sim.ids[bad]) bad = i;
         continue;
       }
       const float c[3] = {p.x, p.y, p.z};
       for (int d = 0; d < 3; ++d)
         if (!sim.periodic[d] && (c[d] < lo[d] || c[d] > hi[d])) {
-          if (out < 0) out = i;
+          if (out < 0 || sim.ids[i] < sim.ids[out]) out = i;
           ++count;
           break;
         }
@@ -57,13 +58,14 @@ void check_state(Simulation& sim, const StepContext& ctx) {
   });
   std::int64_t bad_value = -1, outside = -1, n_outside = 0;
   for (std::int64_t b = 0; b < n_blocks; ++b) {
-    if (bad_value < 0) bad_value = first_bad[b];
-    if (outside < 0) outside = first_out[b];
+    const auto lower = [&](std::int64_t i, std::int64_t j) { return j >= 0 && (i < 0 || sim.ids[j] < sim.ids[i]); };
+    if (lower(bad_value, first_bad[b])) bad_value = first_bad[b];
+    if (lower(outside, first_out[b])) outside = first_out[b];
     n_outside += count_out[b];
   }
   if (bad_value >= 0)
     throw StepError("the step produced a non-finite position or velocity for grain " +
-                    std::to_string(bad_value) + " (dt too large, or non-finite input?); the state is unchanged");
+                    std::to_string(sim.ids[bad_value]) + " (dt too large, or non-finite input?); the state is unchanged");
   if (outside >= 0)
     throw StepError("the step would move " + std::to_string(n_outside) + " grain(s) outside the domain, first " +
                     describe(sim, outside) + "; the state is unchanged (enlarge set_domain, or make the axis periodic)");

@@ -21,6 +21,16 @@
 // count. The slab count depends on the grid only, never on the threads. A periodic z
 // axis needs an even count (the last slab touches the first); a grid too thin to split
 // runs as one slab.
+//
+// Inside a slab, rows are packed into blocks of kLanes rows that share no grain, which the
+// velocity solver runs as one SIMD row per lane. A slab's contacts arrive in canonical
+// order, where all contacts of a grain are neighbours: solved one after another, each
+// row waits for the previous one's velocity update (a latency chain of a hundred cycles
+// per row). Packing is greedy and keeps each grain's rows in their canonical order: a
+// contact goes to the oldest open block that comes after every block already holding one
+// of its grains, or opens a new one; at most kOpenBlocks are open, and the oldest is closed
+// (padded) when another is needed. The result is a reordering of the Gauss-Seidel sweep
+// that depends on the contact list only.
 #include <algorithm>
 #include <cstdint>
 
@@ -29,8 +39,54 @@
 namespace peclet::dem {
 
 namespace {
+
 constexpr int kMaxSlabs = 64;
+constexpr int kOpenBlocks = 64;
+
+// Packs one slab's contacts (canonical order) into blocks of kLanes grain-disjoint rows.
+// last_slab/last_block remember, per grain, the latest block of this slab holding it;
+// slabs of one parity share no grain, so they can be packed at the same time.
+void pack_slab(const Simulation& sim, const std::int32_t* contact, std::int64_t count, std::int32_t slab,
+               std::vector<std::int32_t>& last_slab, std::vector<std::int32_t>& last_block,
+               std::vector<std::int32_t>& out) {
+  const auto& contacts = sim.s.contacts;
+  std::vector<std::int32_t> fill;  // rows placed in each block
+  std::int32_t open[kOpenBlocks];
+  int n_open = 0;
+  out.clear();
+  const auto last = [&](std::int32_t g) { return g >= 0 && last_slab[g] == slab ? last_block[g] : -1; };
+  for (std::int64_t i = 0; i < count; ++i) {
+    const std::int32_t k = contact[i];
+    const std::int32_t a = contacts[k].a, b = contacts[k].b;  // b < 0: a wall, no grain
+    const std::int32_t after = std::max(last(a), last(b));
+    int o = 0;
+    while (o < n_open && open[o] <= after) ++o;
+    if (o == n_open) {
+      if (n_open == kOpenBlocks) {  // close the oldest
+        std::copy(open + 1, open + n_open, open);
+        --n_open;
+        o = n_open;
+      }
+      open[n_open++] = static_cast<std::int32_t>(fill.size());
+      fill.push_back(0);
+      out.resize(out.size() + kLanes, -1 - slab);
+    }
+    const std::int32_t blk = open[o];
+    out[static_cast<size_t>(blk) * kLanes + fill[blk]] = k;
+    last_slab[a] = slab;
+    last_block[a] = blk;
+    if (b >= 0) {
+      last_slab[b] = slab;
+      last_block[b] = blk;
+    }
+    if (++fill[blk] == kLanes) {
+      std::copy(open + o + 1, open + n_open, open + o);
+      --n_open;
+    }
+  }
 }
+
+}  // namespace
 
 void partition_slabs(Simulation& sim) {
   auto& s = sim.s;
@@ -61,31 +117,50 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
   const int n_slabs = static_cast<int>(s.slab_layer.size()) - 1;
   const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
   const std::int64_t per_layer = static_cast<std::int64_t>(s.dims[0]) * s.dims[1];
-  // slab of each layer
+  // slab of each layer, then the contacts of each slab in canonical order
   std::vector<std::int32_t> slab_of_layer(static_cast<size_t>(s.dims[2]));
   for (int k = 0; k < n_slabs; ++k)
     for (int z = s.slab_layer[k]; z < s.slab_layer[k + 1]; ++z) slab_of_layer[z] = k;
   s.slab_of.resize(static_cast<size_t>(n_contacts));
-  std::vector<std::int64_t> count(static_cast<size_t>(n_slabs), 0);
+  std::vector<std::int64_t> start(static_cast<size_t>(n_slabs) + 1, 0);
   for (std::int64_t k = 0; k < n_contacts; ++k) {
     const std::int32_t slab = slab_of_layer[s.cell_of[s.contacts[k].a] / per_layer];
     s.slab_of[k] = slab;
-    ++count[slab];
+    ++start[slab + 1];
   }
-  // sweep order: even slabs, then odd; within a slab, canonical order
+  for (int k = 0; k < n_slabs; ++k) start[k + 1] += start[k];
+  std::vector<std::int32_t> by_slab(static_cast<size_t>(n_contacts));
+  {
+    std::vector<std::int64_t> next(start.begin(), start.end() - 1);
+    for (std::int64_t k = 0; k < n_contacts; ++k) by_slab[next[s.slab_of[k]]++] = static_cast<std::int32_t>(k);
+  }
+  // pack each slab into blocks, even slabs together, then odd slabs
+  const std::int64_t n = sim.size();
+  std::vector<std::int32_t> last_slab(static_cast<size_t>(n), -1), last_block(static_cast<size_t>(n), -1);
+  std::vector<std::vector<std::int32_t>> packed(static_cast<size_t>(n_slabs));
+  s.n_even_slabs = (n_slabs + 1) / 2;
+  for (int parity = 0; parity < 2; ++parity) {
+    const int count = parity == 0 ? s.n_even_slabs : n_slabs / 2;
+    parallel_tasks(sim.threads, count, [&](std::int64_t t) {
+      const int k = parity + 2 * static_cast<int>(t);
+      pack_slab(sim, &by_slab[start[k]], start[k + 1] - start[k], k, last_slab, last_block, packed[k]);
+    });
+  }
+  // sweep order: even slabs, then odd
   s.slab_rows.assign(static_cast<size_t>(n_slabs) + 1, 0);
-  std::vector<std::int64_t> next(static_cast<size_t>(n_slabs), 0);
-  std::int64_t acc = 0;
+  std::int64_t rows = 0;
   int pos = 0;
   for (int parity = 0; parity < 2; ++parity)
     for (int k = parity; k < n_slabs; k += 2) {
-      next[k] = acc;
-      acc += count[k];
-      s.slab_rows[++pos] = static_cast<std::int32_t>(acc);
+      rows += static_cast<std::int64_t>(packed[k].size());
+      s.slab_rows[++pos] = static_cast<std::int32_t>(rows);
     }
-  s.n_even_slabs = (n_slabs + 1) / 2;
-  s.slot.resize(static_cast<size_t>(n_contacts));
-  for (std::int64_t k = 0; k < n_contacts; ++k) s.slot[k] = static_cast<std::int32_t>(next[s.slab_of[k]]++);
+  s.row_contact.resize(static_cast<size_t>(rows));
+  pos = 0;
+  for (int parity = 0; parity < 2; ++parity)
+    for (int k = parity; k < n_slabs; k += 2)
+      std::copy(packed[k].begin(), packed[k].end(), s.row_contact.begin() + s.slab_rows[pos++]);
+  sim.stats.rows = rows;
   (void)ctx;
 }
 

@@ -50,7 +50,9 @@ constexpr std::int64_t kOverlapBlock = 4096;
 void solve_positions(Simulation& sim, const StepContext& ctx) {
   const bool periodic = sim.periodic[0] || sim.periodic[1] || sim.periodic[2];
   auto& s = sim.s;
-  sweep_slabs(sim, sim.position_iterations, [&](std::int64_t k) { project_row(s, s.prows[k], sim, periodic); });
+  sweep_slabs(sim, sim.position_iterations, [&](std::int64_t lo, std::int64_t hi) {
+    for (std::int64_t k = lo; k < hi; ++k) project_row(s, s.prows[k], sim, periodic);
+  });
   (void)ctx;
 }
 

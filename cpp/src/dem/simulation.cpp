@@ -48,6 +48,8 @@ void Simulation::resize(std::int64_t n) {
   inv_mass.assign(un, 1.0f);
   scale.assign(un, 1.0f);
   inv_inertia.clear();
+  ids.resize(un);
+  for (size_t i = 0; i < un; ++i) ids[i] = static_cast<std::int32_t>(i);
   cache_start.assign(un + 1, 0);
   cache.clear();
   max_overlap = 0.0f;

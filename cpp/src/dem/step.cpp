@@ -13,7 +13,7 @@
 //   solve_positions        overlap projection, velocities untouched     (position_solver.cpp)
 //   accumulate_wall_loads  force and moment grains put on each wall     (walls.cpp)
 //   check_state            refuse non-finite or escaped grains          (checks.cpp)
-//   commit_step            the new state and the warm-start memory      (here)
+//   commit_step            the new state in spatial order, warm starts  (here)
 //
 // Contacts are found once per step, on the start-of-step positions, with a speculative
 // margin that covers the step's motion; the sweeps then re-use them. dt == 0 is a
@@ -21,6 +21,7 @@
 // Each stage's wall-clock time is accumulated in stats (Simulation.stage_times()).
 #include <chrono>
 #include <cmath>
+#include <utility>
 
 #include "step.h"
 
@@ -70,6 +71,27 @@ void Simulation::step(float step_dt) {
   timer.lap(kStageCheck);
 }
 
+namespace {
+
+template <class T>
+void permute(const ThreadPolicy& threads, std::vector<T>& a, const std::vector<std::int32_t>& order) {
+  if (a.empty()) return;
+  std::vector<T> b(a.size());
+  parallel_for(threads, static_cast<std::int64_t>(a.size()), [&](std::int64_t j) { b[j] = a[order[j]]; });
+  a.swap(b);
+}
+
+// Stores the grains in this step's cell order (see simulation.h).
+void sort_grains(Simulation& sim) {
+  const auto& order = sim.s.sorted;
+  for (auto* a : {&sim.x, &sim.v, &sim.w}) permute(sim.threads, *a, order);
+  permute(sim.threads, sim.q, order);
+  for (auto* a : {&sim.inv_mass, &sim.scale, &sim.inv_inertia}) permute(sim.threads, *a, order);
+  permute(sim.threads, sim.ids, order);
+}
+
+}  // namespace
+
 void commit_step(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const std::int64_t n = sim.size();
@@ -81,19 +103,38 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
     sim.v[i] = s.body[i].v;
     sim.w[i] = s.body[i].w;
   });
-  // warm-start memory, CSR by the key's first grain, impulses oriented for that grain
-  const auto& rows = s.rows;
+  // the new storage order: this step's cell order, s.sorted[new] = old
+  std::vector<std::int32_t> rank(static_cast<size_t>(n));
+  parallel_for(sim.threads, n, [&](std::int64_t j) { rank[s.sorted[j]] = static_cast<std::int32_t>(j); });
+  // warm-start memory in the new numbering, CSR by the key's first grain, impulses
+  // oriented for that grain; pair keys are (min, max), which renumbering can swap
   const auto& extra = s.extra;
+  const auto key = [&](const RowExtra& x, float& orient) {
+    if (x.second < 0) return std::pair{rank[x.first], x.second};
+    const std::int32_t f = rank[x.first], g = rank[x.second];
+    if (f < g) return std::pair{f, g};
+    orient = -orient;
+    return std::pair{g, f};
+  };
   sim.cache_start.assign(static_cast<size_t>(n) + 1, 0);
-  for (const RowExtra& x : extra) ++sim.cache_start[x.first + 1];
-  for (std::int64_t i = 0; i < n; ++i) sim.cache_start[i + 1] += sim.cache_start[i];
-  sim.cache.resize(rows.size());
-  std::vector<std::int32_t> fill(sim.cache_start.begin(), sim.cache_start.end() - 1);
-  for (size_t k = 0; k < rows.size(); ++k) {
-    const float orient = rows[k].a == extra[k].first ? 1.0f : -1.0f;
-    sim.cache[fill[extra[k].first]++] = {extra[k].second, rows[k].lambda_n, orient * rows[k].lambda_t,
-                                         orient * extra[k].lambda_r};
+  for (const RowExtra& x : extra) {
+    float orient = 1.0f;
+    if (x.first >= 0) ++sim.cache_start[key(x, orient).first + 1];
   }
+  for (std::int64_t i = 0; i < n; ++i) sim.cache_start[i + 1] += sim.cache_start[i];
+  sim.cache.resize(static_cast<size_t>(sim.cache_start[n]));
+  std::vector<std::int32_t> fill(sim.cache_start.begin(), sim.cache_start.end() - 1);
+  for (size_t k = 0; k < extra.size(); ++k) {
+    const RowExtra& x = extra[k];
+    if (x.first < 0) continue;
+    const RowBlock& B = s.blocks[k / kLanes];
+    const size_t l = k % kLanes;
+    float orient = B.a[l] == x.first ? 1.0f : -1.0f;
+    const auto [first, second] = key(x, orient);
+    const Vec3 lt{B.ltx[l], B.lty[l], B.ltz[l]};
+    sim.cache[fill[first]++] = {second, B.lambda_n[l], orient * lt, orient * x.lambda_r};
+  }
+  sort_grains(sim);
   sim.cache_dt = ctx.dt;
   sim.time += ctx.dt;
   sim.stats.steps += 1;

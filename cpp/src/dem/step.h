@@ -31,10 +31,10 @@ void commit_step(Simulation& sim, const StepContext& ctx);             // step.c
 void integrate_orientations(Simulation& sim, float dt);  // integrate.cpp
 Vec3 minimum_image(const Simulation& sim, Vec3 d);       // contacts.cpp
 
-// Runs f(k) for every row k, `sweeps` times: each sweep solves the even slabs in
-// parallel, then the odd slabs (see partition.cpp); a slab's rows run in order on one
-// thread. Slabs of one parity share no grain, so the result does not depend on which
-// thread takes which slab.
+// Runs f(begin, end) on the row range of every slab, `sweeps` times: each sweep solves
+// the even slabs in parallel, then the odd slabs (see partition.cpp); f works through its
+// range in order on one thread. Slabs of one parity share no grain, so the result does
+// not depend on which thread takes which slab. Ranges are multiples of kLanes rows.
 // Below this many rows a sweep runs on the calling thread: two barriers per sweep cost
 // more than the work of a few thousand rows.
 constexpr std::int64_t kParallelSweepRows = 8192;
@@ -51,24 +51,21 @@ void sweep_slabs(const Simulation& sim, int sweeps, F&& f) {
 #pragma omp parallel num_threads(sim.threads.num_threads)
     for (int it = 0; it < sweeps; ++it) {
 #pragma omp for schedule(dynamic, 1)
-      for (int k = 0; k < n_even; ++k)
-        for (std::int64_t r = rows[k]; r < rows[k + 1]; ++r) f(r);
+      for (int k = 0; k < n_even; ++k) f(rows[k], rows[k + 1]);
 #pragma omp for schedule(dynamic, 1)
-      for (int k = n_even; k < n_slabs; ++k)
-        for (std::int64_t r = rows[k]; r < rows[k + 1]; ++r) f(r);
+      for (int k = n_even; k < n_slabs; ++k) f(rows[k], rows[k + 1]);
     }
     return;
   }
 #endif
   (void)n_even;
-  for (int it = 0; it < sweeps; ++it)
-    for (std::int64_t r = 0; r < total; ++r) f(r);
+  for (int it = 0; it < sweeps; ++it) f(std::int64_t{0}, total);
 }
 
-// Like sweep_slabs, but f returns the size of the velocity change it made, and sweeping
-// stops after the first sweep whose largest change is <= tol (at most max_sweeps).
-// Returns the sweeps run. A maximum is exact in any order, so every thread sees the same
-// value and stops at the same sweep: early exit without losing determinism.
+// Like sweep_slabs, but f returns the largest velocity change it made in its range, and
+// sweeping stops after the first sweep whose largest change is <= tol (at most
+// max_sweeps). Returns the sweeps run. A maximum is exact in any order, so every thread
+// sees the same value and stops at the same sweep: early exit without losing determinism.
 template <class F>
 int sweep_slabs_until(const Simulation& sim, int max_sweeps, float tol, F&& f) {
   const auto& rows = sim.s.slab_rows;
@@ -86,11 +83,9 @@ int sweep_slabs_until(const Simulation& sim, int max_sweeps, float tol, F&& f) {
       for (int it = 0; it < max_sweeps; ++it) {
         float m = 0.0f;
 #pragma omp for schedule(dynamic, 1)
-        for (int k = 0; k < n_even; ++k)
-          for (std::int64_t r = rows[k]; r < rows[k + 1]; ++r) m = std::max(m, f(r));
+        for (int k = 0; k < n_even; ++k) m = std::max(m, f(rows[k], rows[k + 1]));
 #pragma omp for schedule(dynamic, 1)
-        for (int k = n_even; k < n_slabs; ++k)
-          for (std::int64_t r = rows[k]; r < rows[k + 1]; ++r) m = std::max(m, f(r));
+        for (int k = n_even; k < n_slabs; ++k) m = std::max(m, f(rows[k], rows[k + 1]));
         part[static_cast<size_t>(tid)] = m;
 #pragma omp barrier
         float all = 0.0f;
@@ -107,11 +102,8 @@ int sweep_slabs_until(const Simulation& sim, int max_sweeps, float tol, F&& f) {
   }
 #endif
   (void)n_even;
-  for (int it = 0; it < max_sweeps; ++it) {
-    float m = 0.0f;
-    for (std::int64_t r = 0; r < total; ++r) m = std::max(m, f(r));
-    if (m <= tol) return it + 1;
-  }
+  for (int it = 0; it < max_sweeps; ++it)
+    if (f(std::int64_t{0}, total) <= tol) return it + 1;
   return max_sweeps;
 }
 

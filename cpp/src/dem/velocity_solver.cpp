@@ -39,9 +39,17 @@
 // first sweep. In a resting bed they are the answer, which is what lets four sweeps
 // carry the weight of a 25-layer bed down to the floor. A warm start that no longer fits
 // is taken back by the sweeps, because the clamps act on the accumulated impulse.
+//
+// Lanes. Rows come in blocks of kLanes that share no grain (partition.cpp), and each
+// kernel below solves four rows at once, one per F4 lane (core/simd.h): the grains of the
+// four rows are gathered into lanes, updated, and scattered back. Because the rows of a
+// block are independent, this is exactly the sequential Gauss-Seidel update of those rows
+// in any order; what the lanes buy is that four (and with the block's two halves, eight)
+// update chains run side by side instead of each row waiting for the one before it.
 #include <algorithm>
 #include <cmath>
 
+#include "peclet/core/simd.h"
 #include "step.h"
 
 namespace peclet::dem {
@@ -62,18 +70,6 @@ inline Vec3 clamp_length(Vec3 v, float limit) {
 
 inline Vec3 tangential(Vec3 v, Vec3 n) { return v - dot(v, n) * n; }
 
-inline Vec3 relative_velocity(const Row& r, const BodyState& a, const BodyState& b) {
-  return (a.v + cross(a.w, (-r.ra) * r.n)) - (b.v + cross(b.w, r.rb * r.n));
-}
-
-// Impulse j at the contact point: +j on a, -j on b.
-inline void apply_impulse(const Row& r, BodyState& a, BodyState& b, Vec3 j) {
-  a.v += a.inv_mass * j;
-  a.w += a.inv_inertia * cross((-r.ra) * r.n, j);
-  b.v -= b.inv_mass * j;
-  b.w -= b.inv_inertia * cross(r.rb * r.n, j);
-}
-
 // Last step's impulses for this contact, oriented for this step's (a, b), or null.
 inline const CacheEntry* find_cached(const Simulation& sim, std::int32_t first, std::int32_t second) {
   for (std::int32_t k = sim.cache_start[first]; k < sim.cache_start[first + 1]; ++k)
@@ -81,290 +77,271 @@ inline const CacheEntry* find_cached(const Simulation& sim, std::int32_t first, 
   return nullptr;
 }
 
-// Rows in colour-major order from the canonical contacts, with last step's impulses.
+// Rows in sweep order from the canonical contacts, with last step's impulses. Body
+// indices: grains, then one virtual body per wall contact, then one dummy per slab for
+// the padding lanes.
 void build_rows(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const std::int64_t n = sim.size();
-  const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
   const std::int64_t first_wall = s.n_particle_contacts;
-  s.body.resize(static_cast<size_t>(n + n_contacts - first_wall));
-  s.rows.resize(static_cast<size_t>(n_contacts));
-  s.extra.resize(static_cast<size_t>(n_contacts));
-  s.prows.resize(static_cast<size_t>(n_contacts));
+  const std::int64_t n_wall = static_cast<std::int64_t>(s.contacts.size()) - first_wall;
+  const std::int64_t first_dummy = n + n_wall;
+  const auto n_rows = static_cast<std::int64_t>(s.row_contact.size());
+  s.body.resize(static_cast<size_t>(first_dummy) + s.slab_rows.size() - 1);
+  std::fill(s.body.begin() + first_dummy, s.body.end(), BodyState{});
+  s.blocks.resize(static_cast<size_t>(n_rows / kLanes));
+  s.impacts.resize(s.blocks.size());
+  s.extra.resize(static_cast<size_t>(n_rows));
+  s.prows.resize(static_cast<size_t>(n_rows));
   const bool warm = ctx.dynamics && sim.cache_dt > 0.0f && sim.cache_start.size() == static_cast<size_t>(n) + 1;
   const float warm_scale = warm ? ctx.dt / sim.cache_dt : 0.0f;
   const Material& mat = sim.material;
-  parallel_for(sim.threads, n_contacts, [&](std::int64_t k) {
-    const ContactPoint& c = s.contacts[k];
-    const std::int32_t slot = s.slot[k];
-    Row& r = s.rows[slot];
-    RowExtra& x = s.extra[slot];
-    PositionRow& pr = s.prows[slot];
-    r.a = c.a;
-    r.n = c.n;
-    r.ra = c.ra;
-    r.rb = c.rb;
-    x.mu_r = mat.rolling_friction;
-    x.beta = mat.tangential_restitution;
-    float orient = 1.0f;  // +1 if the cached impulse is stored for this step's a
-    if (c.b >= 0) {
-      r.b = c.b;
-      r.mu = mat.friction;
-      x.e = mat.restitution;
-      x.first = std::min(c.a, c.b);
-      x.second = std::max(c.a, c.b);
-      orient = c.a < c.b ? 1.0f : -1.0f;
-      pr = {c.a, c.b, c.n, c.ra + c.rb, s.body[c.a].inv_mass, s.body[c.b].inv_mass};
-    } else {
-      const WallPart& part = sim.parts[static_cast<size_t>(-1 - c.b)];
-      const Wall& wall = sim.walls[static_cast<size_t>(part.wall)];
-      const auto vb = static_cast<std::int32_t>(n + (k - first_wall));
-      const Vec3 xa = s.pos[c.a].x;
-      const Vec3 p_wall = xa - (c.gap + c.ra) * c.n;
-      s.body[vb] = {wall.lin_vel + cross(wall.ang_vel, p_wall - wall.center), 0.0f, Vec3{}, 0.0f};
-      r.b = vb;
-      r.mu = wall.friction;
-      x.e = wall.restitution;
-      x.first = c.a;
-      x.second = c.b;
-      pr = {c.a, -1, c.n, dot(c.n, xa) - c.gap, s.body[c.a].inv_mass, 0.0f};
-    }
-    const BodyState& A = s.body[c.a];
-    const BodyState& B = s.body[r.b];
-    const float im = A.inv_mass + B.inv_mass;
-    const float ii = c.ra * c.ra * A.inv_inertia + c.rb * c.rb * B.inv_inertia;
-    const float iw = A.inv_inertia + B.inv_inertia;
-    r.mass_n = im > 0.0f ? 1.0f / im : 0.0f;
-    r.mass_t = im + ii > 0.0f ? 1.0f / (im + ii) : 0.0f;
-    x.mass_r = iw > 0.0f ? 1.0f / iw : 0.0f;
-    const Vec3 vr = relative_velocity(r, A, B);
-    r.vn0 = dot(vr, c.n);
-    // a slow contact within the slop counts as touching: see "Resting gaps" above
-    const bool resting = c.gap <= kRestingSlop * (c.ra + c.rb) && r.vn0 >= -ctx.rest_threshold;
-    r.bias = ctx.dynamics && c.gap > 0.0f && !resting ? -c.gap / ctx.dt : 0.0f;
-    x.vt0 = tangential(vr, c.n);
-    r.lambda_n = 0.0f;
-    r.lambda_t = {};
-    x.lambda_r = {};
-    if (warm) {
-      if (const CacheEntry* e = find_cached(sim, x.first, x.second)) {
-        r.lambda_n = warm_scale * e->lambda_n;
-        r.lambda_t = clamp_length((orient * warm_scale) * tangential(e->lambda_t, c.n), r.mu * r.lambda_n);
-        const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
-        x.lambda_r = clamp_length((orient * warm_scale) * tangential(e->lambda_r, c.n), x.mu_r * r_eff * r.lambda_n);
+  parallel_for(sim.threads, static_cast<std::int64_t>(s.blocks.size()), [&](std::int64_t blk) {
+    RowBlock& B = s.blocks[blk];
+    ImpactBlock& I = s.impacts[blk];
+    for (int l = 0; l < kLanes; ++l) {
+      const std::int64_t row = blk * kLanes + l;
+      const std::int32_t k = s.row_contact[row];
+      RowExtra& x = s.extra[row];
+      PositionRow& pr = s.prows[row];
+      if (k < 0) {  // padding: a dummy body against itself, no mass, no effect
+        const auto dummy = static_cast<std::int32_t>(first_dummy - 1 - k);
+        B.a[l] = B.b[l] = dummy;
+        B.nx[l] = B.ny[l] = B.nz[l] = B.ra[l] = B.rb[l] = 0.0f;
+        B.ltx[l] = B.lty[l] = B.ltz[l] = 0.0f;
+        B.mass_n[l] = B.mass_t[l] = B.bias[l] = B.vn0[l] = B.lambda_n[l] = B.mu[l] = 0.0f;
+        I.e[l] = I.beta[l] = I.vtx[l] = I.vty[l] = I.vtz[l] = 0.0f;
+        x = {-1, 0, 0.0f, 0.0f, Vec3{}};
+        pr = {0, -1, Vec3{}, -INFINITY, 0.0f, 0.0f};
+        continue;
       }
+      const ContactPoint& c = s.contacts[k];
+      std::int32_t b;
+      float mu, e;
+      float orient = 1.0f;  // +1 if the cached impulse is stored for this step's a
+      if (c.b >= 0) {
+        b = c.b;
+        mu = mat.friction;
+        e = mat.restitution;
+        x.first = std::min(c.a, c.b);
+        x.second = std::max(c.a, c.b);
+        orient = c.a < c.b ? 1.0f : -1.0f;
+        pr = {c.a, c.b, c.n, c.ra + c.rb, s.body[c.a].inv_mass, s.body[c.b].inv_mass};
+      } else {
+        const WallPart& part = sim.parts[static_cast<size_t>(-1 - c.b)];
+        const Wall& wall = sim.walls[static_cast<size_t>(part.wall)];
+        b = static_cast<std::int32_t>(n + (k - first_wall));
+        const Vec3 xa = s.pos[c.a].x;
+        const Vec3 p_wall = xa - (c.gap + c.ra) * c.n;
+        s.body[b] = {wall.lin_vel + cross(wall.ang_vel, p_wall - wall.center), 0.0f, Vec3{}, 0.0f};
+        mu = wall.friction;
+        e = wall.restitution;
+        x.first = c.a;
+        x.second = c.b;
+        pr = {c.a, -1, c.n, dot(c.n, xa) - c.gap, s.body[c.a].inv_mass, 0.0f};
+      }
+      const BodyState& A = s.body[c.a];
+      const BodyState& Bb = s.body[b];
+      const float im = A.inv_mass + Bb.inv_mass;
+      const float ii = c.ra * c.ra * A.inv_inertia + c.rb * c.rb * Bb.inv_inertia;
+      const float iw = A.inv_inertia + Bb.inv_inertia;
+      const Vec3 vr = (A.v + cross(A.w, (-c.ra) * c.n)) - (Bb.v + cross(Bb.w, c.rb * c.n));
+      const float vn0 = dot(vr, c.n);
+      const Vec3 vt0 = tangential(vr, c.n);
+      // a slow contact within the slop counts as touching: see "Resting gaps" above
+      const bool resting = c.gap <= kRestingSlop * (c.ra + c.rb) && vn0 >= -ctx.rest_threshold;
+      float ln = 0.0f;
+      Vec3 lt, lr;
+      x.mu_r = mat.rolling_friction;
+      if (warm) {
+        if (const CacheEntry* ce = find_cached(sim, x.first, x.second)) {
+          ln = warm_scale * ce->lambda_n;
+          lt = clamp_length((orient * warm_scale) * tangential(ce->lambda_t, c.n), mu * ln);
+          const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
+          lr = clamp_length((orient * warm_scale) * tangential(ce->lambda_r, c.n), x.mu_r * r_eff * ln);
+        }
+      }
+      B.a[l] = c.a;
+      B.b[l] = b;
+      B.nx[l] = c.n.x, B.ny[l] = c.n.y, B.nz[l] = c.n.z;
+      B.ra[l] = c.ra, B.rb[l] = c.rb;
+      B.ltx[l] = lt.x, B.lty[l] = lt.y, B.ltz[l] = lt.z;
+      B.mass_n[l] = im > 0.0f ? 1.0f / im : 0.0f;
+      B.mass_t[l] = im + ii > 0.0f ? 1.0f / (im + ii) : 0.0f;
+      B.bias[l] = ctx.dynamics && c.gap > 0.0f && !resting ? -c.gap / ctx.dt : 0.0f;
+      B.vn0[l] = vn0;
+      B.lambda_n[l] = ln;
+      B.mu[l] = mu;
+      I.e[l] = e;
+      I.beta[l] = mat.tangential_restitution;
+      I.vtx[l] = vt0.x, I.vty[l] = vt0.y, I.vtz[l] = vt0.z;
+      x.mass_r = iw > 0.0f ? 1.0f / iw : 0.0f;
+      x.lambda_r = lr;
     }
   });
 }
 
-// Rolling resistance: an angular impulse against the relative rolling rate, bounded by
-// mu_r r_eff lambda_n.
-inline void relax_rolling(Simulation::Scratch& s, std::int64_t k) {
-  Row& r = s.rows[k];
-  RowExtra& x = s.extra[k];
-  if (!(x.mu_r > 0.0f && x.mass_r > 0.0f)) return;
-  BodyState& A = s.body[r.a];
-  BodyState& B = s.body[r.b];
-  const Vec3 wr = tangential(A.w - B.w, r.n);
-  const float r_eff = r.rb > 0.0f ? r.ra * r.rb / (r.ra + r.rb) : r.ra;
-  const Vec3 lr = clamp_length(x.lambda_r - x.mass_r * wr, x.mu_r * r_eff * r.lambda_n);
-  const Vec3 d = lr - x.lambda_r;
-  x.lambda_r = lr;
-  A.w += A.inv_inertia * d;
-  B.w -= B.inv_inertia * d;
-}
+// The grains of four lanes (rows o..o+3 of a block), gathered into lanes: velocity v,
+// inverse mass m, spin w, inverse inertia i, for a and b. A BodyState is exactly the two
+// four-float groups (v, m) and (w, i), so a gather is two 4x4 transposes per side.
+struct LaneBodies {
+  float* pa[4];
+  float* pb[4];
+  V4 av, aw, bv, bw;
+  F4 am, ai, bm, bi;
 
-// One projected Gauss-Seidel update of a row. The arms of a sphere contact lie along n,
-// so the contact-point velocity difference is (v_a - v_b) - (r_a w_a + r_b w_b) x n, a
-// normal impulse changes no spin, and a tangential impulse d changes the spins by
-// -(inv_inertia r) (n x d) on a and +(...) on b. This is the inner loop of the solver.
-// With GCC or Clang it runs on 4-wide vectors: a BodyState is exactly (v, 1/m) and
-// (w, 1/I), a Row's groups are (n, r_a) and (lambda_t, r_b). The scalar version below
-// computes the same expressions for other compilers.
-#if defined(__GNUC__) || defined(__clang__)
-typedef float f4 __attribute__((vector_size(16)));
-typedef int i4 __attribute__((vector_size(16)));
+  LaneBodies(Simulation::Scratch& s, const RowBlock& B, int o) {
+    for (int l = 0; l < 4; ++l) {
+      pa[l] = reinterpret_cast<float*>(&s.body[B.a[o + l]]);
+      pb[l] = reinterpret_cast<float*>(&s.body[B.b[o + l]]);
+    }
+    gather(pa, av, am, aw, ai);
+    gather(pb, bv, bm, bw, bi);
+  }
+  void store() const {
+    scatter(pb, bv, bm, bw, bi);
+    scatter(pa, av, am, aw, ai);
+  }
+  // relative velocity of the surfaces at the contact point: the arms lie along n, so it
+  // is (v_a - v_b) - (r_a w_a + r_b w_b) x n
+  V4 relative_velocity(V4 n, F4 ra, F4 rb) const { return (av - bv) - cross(ra * aw + rb * bw, n); }
+  // Normal impulse change dn: along n through both centres, so it moves no spin.
+  // Returns the relative-velocity change.
+  V4 push_normal(V4 n, F4 dn) {
+    av += (am * dn) * n;
+    bv -= (bm * dn) * n;
+    return ((am + bm) * dn) * n;
+  }
+  // Tangential impulse change d at the contact point: a changes spin by -(i r_a) (n x d),
+  // b by +(...) with its own arm, through the arm -r_a n and +r_b n.
+  void push_tangential(V4 n, F4 ra, F4 rb, V4 d) {
+    const V4 c = cross(n, d);
+    av += am * d;
+    bv -= bm * d;
+    aw -= (ai * ra) * c;
+    bw -= (bi * rb) * c;
+  }
 
-inline f4 load4(const float* p) {
-  f4 v;
-  __builtin_memcpy(&v, p, sizeof v);
-  return v;
-}
-inline void store4(float* p, f4 v) { __builtin_memcpy(p, &v, sizeof v); }
-inline f4 splat(float x) { return f4{x, x, x, x}; }
-constexpr f4 kXyz{1.0f, 1.0f, 1.0f, 0.0f};
-// cross product of the xyz lanes; lane 3 is 0 when both inputs have lane 3 = 0
-inline f4 cross4(f4 a, f4 b) {
-  const f4 a1 = __builtin_shuffle(a, i4{1, 2, 0, 3}), b1 = __builtin_shuffle(b, i4{2, 0, 1, 3});
-  const f4 a2 = __builtin_shuffle(a, i4{2, 0, 1, 3}), b2 = __builtin_shuffle(b, i4{1, 2, 0, 3});
-  return a1 * b1 - a2 * b2;
-}
-// x*x' + y*y' + z*z', summed in that order (lane 3 ignored)
-inline float dot3(f4 a, f4 b) {
-  const f4 p = a * b;
-  return (p[0] + p[1]) + p[2];
-}
-
-// The two bodies of a row as vectors, loaded once and stored back once.
-struct RowBodies {
-  float* A;
-  float* B;
-  f4 av, aw, bv, bw;  // (v, 1/m) and (w, 1/I) of a and b
-  f4 n;               // the row's normal, lane 3 = 0
-
-  RowBodies(Simulation::Scratch& s, const Row& r)
-      : A(reinterpret_cast<float*>(&s.body[r.a])), B(reinterpret_cast<float*>(&s.body[r.b])) {
-    av = load4(A);
-    aw = load4(A + 4);
-    bv = load4(B);
-    bw = load4(B + 4);
-    n = load4(&r.n.x) * kXyz;
+ private:
+  static void gather(float* const p[4], V4& v, F4& m, V4& w, F4& i) {
+    F4 t[4];
+    transpose4(p, t);
+    v = {t[0], t[1], t[2]}, m = t[3];
+    const float* const q[4] = {p[0] + 4, p[1] + 4, p[2] + 4, p[3] + 4};
+    transpose4(q, t);
+    w = {t[0], t[1], t[2]}, i = t[3];
   }
-  void store() {
-    store4(A, av);
-    store4(B, bv);
-    store4(A + 4, aw);
-    store4(B + 4, bw);
-  }
-  f4 relative_velocity(const Row& r) const {
-    const f4 spin = (splat(r.ra) * aw + splat(r.rb) * bw) * kXyz;
-    return ((av - bv) * kXyz) - cross4(spin, n);
-  }
-  // Normal impulse change dn: along n through both centres, so it moves no spin (lane 3
-  // of n is 0, so the inverse masses stay). Returns the relative-velocity change.
-  f4 push_normal(float dn) {
-    av += splat(av[3] * dn) * n;
-    bv -= splat(bv[3] * dn) * n;
-    return splat((av[3] + bv[3]) * dn) * n;
-  }
-  // Moves the tangential impulse toward the target tangential velocity vt_target, inside
-  // the Coulomb disc of radius `limit`. Returns the relative-velocity change.
-  float push_tangential(Row& r, f4 vr, f4 vt_target, float limit) {
-    const f4 vt = vr - splat(dot3(vr, n)) * n;
-    const f4 lt0 = load4(&r.lambda_t.x) * kXyz;
-    f4 lt = lt0 + splat(r.mass_t) * (vt_target - vt);
-    const float l2 = dot3(lt, lt);
-    if (l2 > limit * limit) lt = splat(limit / std::sqrt(l2)) * lt;
-    const f4 d = lt - lt0;
-    r.lambda_t = {lt[0], lt[1], lt[2]};
-    const f4 c = cross4(n, d);
-    av += splat(av[3]) * d;
-    bv -= splat(bv[3]) * d;
-    aw -= splat(aw[3] * r.ra) * c;
-    bw -= splat(bw[3] * r.rb) * c;
-    return std::sqrt(dot3(d, d)) / r.mass_t;
+  static void scatter(float* const p[4], V4 v, F4 m, V4 w, F4 i) {
+    const F4 t[4] = {v.x, v.y, v.z, m};
+    untranspose4(t, p);
+    float* const q[4] = {p[0] + 4, p[1] + 4, p[2] + 4, p[3] + 4};
+    const F4 u[4] = {w.x, w.y, w.z, i};
+    untranspose4(u, q);
   }
 };
 
-inline float relax_row(Simulation::Scratch& s, std::int64_t k, bool rolling) {
-  Row& r = s.rows[k];
-  if (r.mass_n <= 0.0f) return 0.0f;
-  RowBodies p(s, r);
-  f4 vr = p.relative_velocity(r);
-  // normal
-  const float ln = std::max(r.lambda_n + r.mass_n * (r.bias - dot3(vr, p.n)), 0.0f);
-  const float dn = ln - r.lambda_n;
-  r.lambda_n = ln;
-  vr += p.push_normal(dn);
-  float change = std::fabs(dn) / r.mass_n;
-  // Coulomb friction on the surface velocity
-  if (r.mu > 0.0f) change = std::max(change, p.push_tangential(r, vr, f4{0, 0, 0, 0}, r.mu * ln));
-  p.store();
-  if (rolling) relax_rolling(s, k);
-  return change;
+inline V4 load_v4(const float* x, const float* y, const float* z, int o) { return {load4(x + o), load4(y + o), load4(z + o)}; }
+inline void store_v4(float* x, float* y, float* z, int o, V4 v) {
+  store4(x + o, v.x);
+  store4(y + o, v.y);
+  store4(z + o, v.z);
 }
-#else
-inline float relax_row(Simulation::Scratch& s, std::int64_t k, bool rolling) {
-  Row& r = s.rows[k];
-  if (r.mass_n <= 0.0f) return 0.0f;
-  BodyState& A = s.body[r.a];
-  BodyState& B = s.body[r.b];
-  const Vec3 n = r.n;
-  const Vec3 spin{r.ra * A.w.x + r.rb * B.w.x, r.ra * A.w.y + r.rb * B.w.y, r.ra * A.w.z + r.rb * B.w.z};
-  Vec3 vr = (A.v - B.v) - cross(spin, n);
-  const float ln = std::max(r.lambda_n + r.mass_n * (r.bias - ((vr.x * n.x + vr.y * n.y) + vr.z * n.z)), 0.0f);
-  const float dn = ln - r.lambda_n;
-  r.lambda_n = ln;
-  A.v += (A.inv_mass * dn) * n;
-  B.v -= (B.inv_mass * dn) * n;
-  float change = std::fabs(dn) / r.mass_n;
-  if (r.mu > 0.0f) {
-    vr += ((A.inv_mass + B.inv_mass) * dn) * n;
-    const float vn = (vr.x * n.x + vr.y * n.y) + vr.z * n.z;
-    const Vec3 vt = vr - vn * n;
-    Vec3 lt = r.lambda_t - r.mass_t * vt;
-    const float limit = r.mu * ln;
-    const float l2 = (lt.x * lt.x + lt.y * lt.y) + lt.z * lt.z;
-    if (l2 > limit * limit) lt = (limit / std::sqrt(l2)) * lt;
-    const Vec3 d = lt - r.lambda_t;
-    r.lambda_t = lt;
-    const Vec3 c = cross(n, d);
-    A.v += A.inv_mass * d;
-    B.v -= B.inv_mass * d;
-    A.w -= (A.inv_inertia * r.ra) * c;
-    B.w -= (B.inv_inertia * r.rb) * c;
-    change = std::max(change, length(d) / r.mass_t);
-  }
-  if (rolling) relax_rolling(s, k);
-  return change;
-}
-#endif
 
-// Restitution and impact friction for a colliding row: the Newton target
+// Moves the tangential impulses of lanes `on` toward the target tangential velocity,
+// inside the Coulomb disc of radius `limit`, and applies the change. Returns the size of
+// the relative-velocity change in each lane (0 where off).
+inline F4 relax_tangential(RowBlock& B, int o, LaneBodies& L, V4 n, F4 ra, F4 rb, V4 vr, V4 target, F4 limit, M4 on) {
+  const F4 mass_t = load4(B.mass_t + o);
+  const V4 vt = vr - dot(vr, n) * n;
+  const V4 lt0 = load_v4(B.ltx, B.lty, B.ltz, o);
+  V4 lt = lt0 + mass_t * (target - vt);
+  const F4 l2 = dot(lt, lt);
+  lt = select4(l2 > limit * limit, (limit / sqrt4(l2)) * lt, lt);
+  lt = select4(on, lt, lt0);
+  const V4 d = lt - lt0;
+  store_v4(B.ltx, B.lty, B.ltz, o, lt);
+  L.push_tangential(n, ra, rb, d);
+  return select4(on, sqrt4(dot(d, d)) / mass_t, splat4(0.0f));
+}
+
+// One projected Gauss-Seidel update of four rows. Returns the largest relative-velocity
+// change. This is the inner loop of the solver.
+inline float relax_lanes(Simulation::Scratch& s, RowBlock& B, int o) {
+  LaneBodies L(s, B, o);
+  const V4 n = load_v4(B.nx, B.ny, B.nz, o);
+  const F4 ra = load4(B.ra + o), rb = load4(B.rb + o);
+  const F4 mass_n = load4(B.mass_n + o), lambda_n = load4(B.lambda_n + o), zero = splat4(0.0f);
+  const M4 live = mass_n > zero;
+  V4 vr = L.relative_velocity(n, ra, rb);
+  // normal
+  const F4 ln = max4(lambda_n + mass_n * (load4(B.bias + o) - dot(vr, n)), zero);
+  const F4 dn = ln - lambda_n;
+  store4(B.lambda_n + o, ln);
+  vr += L.push_normal(n, dn);
+  F4 change = select4(live, abs4(dn) / mass_n, zero);
+  // Coulomb friction on the surface velocity
+  const F4 mu = load4(B.mu + o);
+  change = max4(change, relax_tangential(B, o, L, n, ra, rb, vr, V4{zero, zero, zero}, mu * ln, live & (mu > zero)));
+  L.store();
+  return hmax4(change);
+}
+
+// Restitution and impact friction for the colliding rows among four: the Newton target
 // v_n = -e v_n0 on the pre-solve approach speed, then friction inside the cone of the
 // raised normal impulse, toward v_t = -beta v_t0 (0 without tangential restitution), so a
 // sliding impact gets its full mu (1 + e) m v_n of friction. Iterated like the relax
 // sweeps: one sweep over simultaneous impacts can leave a pair separating faster than
 // it came in, and the iteration converges to the energy-consistent answer.
-#if defined(__GNUC__) || defined(__clang__)
-float restitute_row(Simulation::Scratch& s, std::int64_t k, float threshold) {
-  Row& r = s.rows[k];
-  if (r.mass_n <= 0.0f || r.lambda_n <= 0.0f || r.vn0 >= -threshold) return 0.0f;
-  const RowExtra& x = s.extra[k];
-  RowBodies p(s, r);
-  f4 vr = p.relative_velocity(r);
-  float change = 0.0f;
-  if (x.e > 0.0f) {
-    const float ln = std::max(r.lambda_n + r.mass_n * (-x.e * r.vn0 - dot3(vr, p.n)), 0.0f);
-    const float dn = ln - r.lambda_n;
-    r.lambda_n = ln;
-    vr += p.push_normal(dn);
-    change = std::fabs(dn) / r.mass_n;
-  }
-  if (r.mu > 0.0f) {
-    const f4 target = splat(-x.beta) * f4{x.vt0.x, x.vt0.y, x.vt0.z, 0.0f};
-    change = std::max(change, p.push_tangential(r, vr, target, r.mu * r.lambda_n));
-  }
-  p.store();
-  return change;
+inline float restitute_lanes(Simulation::Scratch& s, RowBlock& B, const ImpactBlock& I, int o, F4 threshold) {
+  const F4 mass_n = load4(B.mass_n + o), lambda_n = load4(B.lambda_n + o), vn0 = load4(B.vn0 + o), zero = splat4(0.0f);
+  const M4 colliding = (mass_n > zero) & (lambda_n > zero) & (vn0 < zero - threshold);
+  if (!any4(colliding)) return 0.0f;
+  LaneBodies L(s, B, o);
+  const V4 n = load_v4(B.nx, B.ny, B.nz, o);
+  const F4 ra = load4(B.ra + o), rb = load4(B.rb + o), e = load4(I.e + o);
+  V4 vr = L.relative_velocity(n, ra, rb);
+  const M4 bounce = colliding & (e > zero);
+  const F4 ln = select4(bounce, max4(lambda_n + mass_n * ((zero - e) * vn0 - dot(vr, n)), zero), lambda_n);
+  const F4 dn = ln - lambda_n;
+  store4(B.lambda_n + o, ln);
+  vr += L.push_normal(n, dn);
+  F4 change = select4(bounce, abs4(dn) / mass_n, zero);
+  const F4 mu = load4(B.mu + o);
+  const V4 target = (zero - load4(I.beta + o)) * load_v4(I.vtx, I.vty, I.vtz, o);
+  change = max4(change, relax_tangential(B, o, L, n, ra, rb, vr, target, mu * ln, colliding & (mu > zero)));
+  L.store();
+  return hmax4(change);
 }
-#else
-float restitute_row(Simulation::Scratch& s, std::int64_t k, float threshold) {
-  Row& r = s.rows[k];
-  const RowExtra& x = s.extra[k];
-  if (r.mass_n <= 0.0f || r.lambda_n <= 0.0f || r.vn0 >= -threshold) return 0.0f;
-  BodyState& A = s.body[r.a];
-  BodyState& B = s.body[r.b];
-  float change = 0.0f;
-  if (x.e > 0.0f) {
-    const float vn = dot(relative_velocity(r, A, B), r.n);
-    const float ln = std::max(r.lambda_n + r.mass_n * (-x.e * r.vn0 - vn), 0.0f);
-    const float dn = ln - r.lambda_n;
-    r.lambda_n = ln;
-    A.v += (A.inv_mass * dn) * r.n;
-    B.v -= (B.inv_mass * dn) * r.n;
-    change = std::fabs(dn) / r.mass_n;
-  }
-  if (r.mu > 0.0f) {
-    const Vec3 vt = tangential(relative_velocity(r, A, B), r.n);
-    const Vec3 lt = clamp_length(r.lambda_t + r.mass_t * ((-x.beta) * x.vt0 - vt), r.mu * r.lambda_n);
-    apply_impulse(r, A, B, lt - r.lambda_t);
-    change = std::max(change, length(lt - r.lambda_t) / r.mass_t);
-    r.lambda_t = lt;
-  }
-  return change;
+
+// Last step's impulses, applied once before the sweeps.
+inline void warm_start_lanes(Simulation::Scratch& s, RowBlock& B, int o) {
+  LaneBodies L(s, B, o);
+  const V4 n = load_v4(B.nx, B.ny, B.nz, o);
+  const F4 ra = load4(B.ra + o), rb = load4(B.rb + o), ln = load4(B.lambda_n + o);
+  const V4 j = ln * n + load_v4(B.ltx, B.lty, B.ltz, o);
+  L.av += L.am * j;
+  L.aw += L.ai * cross((splat4(0.0f) - ra) * n, j);
+  L.bv -= L.bm * j;
+  L.bw -= L.bi * cross(rb * n, j);
+  L.store();
 }
-#endif
+
+// Rolling resistance of one row: an angular impulse against the relative rolling rate,
+// bounded by mu_r r_eff lambda_n. Runs after the block's lanes (its rows are independent).
+inline void relax_rolling(Simulation::Scratch& s, const RowBlock& B, int l, RowExtra& x) {
+  if (!(x.mu_r > 0.0f && x.mass_r > 0.0f)) return;
+  BodyState& A = s.body[B.a[l]];
+  BodyState& Bb = s.body[B.b[l]];
+  const Vec3 n{B.nx[l], B.ny[l], B.nz[l]};
+  const float ra = B.ra[l], rb = B.rb[l];
+  const Vec3 wr = tangential(A.w - Bb.w, n);
+  const float r_eff = rb > 0.0f ? ra * rb / (ra + rb) : ra;
+  const Vec3 lr = clamp_length(x.lambda_r - x.mass_r * wr, x.mu_r * r_eff * B.lambda_n[l]);
+  const Vec3 d = lr - x.lambda_r;
+  x.lambda_r = lr;
+  A.w += A.inv_inertia * d;
+  Bb.w -= Bb.inv_inertia * d;
+}
 
 }  // namespace
 
@@ -372,26 +349,48 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
   build_rows(sim, ctx);
   if (!ctx.dynamics) return;
   auto& s = sim.s;
-  // warm start: apply last step's impulses
-  sweep_slabs(sim, 1, [&](std::int64_t k) {
-    Row& r = s.rows[k];
-    BodyState& A = s.body[r.a];
-    BodyState& B = s.body[r.b];
-    apply_impulse(r, A, B, r.lambda_n * r.n + r.lambda_t);
-    const Vec3 lr = s.extra[k].lambda_r;
-    A.w += A.inv_inertia * lr;
-    B.w -= B.inv_inertia * lr;
-  });
   const bool rolling = sim.material.rolling_friction > 0.0f;
+  // warm start: apply last step's impulses
+  sweep_slabs(sim, 1, [&](std::int64_t lo, std::int64_t hi) {
+    for (std::int64_t blk = lo / kLanes; blk < hi / kLanes; ++blk) {
+      RowBlock& B = s.blocks[blk];
+      warm_start_lanes(s, B, 0);
+      warm_start_lanes(s, B, 4);
+      if (!rolling) continue;
+      for (int l = 0; l < kLanes; ++l) {
+        const Vec3 lr = s.extra[blk * kLanes + l].lambda_r;
+        BodyState& A = s.body[B.a[l]];
+        BodyState& Bb = s.body[B.b[l]];
+        A.w += A.inv_inertia * lr;
+        Bb.w -= Bb.inv_inertia * lr;
+      }
+    }
+  });
   // sweeps stop early once no row changes a relative velocity by more than 2% of the
   // resting threshold (what upstream's adaptive stop uses too); with no gravity they
   // always run to the count
   const float tol = 0.02f * ctx.rest_threshold;
-  sim.stats.relax_sweeps = sweep_slabs_until(sim, sim.velocity_iterations, tol,
-                                             [&](std::int64_t k) { return relax_row(s, k, rolling); });
-  const float threshold = ctx.rest_threshold;
-  sim.stats.restitution_sweeps = sweep_slabs_until(sim, std::max(1, sim.velocity_iterations), tol,
-                                                   [&](std::int64_t k) { return restitute_row(s, k, threshold); });
+  sim.stats.relax_sweeps = sweep_slabs_until(sim, sim.velocity_iterations, tol, [&](std::int64_t lo, std::int64_t hi) {
+    float m = 0.0f;
+    for (std::int64_t blk = lo / kLanes; blk < hi / kLanes; ++blk) {
+      RowBlock& B = s.blocks[blk];
+      m = std::max(m, std::max(relax_lanes(s, B, 0), relax_lanes(s, B, 4)));
+      if (rolling)
+        for (int l = 0; l < kLanes; ++l) relax_rolling(s, B, l, s.extra[blk * kLanes + l]);
+    }
+    return m;
+  });
+  const F4 threshold = splat4(ctx.rest_threshold);
+  sim.stats.restitution_sweeps =
+      sweep_slabs_until(sim, std::max(1, sim.velocity_iterations), tol, [&](std::int64_t lo, std::int64_t hi) {
+        float m = 0.0f;
+        for (std::int64_t blk = lo / kLanes; blk < hi / kLanes; ++blk) {
+          RowBlock& B = s.blocks[blk];
+          const ImpactBlock& I = s.impacts[blk];
+          m = std::max(m, std::max(restitute_lanes(s, B, I, 0, threshold), restitute_lanes(s, B, I, 4, threshold)));
+        }
+        return m;
+      });
 }
 
 }  // namespace peclet::dem

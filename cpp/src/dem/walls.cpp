@@ -140,7 +140,7 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   for (size_t c = 0; c < bad_grain.size(); ++c)
     if (bad_grain[c] >= 0)
       throw StepError("wall " + std::to_string(sim.parts[static_cast<size_t>(bad_part[c])].wall) +
-                      " evaluates to NaN at grain " + std::to_string(bad_grain[c]) +
+                      " evaluates to NaN at grain " + std::to_string(sim.ids[bad_grain[c]]) +
                       " (extreme geometry for float32?); the state is unchanged");
   for (std::int64_t c = 0; c < n_chunks; ++c) s.contacts.insert(s.contacts.end(), chunks[c].begin(), chunks[c].end());
   sim.stats.wall_contacts = static_cast<std::int64_t>(s.contacts.size()) - s.n_particle_contacts;
@@ -157,7 +157,7 @@ void accumulate_wall_loads(Simulation& sim, const StepContext& ctx) {
     wall.moment = {0.0, 0.0, 0.0};
   }
   if (n_walls == 0 || !ctx.dynamics) return;
-  const auto count = static_cast<std::int64_t>(s.rows.size());
+  const auto count = static_cast<std::int64_t>(s.extra.size());
   const std::int64_t n_blocks = (count + kLoadBlock - 1) / kLoadBlock;
   std::vector<double> partial(static_cast<size_t>(n_blocks) * n_walls * 6, 0.0);
   const float inv_dt = 1.0f / ctx.dt;
@@ -165,12 +165,14 @@ void accumulate_wall_loads(Simulation& sim, const StepContext& ctx) {
     double* acc = &partial[static_cast<size_t>(blk) * n_walls * 6];
     for (std::int64_t k = lo; k < hi; ++k) {
       const RowExtra& x = s.extra[k];
-      if (x.second >= 0) continue;
-      const Row& r = s.rows[k];
+      if (x.second >= 0) continue;  // a grain pair or padding
+      const RowBlock& B = s.blocks[k / kLanes];
+      const std::int64_t l = k % kLanes;
       const size_t wall = static_cast<size_t>(sim.parts[static_cast<size_t>(-1 - x.second)].wall);
+      const Vec3 n{B.nx[l], B.ny[l], B.nz[l]};
       // the impulse on the grain, reversed: what the grain exerts on the wall
-      const Vec3 f = -inv_dt * (r.lambda_n * r.n + r.lambda_t);
-      const Vec3 p = sim.x[r.a] - r.ra * r.n;
+      const Vec3 f = -inv_dt * (B.lambda_n[l] * n + Vec3{B.ltx[l], B.lty[l], B.ltz[l]});
+      const Vec3 p = sim.x[B.a[l]] - B.ra[l] * n;
       const Vec3 m = cross(p, f) - inv_dt * x.lambda_r;
       double* a = acc + wall * 6;
       a[0] += f.x; a[1] += f.y; a[2] += f.z;

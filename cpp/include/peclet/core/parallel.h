@@ -59,6 +59,21 @@ inline void parallel_blocks(const ThreadPolicy& pol, std::int64_t n, std::int64_
   for (std::int64_t b = 0; b < nb; ++b) f(b, b * block, (b + 1) * block < n ? (b + 1) * block : n);
 }
 
+// Runs f(i) for i in [0, n), handing the indices to threads one at a time: for a few
+// coarse tasks of uneven size that write disjoint memory, so the result cannot depend
+// on which thread runs which task.
+template <class F>
+inline void parallel_tasks(const ThreadPolicy& pol, std::int64_t n, F&& f) {
+#ifdef PECLET_HAS_OPENMP
+  if (pol.num_threads > 1 && n > 1) {
+#pragma omp parallel for schedule(dynamic, 1) num_threads(pol.num_threads)
+    for (std::int64_t i = 0; i < n; ++i) f(i);
+    return;
+  }
+#endif
+  for (std::int64_t i = 0; i < n; ++i) f(i);
+}
+
 constexpr std::int64_t kReduceBlock = 1024;
 
 // Deterministic sum of f(i) over [0, n) in double precision: per-block partial sums,

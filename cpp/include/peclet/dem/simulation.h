@@ -1,14 +1,17 @@
 // SPDX-License-Identifier: MIT
 // The simulation: model (settings, walls), state (grains) and per-step scratch.
 //
-// Data layout. The state a user reads and writes (positions, velocities, angular
-// velocities) lives in flat arrays in the user's particle order, which never changes, so
-// get_positions() is one copy. The velocity solver's whole view of a grain is packed into
-// one 32-byte BodyState (velocity, inverse mass, angular velocity, inverse inertia): a
-// contact touches two grains, and one cache line per grain beats six scattered arrays.
-// The position solver reads 16-byte (x, radius) records for the same reason. Both are
-// per-step copies, which is also what makes a step transactional: nothing is written to
-// the state until check_state() has accepted the result.
+// Data layout. The grain state (positions, velocities, spins, orientations, masses,
+// scales) lives in flat arrays in *storage order*, which is spatial: every step ends by
+// permuting the grains into that step's cell order (commit_step), so grains that touch
+// are close in memory and every stage after the cell sort reads memory nearly in order.
+// ids[i] is the user's index of stored grain i; the bindings translate at the boundary,
+// so users only ever see their own order. The velocity solver's whole view of a grain is
+// packed into one 32-byte BodyState (velocity, inverse mass, angular velocity, inverse
+// inertia): a contact touches two grains, and one cache line per grain beats six
+// scattered arrays. The position solver reads 16-byte (x, radius) records for the same
+// reason. Both are per-step copies, which is also what makes a step transactional:
+// nothing is written to the state until check_state() has accepted the result.
 #pragma once
 
 #include <array>
@@ -90,29 +93,40 @@ struct ContactPoint {
   float ra, rb; // centre-to-contact distances along -n (a) and +n (b; 0 for walls)
 };
 
-// The velocity solver's row, 64 bytes, stored in sweep order so a sweep streams through
+// The velocity solver's rows, kLanes to a block in structure-of-arrays form: lane l of
+// every field is row l of the block. The rows of one block share no grain
+// (partition.cpp), so a block is solved as kLanes independent rows at once on SIMD lanes
+// (velocity_solver.cpp). Blocks are stored in sweep order, so a sweep streams through
 // memory. A wall contact's b is a virtual body of its own (index >= number of grains)
 // that carries the wall's surface velocity and zero inverse mass, so grain-wall and
-// grain-grain rows run the same code. The four 16-byte groups load as SIMD vectors.
-struct alignas(16) Row {
-  Vec3 n;                // unit normal, from b to a
-  float ra;              // centre-to-contact distance of a
-  Vec3 lambda_t;         // accumulated tangential impulse
-  float rb;              // centre-to-contact distance of b (0 for walls)
-  std::int32_t a, b;
-  float mass_n, mass_t;  // effective masses, normal and tangential
-  float bias;            // lowest allowed relative normal velocity this step
-  float vn0;             // relative normal velocity before the solve
-  float lambda_n;        // accumulated normal impulse
-  float mu;
-};
-static_assert(sizeof(Row) == 64, "Row is one cache line");
+// grain-grain rows run the same code; a padding lane has a = b = a dummy body of zero
+// inverse mass and solves to nothing.
+constexpr int kLanes = 8;
 
-// What the sweeps touch rarely: restitution, rolling resistance, warm-start key.
+struct alignas(32) RowBlock {
+  std::int32_t a[kLanes], b[kLanes];
+  float nx[kLanes], ny[kLanes], nz[kLanes];  // unit normal, from b to a
+  float ra[kLanes], rb[kLanes];              // centre-to-contact distances (rb = 0 for walls)
+  float ltx[kLanes], lty[kLanes], ltz[kLanes];  // accumulated tangential impulse
+  float mass_n[kLanes], mass_t[kLanes];      // effective masses, normal and tangential
+  float bias[kLanes];                        // lowest allowed relative normal velocity
+  float vn0[kLanes];                         // relative normal velocity before the solve
+  float lambda_n[kLanes];                    // accumulated normal impulse
+  float mu[kLanes];                          // Coulomb friction coefficient
+};
+
+// What only the restitution sweeps read, in the same blocks.
+struct alignas(32) ImpactBlock {
+  float e[kLanes], beta[kLanes];              // Newton and Walton restitution
+  float vtx[kLanes], vty[kLanes], vtz[kLanes];  // tangential relative velocity before the solve
+};
+
+// Per row, in sweep order: rolling resistance and the warm-start key. first < 0 marks a
+// padding row.
 struct RowExtra {
   std::int32_t first, second;  // warm-start key: (min, max) grains, or (grain, -(1 + part))
-  float e, beta, mu_r, mass_r;
-  Vec3 vt0, lambda_r;
+  float mu_r, mass_r;
+  Vec3 lambda_r;
 };
 
 // The position pass's row, 32 bytes, in the same sweep order. b < 0: a wall plane.
@@ -150,6 +164,7 @@ struct StepStats {
   std::int64_t particle_contacts = 0;  // of the last step
   std::int64_t wall_contacts = 0;
   std::int32_t slabs = 0;
+  std::int64_t rows = 0;  // solver rows of the last step: contacts plus padding lanes
   std::int32_t relax_sweeps = 0, restitution_sweeps = 0;  // run in the last step (early exit)
 };
 
@@ -170,14 +185,15 @@ class Simulation {
   std::vector<Wall> walls;
   std::vector<WallPart> parts;
 
-  // state, in the user's order
+  // state, in storage order; ids[i] is the user's index of stored grain i
   std::vector<Vec3> x, v, w;
   std::vector<Quat> q;
   std::vector<float> inv_mass, scale;
   std::vector<float> inv_inertia;  // explicit values, or empty: solid spheres of the real radius
+  std::vector<std::int32_t> ids;
   double time = 0.0;
 
-  // warm-start memory, CSR by grain a
+  // warm-start memory, CSR by the key's first grain (storage indices)
   std::vector<std::int32_t> cache_start;
   std::vector<CacheEntry> cache;
   float cache_dt = 0.0f;
@@ -198,14 +214,15 @@ class Simulation {
     std::vector<std::int32_t> cell_start, cell_of, sorted;
     std::vector<PointRadius> sorted_pos;
     std::vector<float> reach, sorted_reach;  // per grain: how far its surface may move this step
-    // contacts in canonical order, their colour-major slots, and the solver rows
+    // contacts in canonical order and the solver rows, in sweep order
     std::vector<ContactPoint> contacts;
     std::int64_t n_particle_contacts = 0;
-    std::vector<std::int32_t> slot;        // row index of each canonical contact
     std::vector<std::int32_t> slab_layer;  // first cell layer (z) of each slab, and the end
-    std::vector<std::int32_t> slab_rows;   // row range of each slab, in sweep order
+    std::vector<std::int32_t> slab_rows;   // row range of each slab, in sweep order (kLanes multiples)
     std::int32_t n_even_slabs = 0;         // sweep order: even slabs, then odd slabs
-    std::vector<Row> rows;
+    std::vector<std::int32_t> row_contact; // canonical contact of each row, or -(1 + slab) for padding
+    std::vector<RowBlock> blocks;
+    std::vector<ImpactBlock> impacts;
     std::vector<RowExtra> extra;
     std::vector<PositionRow> prows;
     float margin = 0.0f;  // the largest per-grain reach

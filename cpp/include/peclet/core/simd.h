@@ -1,0 +1,131 @@
+// SPDX-License-Identifier: MIT
+// Four float lanes, for kernels that solve four independent rows at once.
+//
+// F4 is the smallest SIMD vocabulary the solver needs: lane-wise + - * /, sqrt, max,
+// comparisons into masks, and a select. On x86-64 it is SSE2, which every x86-64 CPU has,
+// so wheels need no CPU dispatch; elsewhere it is a plain array of four floats that the
+// compiler may vectorise. Every operation is a correctly rounded IEEE single-precision
+// operation on each lane (no fused multiply-add, no approximate reciprocal), so a lane
+// computes bit for bit what the same expression computes on scalars, and results do not
+// depend on which backend was compiled. max follows SSE: max(a, b) = a > b ? a : b.
+#pragma once
+
+#include <cstdint>
+#include <cstring>
+
+#if defined(__SSE2__) || defined(_M_X64)
+#include <emmintrin.h>
+#define PECLET_SIMD_SSE2 1
+#endif
+
+namespace peclet {
+
+#ifdef PECLET_SIMD_SSE2
+
+struct F4 {
+  __m128 v;
+};
+struct M4 {  // a lane mask: all bits set where true
+  __m128 m;
+};
+
+inline F4 load4(const float* p) { return {_mm_load_ps(p)}; }  // 16-byte aligned
+inline void store4(float* p, F4 a) { _mm_store_ps(p, a.v); }
+inline F4 splat4(float x) { return {_mm_set1_ps(x)}; }
+inline F4 operator+(F4 a, F4 b) { return {_mm_add_ps(a.v, b.v)}; }
+inline F4 operator-(F4 a, F4 b) { return {_mm_sub_ps(a.v, b.v)}; }
+inline F4 operator*(F4 a, F4 b) { return {_mm_mul_ps(a.v, b.v)}; }
+inline F4 operator/(F4 a, F4 b) { return {_mm_div_ps(a.v, b.v)}; }
+inline F4 sqrt4(F4 a) { return {_mm_sqrt_ps(a.v)}; }
+inline F4 max4(F4 a, F4 b) { return {_mm_max_ps(a.v, b.v)}; }
+inline F4 abs4(F4 a) { return {_mm_andnot_ps(_mm_set1_ps(-0.0f), a.v)}; }
+inline M4 operator>(F4 a, F4 b) { return {_mm_cmpgt_ps(a.v, b.v)}; }
+inline M4 operator<(F4 a, F4 b) { return {_mm_cmplt_ps(a.v, b.v)}; }
+inline M4 operator&(M4 a, M4 b) { return {_mm_and_ps(a.m, b.m)}; }
+inline F4 select4(M4 m, F4 a, F4 b) { return {_mm_or_ps(_mm_and_ps(m.m, a.v), _mm_andnot_ps(m.m, b.v))}; }
+inline bool any4(M4 m) { return _mm_movemask_ps(m.m) != 0; }
+inline float hmax4(F4 a) {
+  const __m128 h = _mm_max_ps(a.v, _mm_movehl_ps(a.v, a.v));
+  return _mm_cvtss_f32(_mm_max_ss(h, _mm_shuffle_ps(h, h, 1)));
+}
+// Rows p[0..3] of four floats each become columns: out[j] holds p[0][j], ..., p[3][j].
+inline void transpose4(const float* const p[4], F4 out[4]) {
+  __m128 r0 = _mm_load_ps(p[0]), r1 = _mm_load_ps(p[1]), r2 = _mm_load_ps(p[2]), r3 = _mm_load_ps(p[3]);
+  _MM_TRANSPOSE4_PS(r0, r1, r2, r3);
+  out[0].v = r0, out[1].v = r1, out[2].v = r2, out[3].v = r3;
+}
+// The inverse: column j of `in` is written to p[0][j], ..., p[3][j].
+inline void untranspose4(const F4 in[4], float* const p[4]) {
+  __m128 r0 = in[0].v, r1 = in[1].v, r2 = in[2].v, r3 = in[3].v;
+  _MM_TRANSPOSE4_PS(r0, r1, r2, r3);
+  _mm_store_ps(p[0], r0), _mm_store_ps(p[1], r1), _mm_store_ps(p[2], r2), _mm_store_ps(p[3], r3);
+}
+
+#else
+
+struct F4 {
+  float v[4];
+};
+struct M4 {
+  bool m[4];
+};
+
+#define PECLET_F4_MAP(expr) \
+  F4 r;                     \
+  for (int i = 0; i < 4; ++i) r.v[i] = (expr); \
+  return r
+#define PECLET_M4_MAP(expr) \
+  M4 r;                     \
+  for (int i = 0; i < 4; ++i) r.m[i] = (expr); \
+  return r
+
+inline F4 load4(const float* p) { PECLET_F4_MAP(p[i]); }
+inline void store4(float* p, F4 a) { std::memcpy(p, a.v, sizeof a.v); }
+inline F4 splat4(float x) { PECLET_F4_MAP(x); }
+inline F4 operator+(F4 a, F4 b) { PECLET_F4_MAP(a.v[i] + b.v[i]); }
+inline F4 operator-(F4 a, F4 b) { PECLET_F4_MAP(a.v[i] - b.v[i]); }
+inline F4 operator*(F4 a, F4 b) { PECLET_F4_MAP(a.v[i] * b.v[i]); }
+inline F4 operator/(F4 a, F4 b) { PECLET_F4_MAP(a.v[i] / b.v[i]); }
+inline F4 sqrt4(F4 a) { PECLET_F4_MAP(__builtin_sqrtf(a.v[i])); }
+inline F4 max4(F4 a, F4 b) { PECLET_F4_MAP(a.v[i] > b.v[i] ? a.v[i] : b.v[i]); }
+inline F4 abs4(F4 a) { PECLET_F4_MAP(__builtin_fabsf(a.v[i])); }
+inline M4 operator>(F4 a, F4 b) { PECLET_M4_MAP(a.v[i] > b.v[i]); }
+inline M4 operator<(F4 a, F4 b) { PECLET_M4_MAP(a.v[i] < b.v[i]); }
+inline M4 operator&(M4 a, M4 b) { PECLET_M4_MAP(a.m[i] && b.m[i]); }
+inline F4 select4(M4 m, F4 a, F4 b) { PECLET_F4_MAP(m.m[i] ? a.v[i] : b.v[i]); }
+inline bool any4(M4 m) { return m.m[0] || m.m[1] || m.m[2] || m.m[3]; }
+inline float hmax4(F4 a) {
+  const float h0 = a.v[0] > a.v[2] ? a.v[0] : a.v[2], h1 = a.v[1] > a.v[3] ? a.v[1] : a.v[3];
+  return h0 > h1 ? h0 : h1;
+}
+inline void transpose4(const float* const p[4], F4 out[4]) {
+  for (int j = 0; j < 4; ++j)
+    for (int i = 0; i < 4; ++i) out[j].v[i] = p[i][j];
+}
+inline void untranspose4(const F4 in[4], float* const p[4]) {
+  for (int j = 0; j < 4; ++j)
+    for (int i = 0; i < 4; ++i) p[i][j] = in[j].v[i];
+}
+
+#undef PECLET_F4_MAP
+#undef PECLET_M4_MAP
+
+#endif
+
+inline F4& operator+=(F4& a, F4 b) { return a = a + b; }
+inline F4& operator-=(F4& a, F4 b) { return a = a - b; }
+
+// Three lanes-of-four: the x, y and z components of four vectors.
+struct V4 {
+  F4 x, y, z;
+};
+inline V4 operator+(V4 a, V4 b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
+inline V4 operator-(V4 a, V4 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+inline V4 operator*(F4 s, V4 a) { return {s * a.x, s * a.y, s * a.z}; }
+inline V4& operator+=(V4& a, V4 b) { return a = a + b; }
+inline V4& operator-=(V4& a, V4 b) { return a = a - b; }
+inline F4 dot(V4 a, V4 b) { return (a.x * b.x + a.y * b.y) + a.z * b.z; }
+inline V4 cross(V4 a, V4 b) { return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; }
+inline V4 select4(M4 m, V4 a, V4 b) { return {select4(m, a.x, b.x), select4(m, a.y, b.y), select4(m, a.z, b.z)}; }
+
+}  // namespace peclet
