@@ -214,6 +214,8 @@ def test_malformed_arrays_are_refused(tree, mutation, data):
         i = data.draw(st.sampled_from(leaves_))
         if ni[3 * i] == geom.KINDS["half_space"]:
             nr[NODE_REALS * i:NODE_REALS * i + 3] = 0.0
+        elif ni[3 * i] == geom.KINDS["cone"]:           # r_bottom = 0 is a legal apex
+            nr[NODE_REALS * i] = data.draw(st.sampled_from([-1.0, -1e-3]))
         else:
             nr[NODE_REALS * i] = data.draw(st.sampled_from([0.0, -1.0, -1e-3]))
     elif mutation == "ints_length":

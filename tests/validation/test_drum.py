@@ -13,9 +13,16 @@ HIGH = (0.3, 3.0)          # a fresh drum, upwards
 DRUM = dict(radius=12.0, length=6.0)
 
 
+# Measured over at least 40 time units: over the default 10 (a third of a turn at
+# Fr = 1e-2) the wall slip ranged from 0.017 to 0.071 between starts perturbed by 1e-4 d,
+# because the window still held the spin-up; over 40 the two starts that had read 0.071
+# read 0.026 and 0.034.
+LOW_WINDOW = 40.0
+
+
 @pytest.fixture(scope="module")
 def states():
-    out = {s.froude: s for s in Dr.sweep(LOW, **DRUM)}
+    out = {s.froude: s for s in Dr.sweep(LOW, min_time=LOW_WINDOW, **DRUM)}
     out.update({s.froude: s for s in Dr.sweep(HIGH, **DRUM)})
     return out
 
