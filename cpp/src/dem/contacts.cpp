@@ -16,10 +16,21 @@
 // A pair is a contact when its gap is below the sum of the grains' reaches: the speculative
 // band lets the velocity solver stop grains that would meet during the step instead of
 // discovering them overlapped on the next one.
+//
+// The search is split in two passes per grain: a filter that only decides which slots
+// are within reach, and the contact arithmetic for those (about one candidate in ten).
+// With SSE2 the filter tests four consecutive slots at once (the sorted copies carry
+// three slots of padding for that), lane by lane with the scalar test's float operations
+// in the scalar order, so it passes exactly the candidates the scalar test passes.
 #include <algorithm>
 #include <cmath>
 
 #include "step.h"
+
+#if defined(__SSE2__) || defined(_M_X64)
+#include <emmintrin.h>
+#define PECLET_PAIR_SSE 1
+#endif
 
 namespace peclet::dem {
 
@@ -43,26 +54,137 @@ inline int offset_cell(int c, int o, int dim, bool periodic) {
   return (k < 0 || k >= dim) ? -1 : k;
 }
 
-struct PairSearch {
+// The grains' sorted copies, as the search reads them.
+struct Candidates {
   const Simulation& sim;
-  const Simulation::Scratch& s;
+  const std::int32_t* sorted;
+  const PointRadius* pos;  // padded: four slots may be read from any slot below the end
+  const float* reach;
   bool any_periodic;
+};
 
-  inline void test_range(std::int32_t a, Vec3 xa, float ra, float ma, std::int32_t j0, std::int32_t j1,
-                         std::vector<ContactPoint>& out, bool only_greater) const {
-    for (std::int32_t j = j0; j < j1; ++j) {
-      const std::int32_t b = s.sorted[j];
-      if (only_greater && b <= a) continue;
-      Vec3 d = xa - s.sorted_pos[j].x;
-      if (any_periodic) d = wrap_delta(sim, d);
-      const float rb = s.sorted_pos[j].radius;
-      const float reach = ra + rb + ma + s.sorted_reach[j];
-      const float d2 = dot(d, d);
-      if (d2 >= reach * reach) continue;
-      const float dist = std::sqrt(d2);
-      out.push_back({a, b, dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f}, dist - ra - rb, ra, rb});
+// The search of one grain a: its candidate ranges are filtered into a buffer of the
+// slots within reach, in slot order, and the buffer becomes contacts when it is full and
+// when the grain is done. Keeping the contact arithmetic out of the filter's loop keeps
+// that loop free of calls and its constants in registers.
+class GrainSearch {
+ public:
+  GrainSearch(const Candidates& c, std::int64_t slot, std::vector<ContactPoint>& out, bool only_greater)
+      : c_(c), a_(c.sorted[slot]), xa_(c.pos[slot].x), ra_(c.pos[slot].radius), ma_(c.reach[slot]),
+        only_greater_(only_greater), out_(out) {
+#ifdef PECLET_PAIR_SSE
+    ax_ = _mm_set1_ps(xa_.x);
+    ay_ = _mm_set1_ps(xa_.y);
+    az_ = _mm_set1_ps(xa_.z);
+    ra4_ = _mm_set1_ps(ra_);
+    ma4_ = _mm_set1_ps(ma_);
+#endif
+  }
+
+  // Candidates j0 <= j < j1, in spans that fit the buffer.
+  void scan(std::int32_t j0, std::int32_t j1) {
+    for (;;) {
+      const std::int32_t hi = j1 - j0 > kSpan ? j0 + kSpan : j1;
+      if (n_hits_ + (hi - j0) + 3 > kHits) flush();
+      n_hits_ = filter(j0, hi, n_hits_);
+      if (hi == j1) return;
+      j0 = hi;
     }
   }
+
+  // Turns the buffered slots into contacts.
+  void flush() {
+    for (int k = 0; k < n_hits_; ++k) {
+      const std::int32_t j = hits_[k];
+      const std::int32_t b = c_.sorted[j];
+      if (only_greater_ && b <= a_) continue;
+      Vec3 d = xa_ - c_.pos[j].x;
+      if (c_.any_periodic) d = wrap_delta(c_.sim, d);
+      const float rb = c_.pos[j].radius;
+      const float dist = std::sqrt(dot(d, d));
+      out_.push_back({a_, b, dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f}, dist - ra_ - rb, ra_, rb});
+    }
+    n_hits_ = 0;
+  }
+
+ private:
+  static constexpr int kHits = 64;
+  static constexpr std::int32_t kSpan = kHits - 3;  // a span of n slots may store n + 3 entries
+  const Candidates& c_;
+  const std::int32_t a_;
+  const Vec3 xa_;
+  const float ra_, ma_;
+  const bool only_greater_;
+  std::vector<ContactPoint>& out_;
+  int n_hits_ = 0;
+
+  // Appends the slots of [j0, j1) within reach to the buffer, which holds n; returns the
+  // new count.
+  int filter(std::int32_t j0, std::int32_t j1, int n) {
+    const PointRadius* pos = c_.pos;
+    const float* reach = c_.reach;
+    const bool periodic = c_.any_periodic;
+#ifdef PECLET_PAIR_SSE
+    for (std::int32_t j = j0; j < j1; j += 4) {
+      __m128 x = _mm_loadu_ps(&pos[j].x.x), y = _mm_loadu_ps(&pos[j + 1].x.x);
+      __m128 z = _mm_loadu_ps(&pos[j + 2].x.x), r = _mm_loadu_ps(&pos[j + 3].x.x);
+      _MM_TRANSPOSE4_PS(x, y, z, r);  // lanes: four candidates' x, y, z, radius
+      __m128 dx = _mm_sub_ps(ax_, x), dy = _mm_sub_ps(ay_, y), dz = _mm_sub_ps(az_, z);
+      if (periodic) {
+        const Vec3 ext = c_.sim.domain_hi - c_.sim.domain_lo;
+        if (c_.sim.periodic[0]) dx = wrap4(dx, ext.x);
+        if (c_.sim.periodic[1]) dy = wrap4(dy, ext.y);
+        if (c_.sim.periodic[2]) dz = wrap4(dz, ext.z);
+      }
+      const __m128 reach_ab = _mm_add_ps(_mm_add_ps(_mm_add_ps(ra4_, r), ma4_), _mm_loadu_ps(reach + j));
+      const __m128 d2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
+      // !(d2 >= reach^2), as the scalar test reads; lanes past j1 are dropped
+      int mask = _mm_movemask_ps(_mm_cmpnge_ps(d2, _mm_mul_ps(reach_ab, reach_ab)));
+      if (j1 - j < 4) mask &= (1 << (j1 - j)) - 1;
+      // append the passing slots without a branch: their lane numbers, packed by a table
+      const __m128i lanes = _mm_load_si128(reinterpret_cast<const __m128i*>(kPacked[mask]));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(hits_ + n), _mm_add_epi32(_mm_set1_epi32(j), lanes));
+      n += kPopCount[mask];
+    }
+#else
+    for (std::int32_t j = j0; j < j1; ++j) {
+      Vec3 d = xa_ - pos[j].x;
+      if (periodic) d = wrap_delta(c_.sim, d);
+      const float reach_ab = ra_ + pos[j].radius + ma_ + reach[j];
+      if (!(dot(d, d) >= reach_ab * reach_ab)) hits_[n++] = j;
+    }
+#endif
+    return n;
+  }
+
+#ifdef PECLET_PAIR_SSE
+  alignas(16) std::int32_t hits_[kHits];  // a group stores four entries, passing or not
+  __m128 ax_, ay_, az_, ra4_, ma4_;
+
+  // x - L nearbyint(x / L) on four lanes, exactly as the scalar wrap computes it. Below
+  // 2^23, adding and subtracting 2^23 rounds a magnitude to an integer, ties to even;
+  // from 2^23 on every float is an integer already. The sign goes back on last, so a
+  // zero keeps it too.
+  static __m128 wrap4(__m128 x, float L) {
+    const __m128 l = _mm_set1_ps(L), two23 = _mm_set1_ps(8388608.0f), sign_bit = _mm_set1_ps(-0.0f);
+    const __m128 q = _mm_div_ps(x, l);
+    const __m128 mag = _mm_andnot_ps(sign_bit, q);
+    const __m128 small = _mm_cmplt_ps(mag, two23);
+    const __m128 rounded = _mm_sub_ps(_mm_add_ps(mag, two23), two23);
+    const __m128 k = _mm_or_ps(_mm_or_ps(_mm_and_ps(small, rounded), _mm_andnot_ps(small, mag)),
+                               _mm_and_ps(sign_bit, q));
+    return _mm_sub_ps(x, _mm_mul_ps(l, k));
+  }
+
+  // for a 4-bit mask: the numbers of its set lanes, in order, and how many there are
+  alignas(16) static constexpr std::int32_t kPacked[16][4] = {
+      {0, 0, 0, 0}, {0, 0, 0, 0}, {1, 0, 0, 0}, {0, 1, 0, 0}, {2, 0, 0, 0}, {0, 2, 0, 0},
+      {1, 2, 0, 0}, {0, 1, 2, 0}, {3, 0, 0, 0}, {0, 3, 0, 0}, {1, 3, 0, 0}, {0, 1, 3, 0},
+      {2, 3, 0, 0}, {0, 2, 3, 0}, {1, 2, 3, 0}, {0, 1, 2, 3}};
+  static constexpr int kPopCount[16] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4};
+#else
+  std::int32_t hits_[kHits];
+#endif
 };
 
 }  // namespace
@@ -75,7 +197,11 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   const std::int64_t n_chunks = (n + kPairChunk - 1) / kPairChunk;
   auto& chunks = s.chunks;
   chunks.resize(static_cast<size_t>(std::max<std::int64_t>(n_chunks, 1)));
-  const PairSearch search{sim, s, sim.periodic[0] || sim.periodic[1] || sim.periodic[2]};
+  // three slots of padding: a group of four read from a range's last slot stays in bounds
+  s.sorted_pos.resize(static_cast<size_t>(n) + 3);
+  s.sorted_reach.resize(static_cast<size_t>(n) + 3);
+  const Candidates cand{sim, s.sorted.data(), s.sorted_pos.data(), s.sorted_reach.data(),
+                        sim.periodic[0] || sim.periodic[1] || sim.periodic[2]};
   const int* dims = s.dims;
   bool half = true;
   for (int d = 0; d < 3; ++d) half = half && !(sim.periodic[d] && dims[d] < 3);
@@ -93,11 +219,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
     int n_ranges = 0;
     std::int32_t current = -1;
     for (std::int64_t slot = lo; slot < hi; ++slot) {
-      const std::int32_t a = s.sorted[slot];
-      const Vec3 xa = s.sorted_pos[slot].x;
-      const float ra = s.sorted_pos[slot].radius;
-      const float ma = s.sorted_reach[slot];
-      const std::int32_t cell = s.cell_of[a];
+      const std::int32_t cell = s.cell_of[s.sorted[slot]];
       if (cell != current) {
         current = cell;
         n_ranges = 0;
@@ -156,13 +278,23 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
               for (int ix = 0; ix < mx; ++ix) add_cell(xs[ix], ys[iy], zs[iz]);
         }
       }
+      // the half stencil starts with the own cell's later grains, joined with the first
+      // neighbour range when that continues them (usually the next cell)
+      GrainSearch search(cand, slot, out, !half);
+      std::int32_t j0 = 0, j1 = 0;
+      int k = 0;
       if (half) {
-        // the later grains of the own cell, then the neighbour ranges
-        search.test_range(a, xa, ra, ma, static_cast<std::int32_t>(slot + 1), s.cell_start[cell + 1], out, false);
-        for (int k = 0; k < n_ranges; ++k) search.test_range(a, xa, ra, ma, range_lo[k], range_hi[k], out, false);
-      } else {
-        for (int k = 0; k < n_ranges; ++k) search.test_range(a, xa, ra, ma, range_lo[k], range_hi[k], out, true);
+        j0 = static_cast<std::int32_t>(slot + 1);
+        j1 = s.cell_start[cell + 1];
+        if (n_ranges > 0 && range_lo[0] == j1) j1 = range_hi[k++];
       }
+      for (;;) {
+        search.scan(j0, j1);
+        if (k == n_ranges) break;
+        j0 = range_lo[k];
+        j1 = range_hi[k++];
+      }
+      search.flush();
     }
   });
   (void)ctx;
