@@ -27,6 +27,17 @@
 // the transform, see the page), and the plane n . x >= n . p_wall + r that the position
 // pass enforces. A non-inverted part is culled by its bounding boxes with the contact
 // cutoff (radius + margin); an inverted part is evaluated in full.
+//
+// Block culling. Most grains are far from every part, but a container's inside is no box
+// to cull by. A part whose leaves are all exact distances is 1-Lipschitz: its value at a
+// grain is at least its value at any point minus their distance. So the grains are binned
+// into cubic blocks of two broad-phase cells, each part is evaluated once at the centre
+// of every occupied block, and where that value exceeds the block's largest cutoff by the
+// half diagonal (plus a float-rounding slack far above the actual rounding) no grain of
+// the block can touch the part and none evaluates it. The contacts are exactly the ones
+// a full evaluation finds; for the page's column it makes about 3x fewer evaluations. A
+// culled part is not evaluated at those grains, so its NaN check (below) only covers the
+// grains it is evaluated for, as with the box culling.
 #include <algorithm>
 #include <cmath>
 #include <string>
@@ -81,6 +92,107 @@ std::vector<WallPart> split_wall(const Wall& wall, std::int32_t id) {
 // Chunks of grains whose contacts are gathered separately and concatenated in order.
 constexpr std::int64_t kWallChunk = 512;
 
+namespace {
+
+// Block culling (see the essay): cubic blocks of kBlockCells broad-phase cells tile the
+// domain from its low corner; parts past the first kBlockParts are never block culled.
+constexpr float kBlockCells = 2.0f;
+constexpr size_t kBlockParts = 64;
+constexpr std::int64_t kBlockChunk = 64;
+// float rounding allowance, relative to the magnitudes involved (errors are ~2^-20)
+constexpr float kBlockSlack = 1.0f / 4096.0f;
+
+struct BlockGrid {
+  Vec3 lo;
+  float size, inv_size;
+  std::int64_t dims[3];
+
+  explicit BlockGrid(const Simulation& sim) : lo(sim.domain_lo), size(kBlockCells * sim.s.cell), inv_size(1.0f / size) {
+    const Vec3 ext = sim.domain_hi - sim.domain_lo;
+    const float e[3] = {ext.x, ext.y, ext.z};
+    for (int d = 0; d < 3; ++d)
+      dims[d] = std::max<std::int64_t>(1, static_cast<std::int64_t>(std::ceil(static_cast<double>(e[d]) / size)));
+  }
+  std::int64_t count() const { return dims[0] * dims[1] * dims[2]; }
+  // The block holding x (up to rounding, which the slack covers), or -1 if x is off the
+  // grid or not finite.
+  std::int64_t block_of(Vec3 x) const {
+    const float cx = (x.x - lo.x) * inv_size, cy = (x.y - lo.y) * inv_size, cz = (x.z - lo.z) * inv_size;
+    if (!(cx >= 0.0f && cx < static_cast<float>(dims[0]) && cy >= 0.0f && cy < static_cast<float>(dims[1]) &&
+          cz >= 0.0f && cz < static_cast<float>(dims[2])))
+      return -1;
+    return static_cast<std::int64_t>(cx) +
+           dims[0] * (static_cast<std::int64_t>(cy) + dims[1] * static_cast<std::int64_t>(cz));
+  }
+  Vec3 centre(std::int64_t b) const {
+    const auto ix = static_cast<float>(b % dims[0]), iy = static_cast<float>((b / dims[0]) % dims[1]);
+    const auto iz = static_cast<float>(b / (dims[0] * dims[1]));
+    return {lo.x + (ix + 0.5f) * size, lo.y + (iy + 0.5f) * size, lo.z + (iz + 0.5f) * size};
+  }
+};
+
+void size_scratch(const Simulation& sim, geom::EvalScratch& es) {
+  int depth = 0;
+  for (const auto& part : sim.parts) depth = std::max(depth, part.program.value_depth());
+  es.values.resize(static_cast<size_t>(depth) + 1);
+  es.grads.resize(static_cast<size_t>(depth) + 1);
+  es.cutoffs.resize(static_cast<size_t>(depth) + 2);
+}
+
+inline float box_distance(const geom::Aabb& b, Vec3 x) {
+  const float dx = std::max(std::max(b.lo.x - x.x, x.x - b.hi.x), 0.0f);
+  const float dy = std::max(std::max(b.lo.y - x.y, x.y - b.hi.y), 0.0f);
+  const float dz = std::max(std::max(b.lo.z - x.z, x.z - b.hi.z), 0.0f);
+  return std::sqrt(dx * dx + dy * dy + dz * dz);
+}
+
+inline float max_abs(Vec3 v) { return std::max(std::fabs(v.x), std::max(std::fabs(v.y), std::fabs(v.z))); }
+
+// Per block of grains: the largest cutoff r + reach of its grains (-inf if empty) and a
+// bit per part that may be within reach of one of them.
+void cull_blocks(Simulation& sim, const BlockGrid& grid) {
+  auto& s = sim.s;
+  const std::int64_t n = sim.size();
+  const std::int64_t n_blocks = grid.count();
+  s.wall_block_cutoff.assign(static_cast<size_t>(n_blocks), -INFINITY);
+  s.wall_block_parts.resize(static_cast<size_t>(n_blocks));
+  for (std::int64_t i = 0; i < n; ++i) {
+    const std::int64_t b = grid.block_of(s.pos[i].x);
+    if (b >= 0) s.wall_block_cutoff[b] = std::max(s.wall_block_cutoff[b], s.pos[i].radius + s.reach[i]);
+  }
+  const size_t n_parts = std::min(sim.parts.size(), kBlockParts);
+  std::vector<float> magnitude(n_parts);
+  for (size_t p = 0; p < n_parts; ++p) magnitude[p] = sim.parts[p].program.magnitude();
+  const float half_diagonal = 0.5f * std::sqrt(3.0f) * grid.size;
+  const float lo_scale = max_abs(grid.lo);
+  parallel_blocks(sim.threads, n_blocks, kBlockChunk, [&](std::int64_t, std::int64_t lo, std::int64_t hi) {
+    geom::EvalScratch es;
+    size_scratch(sim, es);
+    for (std::int64_t b = lo; b < hi; ++b) {
+      const float cut = s.wall_block_cutoff[b];
+      if (cut == -INFINITY) continue;
+      const Vec3 c = grid.centre(b);
+      std::uint64_t bits = 0;
+      for (size_t p = 0; p < n_parts; ++p) {
+        const WallPart& part = sim.parts[p];
+        if (part.program.all_leaves_exact()) {
+          const float slack = kBlockSlack * (max_abs(c) + lo_scale + magnitude[p] + half_diagonal + cut);
+          const float threshold = cut + half_diagonal + slack;
+          if (part.cull_by_box && box_distance(part.program.bounds(), c) * (1.0f - geom::kCullSlack) >= threshold)
+            continue;  // the box alone is far enough
+          Vec3 g;
+          const float value = part.sign * part.program.evaluate(c, &g, part.sign > 0 ? threshold : INFINITY, es);
+          if (value >= threshold) continue;  // no grain of the block reaches the part
+        }
+        bits |= std::uint64_t{1} << p;
+      }
+      s.wall_block_parts[b] = bits;
+    }
+  });
+}
+
+}  // namespace
+
 void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const std::int64_t n = sim.size();
@@ -89,21 +201,23 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   chunks.resize(static_cast<size_t>(std::max<std::int64_t>(n_chunks, 1)));
   std::vector<std::int64_t> bad_grain(static_cast<size_t>(std::max<std::int64_t>(n_chunks, 1)), -1);
   std::vector<std::int32_t> bad_part(bad_grain.size(), -1);
-  if (!sim.parts.empty())
+  if (!sim.parts.empty()) {
+    const BlockGrid grid(sim);
+    cull_blocks(sim, grid);
     parallel_blocks(sim.threads, n, kWallChunk, [&](std::int64_t c, std::int64_t lo, std::int64_t hi) {
       auto& out = chunks[static_cast<size_t>(c)];
       out.clear();
       geom::EvalScratch es;
-      int depth = 0;
-      for (const auto& part : sim.parts) depth = std::max(depth, part.program.value_depth());
-      es.values.resize(static_cast<size_t>(depth) + 1);
-      es.grads.resize(static_cast<size_t>(depth) + 1);
-      es.cutoffs.resize(static_cast<size_t>(depth) + 2);
+      size_scratch(sim, es);
       for (std::int64_t i = lo; i < hi; ++i) {
         const Vec3 xi = s.pos[i].x;
         const float ri = s.pos[i].radius;
         const float margin = s.reach[i];
+        const std::int64_t blk = grid.block_of(xi);
+        const std::uint64_t in_reach = blk >= 0 ? s.wall_block_parts[blk] : ~std::uint64_t{0};
+        if (in_reach == 0 && sim.parts.size() <= kBlockParts) continue;
         for (size_t p = 0; p < sim.parts.size(); ++p) {
+          if (p < kBlockParts && !((in_reach >> p) & 1)) continue;
           const WallPart& part = sim.parts[p];
           const float cutoff = part.sign > 0 ? ri + margin : INFINITY;
           if (part.cull_by_box) {
@@ -134,8 +248,9 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
         }
       }
     });
-  else
+  } else {
     for (auto& chunk : chunks) chunk.clear();
+  }
   (void)ctx;
   for (size_t c = 0; c < bad_grain.size(); ++c)
     if (bad_grain[c] >= 0)

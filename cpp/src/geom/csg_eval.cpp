@@ -130,4 +130,16 @@ float CsgProgram::evaluate(Vec3 x, Vec3* grad, float cutoff, EvalScratch& s) con
   return val[0];
 }
 
+float CsgProgram::magnitude() const {
+  float m = 0.0f;
+  for (const PlacedNode& n : nodes_) {
+    if (n.kind >= kUnion) continue;
+    const Vec3 t = n.world.t;
+    float p = 0.0f;
+    for (float k : n.params) p = fast_max(p, std::fabs(k));
+    m = fast_max(m, fast_max(std::fabs(t.x), fast_max(std::fabs(t.y), std::fabs(t.z))) + n.world.scale * p);
+  }
+  return m;
+}
+
 }  // namespace peclet::geom

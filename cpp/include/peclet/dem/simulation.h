@@ -211,6 +211,9 @@ class Simulation {
     float margin = 0.0f;  // the largest per-grain reach
     std::vector<std::int32_t> slab_of;     // slab of each canonical contact
     std::vector<std::vector<ContactPoint>> chunks;  // per fixed chunk of grains, concatenated in order
+    // wall contacts (walls.cpp): per block of grains, the largest cutoff and the parts in reach
+    std::vector<float> wall_block_cutoff;
+    std::vector<std::uint64_t> wall_block_parts;
   } s;
 
   std::int64_t size() const { return static_cast<std::int64_t>(x.size()); }

@@ -134,6 +134,11 @@ class CsgProgram {
   // the value is only guaranteed to be >= cutoff.
   float evaluate(Vec3 x, Vec3* grad, float cutoff, EvalScratch& s) const;
 
+  // A scale of the coordinates and lengths evaluate() works with (the largest leaf
+  // translation plus scaled parameter): its float rounding error at x is a small multiple
+  // of 2^-24 (|x| + magnitude()).
+  float magnitude() const;
+
   // Grows s to this program's needs (never shrinks it).
   void make_scratch(EvalScratch& s) const;
 
