@@ -36,13 +36,25 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
   // contact candidate when its gap is below the sum of the two reaches.
   s.reach.resize(static_cast<size_t>(n));
   const float travel = ctx.dynamics ? 1.5f * ctx.dt : 0.0f;
+  // per fixed block of grains the largest radius and reach (a maximum is the same in any order)
+  constexpr std::int64_t kBlock = 4096;
+  std::vector<float> block_r(static_cast<size_t>((n + kBlock - 1) / kBlock)), block_m(block_r.size());
+  parallel_blocks(sim.threads, n, kBlock, [&](std::int64_t b, std::int64_t lo, std::int64_t hi) {
+    float r_max = 0.0f, m_max = 0.0f;
+    for (std::int64_t i = lo; i < hi; ++i) {
+      const float r = s.radius[i];
+      const float m = std::min(travel * length(s.body[i].v) + 0.025f * r, r);
+      s.reach[i] = m;
+      r_max = std::max(r_max, r);
+      m_max = std::max(m_max, m);
+    }
+    block_r[b] = r_max;
+    block_m[b] = m_max;
+  });
   float r_max = 0.0f, m_max = 0.0f;
-  for (std::int64_t i = 0; i < n; ++i) {
-    const float r = s.radius[i];
-    const float m = std::min(travel * length(s.body[i].v) + 0.025f * r, r);
-    s.reach[i] = m;
-    r_max = std::max(r_max, r);
-    m_max = std::max(m_max, m);
+  for (size_t b = 0; b < block_r.size(); ++b) {
+    r_max = std::max(r_max, block_r[b]);
+    m_max = std::max(m_max, block_m[b]);
   }
   s.margin = m_max > 0.0f ? m_max : 1e-6f;
   const float range_pad = 2.0f * s.margin;

@@ -68,18 +68,19 @@ void check_state(Simulation& sim, const StepContext& ctx) {
     throw StepError("the step would move " + std::to_string(n_outside) + " grain(s) outside the domain, first " +
                     describe(sim, outside) + "; the state is unchanged (enlarge set_domain, or make the axis periodic)");
   // wrap periodic axes
-  for (std::int64_t i = 0; i < n; ++i) {
-    Vec3& p = s.pos[i].x;
-    float* c[3] = {&p.x, &p.y, &p.z};
-    for (int d = 0; d < 3; ++d)
-      if (sim.periodic[d]) {
-        const float L = hi[d] - lo[d];
-        float u = *c[d] - lo[d];
-        u -= L * std::floor(u / L);
-        if (u >= L) u = 0.0f;
-        *c[d] = lo[d] + u;
-      }
-  }
+  if (sim.periodic[0] || sim.periodic[1] || sim.periodic[2])
+    parallel_for(sim.threads, n, [&](std::int64_t i) {
+      Vec3& p = s.pos[i].x;
+      float* c[3] = {&p.x, &p.y, &p.z};
+      for (int d = 0; d < 3; ++d)
+        if (sim.periodic[d]) {
+          const float L = hi[d] - lo[d];
+          float u = *c[d] - lo[d];
+          u -= L * std::floor(u / L);
+          if (u >= L) u = 0.0f;
+          *c[d] = lo[d] + u;
+        }
+    });
   (void)ctx;
 }
 
