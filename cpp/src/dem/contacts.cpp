@@ -298,8 +298,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
     }
   });
   (void)ctx;
-  s.contacts.clear();
-  for (std::int64_t c = 0; c < n_chunks; ++c) s.contacts.insert(s.contacts.end(), chunks[c].begin(), chunks[c].end());
+  gather_chunks(sim.threads, s.contacts, 0, chunks, n_chunks);
   s.n_particle_contacts = static_cast<std::int64_t>(s.contacts.size());
   sim.stats.particle_contacts = s.n_particle_contacts;
 }

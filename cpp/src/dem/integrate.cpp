@@ -46,15 +46,11 @@ void integrate_positions(Simulation& sim, const StepContext& ctx) {
 
 // Orientation: q' = normalise(q + dt/2 (w, 0) q). Spheres do not need it for their
 // physics; it is kept so that output and user fields can show the spin.
-void integrate_orientations(Simulation& sim, float dt) {
-  parallel_for(sim.threads, sim.size(), [&](std::int64_t i) {
-    const Vec3 w = sim.s.body[i].w;
-    Quat& q = sim.q[i];
-    const Quat dq = qmul(Quat{w.x, w.y, w.z, 0.0f}, q);
-    Quat r{q.x + 0.5f * dt * dq.x, q.y + 0.5f * dt * dq.y, q.z + 0.5f * dt * dq.z, q.w + 0.5f * dt * dq.w};
-    const float l = std::sqrt(r.x * r.x + r.y * r.y + r.z * r.z + r.w * r.w);
-    q = {r.x / l, r.y / l, r.z / l, r.w / l};
-  });
+Quat integrate_orientation(Quat q, Vec3 w, float dt) {
+  const Quat dq = qmul(Quat{w.x, w.y, w.z, 0.0f}, q);
+  Quat r{q.x + 0.5f * dt * dq.x, q.y + 0.5f * dt * dq.y, q.z + 0.5f * dt * dq.z, q.w + 0.5f * dt * dq.w};
+  const float l = std::sqrt(r.x * r.x + r.y * r.y + r.z * r.z + r.w * r.w);
+  return {r.x / l, r.y / l, r.z / l, r.w / l};
 }
 
 }  // namespace peclet::dem

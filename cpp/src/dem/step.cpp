@@ -73,39 +73,39 @@ void Simulation::step(float step_dt) {
 
 namespace {
 
-template <class T>
-void permute(const ThreadPolicy& threads, std::vector<T>& a, const std::vector<std::int32_t>& order) {
-  if (a.empty()) return;
-  std::vector<T> b(a.size());
-  parallel_for(threads, static_cast<std::int64_t>(a.size()), [&](std::int64_t j) { b[j] = a[order[j]]; });
-  a.swap(b);
-}
-
-// Stores the grains in this step's cell order (see simulation.h).
-void sort_grains(Simulation& sim) {
-  const auto& order = sim.s.sorted;
-  for (auto* a : {&sim.x, &sim.v, &sim.w}) permute(sim.threads, *a, order);
-  permute(sim.threads, sim.q, order);
-  for (auto* a : {&sim.inv_mass, &sim.scale, &sim.inv_inertia}) permute(sim.threads, *a, order);
-  permute(sim.threads, sim.ids, order);
-}
-
 }  // namespace
 
 void commit_step(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const std::int64_t n = sim.size();
   sim.max_overlap = measure_overlap(sim);
-  parallel_for(sim.threads, n, [&](std::int64_t i) { sim.x[i] = s.pos[i].x; });
-  if (!ctx.dynamics) return;
-  integrate_orientations(sim, ctx.dt);
-  parallel_for(sim.threads, n, [&](std::int64_t i) {
-    sim.v[i] = s.body[i].v;
-    sim.w[i] = s.body[i].w;
-  });
-  // the new storage order: this step's cell order, s.sorted[new] = old
+  if (!ctx.dynamics) {
+    parallel_for(sim.threads, n, [&](std::int64_t i) { sim.x[i] = s.pos[i].x; });
+    return;
+  }
+  // The new state, stored in this step's cell order (s.sorted[new] = old; see
+  // simulation.h), written to the spare arrays in one pass and swapped in below.
+  auto& g = s.next;
+  const bool user_inertia = !sim.inv_inertia.empty();
+  for (auto* a : {&g.x, &g.v, &g.w}) a->resize(static_cast<size_t>(n));
+  g.q.resize(static_cast<size_t>(n));
+  g.inv_mass.resize(static_cast<size_t>(n));
+  g.scale.resize(static_cast<size_t>(n));
+  g.inv_inertia.resize(user_inertia ? static_cast<size_t>(n) : 0);
+  g.ids.resize(static_cast<size_t>(n));
   std::vector<std::int32_t> rank(static_cast<size_t>(n));
-  parallel_for(sim.threads, n, [&](std::int64_t j) { rank[s.sorted[j]] = static_cast<std::int32_t>(j); });
+  parallel_for(sim.threads, n, [&](std::int64_t j) {
+    const std::int32_t i = s.sorted[j];
+    rank[i] = static_cast<std::int32_t>(j);
+    g.x[j] = s.pos[i].x;
+    g.v[j] = s.body[i].v;
+    g.w[j] = s.body[i].w;
+    g.q[j] = integrate_orientation(sim.q[i], s.body[i].w, ctx.dt);
+    g.inv_mass[j] = sim.inv_mass[i];
+    g.scale[j] = sim.scale[i];
+    if (user_inertia) g.inv_inertia[j] = sim.inv_inertia[i];
+    g.ids[j] = sim.ids[i];
+  });
   // warm-start memory in the new numbering, CSR by the key's first grain, impulses
   // oriented for that grain; pair keys are (min, max), which renumbering can swap
   const auto& extra = s.extra;
@@ -134,7 +134,9 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
     const Vec3 lt{B.ltx[l], B.lty[l], B.ltz[l]};
     sim.cache[fill[first]++] = {second, B.lambda_n[l], orient * lt, orient * x.lambda_r};
   }
-  sort_grains(sim);
+  sim.x.swap(g.x), sim.v.swap(g.v), sim.w.swap(g.w), sim.q.swap(g.q);
+  sim.inv_mass.swap(g.inv_mass), sim.scale.swap(g.scale), sim.inv_inertia.swap(g.inv_inertia);
+  sim.ids.swap(g.ids);
   sim.cache_dt = ctx.dt;
   sim.time += ctx.dt;
   sim.stats.steps += 1;

@@ -28,8 +28,20 @@ void accumulate_wall_loads(Simulation& sim, const StepContext& ctx);   // walls.
 void check_state(Simulation& sim, const StepContext& ctx);             // checks.cpp
 void commit_step(Simulation& sim, const StepContext& ctx);             // step.cpp
 
-void integrate_orientations(Simulation& sim, float dt);  // integrate.cpp
+Quat integrate_orientation(Quat q, Vec3 w, float dt);   // integrate.cpp
 Vec3 minimum_image(const Simulation& sim, Vec3 d);       // contacts.cpp
+
+// Replaces dst[offset:] with the chunks' contents in chunk order, copying the chunks in
+// parallel (each lands at a fixed offset, so the result is the same for any thread count).
+inline void gather_chunks(const ThreadPolicy& threads, std::vector<ContactPoint>& dst, size_t offset,
+                          const std::vector<std::vector<ContactPoint>>& chunks, std::int64_t n_chunks) {
+  std::vector<size_t> at(static_cast<size_t>(n_chunks) + 1, offset);
+  for (std::int64_t c = 0; c < n_chunks; ++c) at[c + 1] = at[c] + chunks[c].size();
+  dst.resize(at.back());
+  parallel_blocks(threads, n_chunks, 1, [&](std::int64_t c, std::int64_t, std::int64_t) {
+    std::copy(chunks[c].begin(), chunks[c].end(), dst.begin() + static_cast<std::ptrdiff_t>(at[c]));
+  });
+}
 
 // Runs f(begin, end) on the row range of every slab, `sweeps` times: each sweep solves
 // the even slabs in parallel, then the odd slabs (see partition.cpp); f works through its

@@ -257,7 +257,7 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
       throw StepError("wall " + std::to_string(sim.parts[static_cast<size_t>(bad_part[c])].wall) +
                       " evaluates to NaN at grain " + std::to_string(sim.ids[bad_grain[c]]) +
                       " (extreme geometry for float32?); the state is unchanged");
-  for (std::int64_t c = 0; c < n_chunks; ++c) s.contacts.insert(s.contacts.end(), chunks[c].begin(), chunks[c].end());
+  gather_chunks(sim.threads, s.contacts, static_cast<size_t>(s.n_particle_contacts), chunks, n_chunks);
   sim.stats.wall_contacts = static_cast<std::int64_t>(s.contacts.size()) - s.n_particle_contacts;
 }
 

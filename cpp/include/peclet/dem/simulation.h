@@ -228,6 +228,13 @@ class Simulation {
     float margin = 0.0f;  // the largest per-grain reach
     std::vector<std::int32_t> slab_of;     // slab of each canonical contact
     std::vector<std::vector<ContactPoint>> chunks;  // per fixed chunk of grains, concatenated in order
+    // the next state, in the new storage order, swapped in by commit_step
+    struct {
+      std::vector<Vec3> x, v, w;
+      std::vector<Quat> q;
+      std::vector<float> inv_mass, scale, inv_inertia;
+      std::vector<std::int32_t> ids;
+    } next;
     // wall contacts (walls.cpp): per block of grains, the largest cutoff and the parts in reach
     std::vector<float> wall_block_cutoff;
     std::vector<std::uint64_t> wall_block_parts;
