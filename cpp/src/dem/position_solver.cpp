@@ -11,39 +11,79 @@
 // so the pass follows the grains as they move; wall contacts use the plane through the
 // wall point found by the narrow phase, exact for flat walls and within a curvature term
 // of (step displacement)^2 / radius of curvature for curved ones.
+//
+// Rows come in the velocity pass's grain-disjoint blocks, so four rows are tested at once
+// on SIMD lanes and most blocks, with no overlap left, cost one test. Periodic domains
+// take the scalar path (the minimum image).
 #include <algorithm>
 #include <cmath>
 
+#include "peclet/core/simd.h"
 #include "step.h"
 
 namespace peclet::dem {
 
 namespace {
 
-inline void project_row(Simulation::Scratch& s, const PositionRow& r, const Simulation& sim, bool periodic) {
+// One row, scalar: the reference the lanes below compute bit for bit.
+inline void project_row(Simulation::Scratch& s, const PositionBlock& P, int l, const Simulation& sim, bool periodic) {
   auto& pos = s.pos;
-  const float ia = r.wa;
-  if (r.b < 0) {
+  const Vec3 n{P.nx[l], P.ny[l], P.nz[l]};
+  const float ia = P.wa[l];
+  if (!(P.pair[l] > 0.0f)) {
     if (ia <= 0.0f) return;
-    const float C = dot(r.n, pos[r.a].x) - r.plane;
-    if (C < 0.0f) pos[r.a].x -= C * r.n;
+    const float C = dot(n, pos[P.a[l]].x) - P.plane[l];
+    if (C < 0.0f) pos[P.a[l]].x -= C * n;
     return;
   }
-  const float ib = r.wb;
+  const float ib = P.wb[l];
   const float wsum = ia + ib;
   if (wsum <= 0.0f) return;
-  Vec3 d = pos[r.a].x - pos[r.b].x;
+  Vec3 d = pos[P.a[l]].x - pos[P.b[l]].x;
   if (periodic) d = minimum_image(sim, d);
   const float d2 = dot(d, d);
-  if (d2 >= r.plane * r.plane) return;
+  const float plane = P.plane[l];
+  if (d2 >= plane * plane) return;
   const float dist = std::sqrt(d2);
-  const Vec3 n = dist > 0.0f ? (1.0f / dist) * d : r.n;
-  const float lambda = (r.plane - dist) / wsum;
-  pos[r.a].x += (ia * lambda) * n;
-  pos[r.b].x -= (ib * lambda) * n;
+  const Vec3 u = dist > 0.0f ? (1.0f / dist) * d : n;
+  const float lambda = (plane - dist) / wsum;
+  pos[P.a[l]].x += (ia * lambda) * u;
+  pos[P.b[l]].x -= (ib * lambda) * u;
 }
 
-constexpr std::int64_t kOverlapBlock = 4096;
+// Four rows (lanes o..o+3) at once; rows whose constraint holds are left alone.
+inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o) {
+  float* pa[4];
+  float* pb[4];
+  for (int l = 0; l < 4; ++l) {
+    pa[l] = &s.pos[P.a[o + l]].x.x;
+    pb[l] = &s.pos[P.b[o + l]].x.x;
+  }
+  F4 ta[4], tb[4];
+  transpose4(pa, ta);
+  transpose4(pb, tb);
+  const V4 xa{ta[0], ta[1], ta[2]}, xb{tb[0], tb[1], tb[2]};
+  const V4 n{load4(P.nx + o), load4(P.ny + o), load4(P.nz + o)};
+  const F4 plane = load4(P.plane + o), wa = load4(P.wa + o), wb = load4(P.wb + o), zero = splat4(0.0f);
+  const M4 pair = load4(P.pair + o) > zero;
+  const F4 wsum = wa + wb;
+  const V4 d = xa - xb;
+  const F4 d2 = dot(d, d);
+  const M4 push = pair & (wsum > zero) & (d2 < plane * plane);
+  const F4 C = dot(n, xa) - plane;
+  const M4 lift = andnot4(pair, (wa > zero) & (C < zero));
+  if (!any4(push | lift)) return;
+  const F4 dist = sqrt4(d2);
+  const V4 u = select4(dist > zero, (splat4(1.0f) / dist) * d, n);
+  const F4 lambda = (plane - dist) / wsum;
+  const V4 na = select4(push, xa + (wa * lambda) * u, select4(lift, xa - C * n, xa));
+  const V4 nb = select4(push, xb - (wb * lambda) * u, xb);
+  const F4 oa[4] = {na.x, na.y, na.z, ta[3]}, ob[4] = {nb.x, nb.y, nb.z, tb[3]};
+  untranspose4(ob, pb);  // b first: a wall row's b is the slab's dummy, never a grain
+  untranspose4(oa, pa);
+}
+
+constexpr std::int64_t kOverlapBlock = 512;  // blocks of rows
 
 }  // namespace
 
@@ -51,7 +91,15 @@ void solve_positions(Simulation& sim, const StepContext& ctx) {
   const bool periodic = sim.periodic[0] || sim.periodic[1] || sim.periodic[2];
   auto& s = sim.s;
   sweep_slabs(sim, sim.position_iterations, [&](std::int64_t lo, std::int64_t hi) {
-    for (std::int64_t k = lo; k < hi; ++k) project_row(s, s.prows[k], sim, periodic);
+    for (std::int64_t blk = lo / kLanes; blk < hi / kLanes; ++blk) {
+      const PositionBlock& P = s.pblocks[blk];
+      if (periodic) {
+        for (int l = 0; l < kLanes; ++l) project_row(s, P, l, sim, true);
+      } else {
+        project_lanes(s, P, 0);
+        project_lanes(s, P, 4);
+      }
+    }
   });
   (void)ctx;
 }
@@ -61,23 +109,26 @@ void solve_positions(Simulation& sim, const StepContext& ctx) {
 float measure_overlap(const Simulation& sim) {
   const auto& s = sim.s;
   const bool periodic = sim.periodic[0] || sim.periodic[1] || sim.periodic[2];
-  const auto n = static_cast<std::int64_t>(s.prows.size());
+  const auto n = static_cast<std::int64_t>(s.pblocks.size());
   std::vector<float> worst(static_cast<size_t>((n + kOverlapBlock - 1) / kOverlapBlock + 1), 0.0f);
-  parallel_blocks(sim.threads, n, kOverlapBlock, [&](std::int64_t blk, std::int64_t lo, std::int64_t hi) {
+  parallel_blocks(sim.threads, n, kOverlapBlock, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
     float w = 0.0f;
-    for (std::int64_t k = lo; k < hi; ++k) {
-      const PositionRow& r = s.prows[k];
-      float C;
-      if (r.b < 0) {
-        C = dot(r.n, s.pos[r.a].x) - r.plane;
-      } else {
-        Vec3 d = s.pos[r.a].x - s.pos[r.b].x;
-        if (periodic) d = minimum_image(sim, d);
-        C = length(d) - r.plane;
+    for (std::int64_t blk = lo; blk < hi; ++blk) {
+      const PositionBlock& P = s.pblocks[blk];
+      for (int l = 0; l < kLanes; ++l) {
+        const Vec3 xa = s.pos[P.a[l]].x;
+        float C;
+        if (!(P.pair[l] > 0.0f)) {
+          C = dot(Vec3{P.nx[l], P.ny[l], P.nz[l]}, xa) - P.plane[l];  // padding: +infinity
+        } else {
+          Vec3 d = xa - s.pos[P.b[l]].x;
+          if (periodic) d = minimum_image(sim, d);
+          C = length(d) - P.plane[l];
+        }
+        w = std::max(w, -C);
       }
-      w = std::max(w, -C);
     }
-    worst[static_cast<size_t>(blk)] = w;
+    worst[static_cast<size_t>(chunk)] = w;
   });
   return *std::max_element(worst.begin(), worst.end());
 }

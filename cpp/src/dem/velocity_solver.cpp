@@ -92,18 +92,20 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
   s.blocks.resize(static_cast<size_t>(n_rows / kLanes));
   s.impacts.resize(s.blocks.size());
   s.extra.resize(static_cast<size_t>(n_rows));
-  s.prows.resize(static_cast<size_t>(n_rows));
+  s.pblocks.resize(s.blocks.size());
+  s.pos.resize(static_cast<size_t>(n) + s.slab_rows.size() - 1);  // a dummy slot per slab
+  std::fill(s.pos.begin() + n, s.pos.end(), PointRadius{});
   const bool warm = ctx.dynamics && sim.cache_dt > 0.0f && sim.cache_start.size() == static_cast<size_t>(n) + 1;
   const float warm_scale = warm ? ctx.dt / sim.cache_dt : 0.0f;
   const Material& mat = sim.material;
   parallel_for(sim.threads, static_cast<std::int64_t>(s.blocks.size()), [&](std::int64_t blk) {
     RowBlock& B = s.blocks[blk];
     ImpactBlock& I = s.impacts[blk];
+    PositionBlock& P = s.pblocks[blk];
     for (int l = 0; l < kLanes; ++l) {
       const std::int64_t row = blk * kLanes + l;
       const std::int32_t k = s.row_contact[row];
       RowExtra& x = s.extra[row];
-      PositionRow& pr = s.prows[row];
       if (k < 0) {  // padding: a dummy body against itself, no mass, no effect
         const auto dummy = static_cast<std::int32_t>(first_dummy - 1 - k);
         B.a[l] = B.b[l] = dummy;
@@ -112,7 +114,10 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         B.mass_n[l] = B.mass_t[l] = B.bias[l] = B.vn0[l] = B.lambda_n[l] = B.mu[l] = 0.0f;
         I.e[l] = I.beta[l] = I.vtx[l] = I.vty[l] = I.vtz[l] = 0.0f;
         x = {-1, 0, 0.0f, 0.0f, Vec3{}};
-        pr = {0, -1, Vec3{}, -INFINITY, 0.0f, 0.0f};
+        P.a[l] = P.b[l] = static_cast<std::int32_t>(n - 1 - k);
+        P.nx[l] = P.ny[l] = P.nz[l] = 0.0f;
+        P.plane[l] = -INFINITY;
+        P.wa[l] = P.wb[l] = P.pair[l] = 0.0f;
         continue;
       }
       const ContactPoint& c = s.contacts[k];
@@ -126,7 +131,10 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         x.first = std::min(c.a, c.b);
         x.second = std::max(c.a, c.b);
         orient = c.a < c.b ? 1.0f : -1.0f;
-        pr = {c.a, c.b, c.n, c.ra + c.rb, s.body[c.a].inv_mass, s.body[c.b].inv_mass};
+        P.b[l] = c.b;
+        P.plane[l] = c.ra + c.rb;
+        P.wb[l] = s.body[c.b].inv_mass;
+        P.pair[l] = 1.0f;
       } else {
         const WallPart& part = sim.parts[static_cast<size_t>(-1 - c.b)];
         const Wall& wall = sim.walls[static_cast<size_t>(part.wall)];
@@ -138,7 +146,9 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         e = wall.restitution;
         x.first = c.a;
         x.second = c.b;
-        pr = {c.a, -1, c.n, dot(c.n, xa) - c.gap, s.body[c.a].inv_mass, 0.0f};
+        P.b[l] = static_cast<std::int32_t>(n + s.slab_of[k]);
+        P.plane[l] = dot(c.n, xa) - c.gap;
+        P.wb[l] = P.pair[l] = 0.0f;
       }
       const BodyState& A = s.body[c.a];
       const BodyState& Bb = s.body[b];
@@ -161,6 +171,9 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
           lr = clamp_length((orient * warm_scale) * tangential(ce->lambda_r, c.n), x.mu_r * r_eff * ln);
         }
       }
+      P.a[l] = c.a;
+      P.nx[l] = c.n.x, P.ny[l] = c.n.y, P.nz[l] = c.n.z;
+      P.wa[l] = A.inv_mass;
       B.a[l] = c.a;
       B.b[l] = b;
       B.nx[l] = c.n.x, B.ny[l] = c.n.y, B.nz[l] = c.n.z;

@@ -42,6 +42,8 @@ inline F4 abs4(F4 a) { return {_mm_andnot_ps(_mm_set1_ps(-0.0f), a.v)}; }
 inline M4 operator>(F4 a, F4 b) { return {_mm_cmpgt_ps(a.v, b.v)}; }
 inline M4 operator<(F4 a, F4 b) { return {_mm_cmplt_ps(a.v, b.v)}; }
 inline M4 operator&(M4 a, M4 b) { return {_mm_and_ps(a.m, b.m)}; }
+inline M4 operator|(M4 a, M4 b) { return {_mm_or_ps(a.m, b.m)}; }
+inline M4 andnot4(M4 a, M4 b) { return {_mm_andnot_ps(a.m, b.m)}; }  // b and not a
 inline F4 select4(M4 m, F4 a, F4 b) { return {_mm_or_ps(_mm_and_ps(m.m, a.v), _mm_andnot_ps(m.m, b.v))}; }
 inline bool any4(M4 m) { return _mm_movemask_ps(m.m) != 0; }
 inline float hmax4(F4 a) {
@@ -92,6 +94,8 @@ inline F4 abs4(F4 a) { PECLET_F4_MAP(__builtin_fabsf(a.v[i])); }
 inline M4 operator>(F4 a, F4 b) { PECLET_M4_MAP(a.v[i] > b.v[i]); }
 inline M4 operator<(F4 a, F4 b) { PECLET_M4_MAP(a.v[i] < b.v[i]); }
 inline M4 operator&(M4 a, M4 b) { PECLET_M4_MAP(a.m[i] && b.m[i]); }
+inline M4 operator|(M4 a, M4 b) { PECLET_M4_MAP(a.m[i] || b.m[i]); }
+inline M4 andnot4(M4 a, M4 b) { PECLET_M4_MAP(!a.m[i] && b.m[i]); }
 inline F4 select4(M4 m, F4 a, F4 b) { PECLET_F4_MAP(m.m[i] ? a.v[i] : b.v[i]); }
 inline bool any4(M4 m) { return m.m[0] || m.m[1] || m.m[2] || m.m[3]; }
 inline float hmax4(F4 a) {

@@ -79,7 +79,7 @@ struct alignas(16) BodyState {  // 32 bytes: the velocity solver's view of one g
   float inv_inertia;
 };
 
-struct PointRadius {  // 16 bytes: the position solver's view
+struct alignas(16) PointRadius {  // 16 bytes: the position solver's view
   Vec3 x;
   float radius;
 };
@@ -129,12 +129,15 @@ struct RowExtra {
   Vec3 lambda_r;
 };
 
-// The position pass's row, 32 bytes, in the same sweep order. b < 0: a wall plane.
-struct PositionRow {
-  std::int32_t a, b;
-  Vec3 n;
-  float plane;   // pairs: r_a + r_b; walls: n . x_a >= plane
-  float wa, wb;  // inverse masses
+// The position pass's rows, in the same blocks as the velocity rows. A pair keeps
+// |x_a - x_b| >= plane = r_a + r_b; a wall contact keeps n . x_a >= plane, and its b (like
+// a padding lane's a and b) is a dummy position slot past the grains.
+struct alignas(32) PositionBlock {
+  std::int32_t a[kLanes], b[kLanes];
+  float nx[kLanes], ny[kLanes], nz[kLanes];
+  float plane[kLanes];
+  float wa[kLanes], wb[kLanes];  // inverse masses
+  float pair[kLanes];            // 1 for a grain pair, 0 for a wall contact or padding
 };
 
 struct CacheEntry {  // warm-start memory of one contact
@@ -224,7 +227,7 @@ class Simulation {
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
     std::vector<RowExtra> extra;
-    std::vector<PositionRow> prows;
+    std::vector<PositionBlock> pblocks;
     float margin = 0.0f;  // the largest per-grain reach
     std::vector<std::int32_t> slab_of;     // slab of each canonical contact
     std::vector<std::vector<ContactPoint>> chunks;  // per fixed chunk of grains, concatenated in order
