@@ -179,3 +179,55 @@ def _fnv1a64(data: bytes) -> int:
     for byte in data:
         h = ((h ^ byte) * 0x100000001b3) & 0xFFFFFFFFFFFFFFFF
     return h
+
+
+def _sections(payload: bytes):
+    """[(tag, body)] of a checkpoint payload: 4-byte tag, u64 length, body."""
+    out, at = [], 0
+    while at < len(payload):
+        tag, (size,) = payload[at:at + 4], struct.unpack("<Q", payload[at + 4:at + 12])
+        out.append((tag, payload[at + 12:at + 12 + size]))
+        at += 12 + size
+    return out
+
+
+def _checkpoint(version: int, sections) -> bytes:
+    payload = b"".join(tag + struct.pack("<Q", len(body)) + body for tag, body in sections)
+    return (b"\x89PECLCK\n" + struct.pack("<II", version, 0x0A0B0C0D)
+            + struct.pack("<QQ", len(payload), _fnv1a64(payload)) + payload)
+
+
+def _fresh_three():
+    sim = dem.Simulation(10)
+    sim.set_positions([[0.0, 5.0, 0.0], [3.0, 1.0, 0.0], [-3.0, 3.0, 2.0]])
+    sim.set_velocities([[0.1, 0.0, 0.0], [0.0, 0.2, 0.0], [0.0, 0.0, 0.3]])
+    sim.set_scales([1.0, 1.1, 0.9])
+    return sim
+
+
+def test_version_1_files_load_with_grains_in_user_order(tmp_path):
+    # version 1 had no storage order (grains were stored in user order): written by hand
+    # from a version 2 file of a simulation that has not stepped, whose storage order is
+    # the user's, by dropping the trailing user-index array of the grain section
+    sim = _fresh_three()
+    blob = _peclet.dem.checkpoint_dumps(sim._sim)
+    assert struct.unpack("<I", blob[8:12]) == (2,)
+    sections = _sections(blob[HEADER:])
+    tags = [tag for tag, _ in sections]
+    grains = sections[tags.index(b"GRNS")][1]
+    n = 3
+    assert grains[-(8 + 4 * n):] == struct.pack("<Q", n) + struct.pack("<3i", 0, 1, 2)
+    sections[tags.index(b"GRNS")] = (b"GRNS", grains[:-(8 + 4 * n)])
+    got = dem.Simulation.load_checkpoint(_write(tmp_path / "v1.ckpt", _checkpoint(1, sections)))
+    for getter in ("get_positions", "get_velocities", "get_scales"):
+        assert getattr(got, getter)().tobytes() == getattr(sim, getter)().tobytes(), getter
+
+
+def test_user_indices_that_are_not_a_permutation_are_refused(tmp_path):
+    sim = _fresh_three()
+    sections = _sections(_peclet.dem.checkpoint_dumps(sim._sim)[HEADER:])
+    tags = [tag for tag, _ in sections]
+    grains = sections[tags.index(b"GRNS")][1]
+    sections[tags.index(b"GRNS")] = (b"GRNS", grains[:-12] + struct.pack("<3i", 0, 2, 2))
+    with pytest.raises(ValueError, match="not a permutation"):
+        dem.Simulation.load_checkpoint(_write(tmp_path / "p.ckpt", _checkpoint(2, sections)))
