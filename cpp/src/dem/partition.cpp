@@ -77,7 +77,7 @@ void pack_slab(const Simulation& sim, const std::int32_t* contact, std::int64_t 
     } else {
       blk = static_cast<std::int32_t>(fill.size());
       fill.push_back(0);
-      out.resize(out.size() + kLanes, -1 - slab);
+      out.resize(out.size() + kLanes, -1);
       if (blk - base >= kOpenWindow) {  // slide the window, closing the blocks left behind
         const int drop = blk - base - (kOpenWindow - 1);
         open = drop >= kOpenWindow ? 0 : open >> drop;
@@ -131,29 +131,28 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
   std::vector<std::int32_t> slab_of_layer(static_cast<size_t>(s.dims[2]));
   for (int k = 0; k < n_slabs; ++k)
     for (int z = s.slab_layer[k]; z < s.slab_layer[k + 1]; ++z) slab_of_layer[z] = k;
-  s.slab_of.resize(static_cast<size_t>(n_contacts));
+  auto& by_slab = s.by_slab;
+  by_slab.resize(static_cast<size_t>(n_contacts));
   std::vector<std::int64_t> start(static_cast<size_t>(n_slabs) + 1, 0);
-  for (std::int64_t k = 0; k < n_contacts; ++k) {
-    const std::int32_t slab = slab_of_layer[s.cell_of[s.contacts[k].a] / per_layer];
-    s.slab_of[k] = slab;
-    ++start[slab + 1];
-  }
+  const auto slab_of = [&](std::int64_t k) { return slab_of_layer[s.cell_of[s.contacts[k].a] / per_layer]; };
+  for (std::int64_t k = 0; k < n_contacts; ++k) ++start[slab_of(k) + 1];
   for (int k = 0; k < n_slabs; ++k) start[k + 1] += start[k];
-  std::vector<std::int32_t> by_slab(static_cast<size_t>(n_contacts));
   {
     std::vector<std::int64_t> next(start.begin(), start.end() - 1);
-    for (std::int64_t k = 0; k < n_contacts; ++k) by_slab[next[s.slab_of[k]]++] = static_cast<std::int32_t>(k);
+    for (std::int64_t k = 0; k < n_contacts; ++k) by_slab[next[slab_of(k)]++] = static_cast<std::int32_t>(k);
   }
   // pack each slab into blocks, even slabs together, then odd slabs
   const std::int64_t n = sim.size();
-  std::vector<std::int32_t> last_slab(static_cast<size_t>(n), -1), last_block(static_cast<size_t>(n), -1);
-  std::vector<std::vector<std::int32_t>> packed(static_cast<size_t>(n_slabs));
+  s.last_slab.assign(static_cast<size_t>(n), -1);
+  s.last_block.resize(static_cast<size_t>(n));
+  auto& packed = s.packed;
+  packed.resize(static_cast<size_t>(n_slabs));
   s.n_even_slabs = (n_slabs + 1) / 2;
   for (int parity = 0; parity < 2; ++parity) {
     const int count = parity == 0 ? s.n_even_slabs : n_slabs / 2;
     parallel_tasks(sim.threads, count, [&](std::int64_t t) {
       const int k = parity + 2 * static_cast<int>(t);
-      pack_slab(sim, &by_slab[start[k]], start[k + 1] - start[k], k, last_slab, last_block, packed[k]);
+      pack_slab(sim, &by_slab[start[k]], start[k + 1] - start[k], k, s.last_slab, s.last_block, packed[k]);
     });
   }
   // sweep order: even slabs, then odd

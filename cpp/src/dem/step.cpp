@@ -84,10 +84,10 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
     return;
   }
   // The new state, stored in this step's cell order (s.sorted[new] = old; see
-  // simulation.h), written to the spare arrays in one pass and swapped in below.
+  // simulation.h), in one pass: x, v and w come from the solver's copies, the rest goes
+  // through spare arrays swapped in below.
   auto& g = s.next;
   const bool user_inertia = !sim.inv_inertia.empty();
-  for (auto* a : {&g.x, &g.v, &g.w}) a->resize(static_cast<size_t>(n));
   g.q.resize(static_cast<size_t>(n));
   g.inv_mass.resize(static_cast<size_t>(n));
   g.scale.resize(static_cast<size_t>(n));
@@ -97,9 +97,9 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   parallel_for(sim.threads, n, [&](std::int64_t j) {
     const std::int32_t i = s.sorted[j];
     rank[i] = static_cast<std::int32_t>(j);
-    g.x[j] = s.pos[i].x;
-    g.v[j] = s.body[i].v;
-    g.w[j] = s.body[i].w;
+    sim.x[j] = s.pos[i].x;
+    sim.v[j] = s.body[i].v;
+    sim.w[j] = s.body[i].w;
     g.q[j] = integrate_orientation(sim.q[i], s.body[i].w, ctx.dt);
     g.inv_mass[j] = sim.inv_mass[i];
     g.scale[j] = sim.scale[i];
@@ -134,7 +134,7 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
     const Vec3 lt{B.ltx[l], B.lty[l], B.ltz[l]};
     sim.cache[fill[first]++] = {second, B.lambda_n[l], orient * lt, orient * x.lambda_r};
   }
-  sim.x.swap(g.x), sim.v.swap(g.v), sim.w.swap(g.w), sim.q.swap(g.q);
+  sim.q.swap(g.q);
   sim.inv_mass.swap(g.inv_mass), sim.scale.swap(g.scale), sim.inv_inertia.swap(g.inv_inertia);
   sim.ids.swap(g.ids);
   sim.cache_dt = ctx.dt;

@@ -102,19 +102,22 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
     RowBlock& B = s.blocks[blk];
     ImpactBlock& I = s.impacts[blk];
     PositionBlock& P = s.pblocks[blk];
+    // the slab's sweep position names its dummy body and position slot
+    const auto slab = static_cast<std::int32_t>(
+        std::upper_bound(s.slab_rows.begin(), s.slab_rows.end(), blk * kLanes) - s.slab_rows.begin() - 1);
     for (int l = 0; l < kLanes; ++l) {
       const std::int64_t row = blk * kLanes + l;
       const std::int32_t k = s.row_contact[row];
       RowExtra& x = s.extra[row];
       if (k < 0) {  // padding: a dummy body against itself, no mass, no effect
-        const auto dummy = static_cast<std::int32_t>(first_dummy - 1 - k);
+        const auto dummy = static_cast<std::int32_t>(first_dummy + slab);
         B.a[l] = B.b[l] = dummy;
         B.nx[l] = B.ny[l] = B.nz[l] = B.ra[l] = B.rb[l] = 0.0f;
         B.ltx[l] = B.lty[l] = B.ltz[l] = 0.0f;
         B.mass_n[l] = B.mass_t[l] = B.bias[l] = B.vn0[l] = B.lambda_n[l] = B.mu[l] = 0.0f;
-        I.e[l] = I.beta[l] = I.vtx[l] = I.vty[l] = I.vtz[l] = 0.0f;
-        x = {-1, 0, 0.0f, 0.0f, Vec3{}};
-        P.a[l] = P.b[l] = static_cast<std::int32_t>(n - 1 - k);
+        I.e[l] = I.vtx[l] = I.vty[l] = I.vtz[l] = 0.0f;
+        x = {-1, 0, 0.0f, Vec3{}};
+        P.a[l] = P.b[l] = static_cast<std::int32_t>(n + slab);
         P.nx[l] = P.ny[l] = P.nz[l] = 0.0f;
         P.plane[l] = -INFINITY;
         P.wa[l] = P.wb[l] = P.pair[l] = 0.0f;
@@ -146,7 +149,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         e = wall.restitution;
         x.first = c.a;
         x.second = c.b;
-        P.b[l] = static_cast<std::int32_t>(n + s.slab_of[k]);
+        P.b[l] = static_cast<std::int32_t>(n + slab);
         P.plane[l] = dot(c.n, xa) - c.gap;
         P.wb[l] = P.pair[l] = 0.0f;
       }
@@ -162,13 +165,12 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
       const bool resting = c.gap <= kRestingSlop * (c.ra + c.rb) && vn0 >= -ctx.rest_threshold;
       float ln = 0.0f;
       Vec3 lt, lr;
-      x.mu_r = mat.rolling_friction;
       if (warm) {
         if (const CacheEntry* ce = find_cached(sim, x.first, x.second)) {
           ln = warm_scale * ce->lambda_n;
           lt = clamp_length((orient * warm_scale) * tangential(ce->lambda_t, c.n), mu * ln);
           const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
-          lr = clamp_length((orient * warm_scale) * tangential(ce->lambda_r, c.n), x.mu_r * r_eff * ln);
+          lr = clamp_length((orient * warm_scale) * tangential(ce->lambda_r, c.n), mat.rolling_friction * r_eff * ln);
         }
       }
       P.a[l] = c.a;
@@ -186,7 +188,6 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
       B.lambda_n[l] = ln;
       B.mu[l] = mu;
       I.e[l] = e;
-      I.beta[l] = mat.tangential_restitution;
       I.vtx[l] = vt0.x, I.vty[l] = vt0.y, I.vtz[l] = vt0.z;
       x.mass_r = iw > 0.0f ? 1.0f / iw : 0.0f;
       x.lambda_r = lr;
@@ -305,7 +306,8 @@ inline float relax_lanes(Simulation::Scratch& s, RowBlock& B, int o) {
 // sliding impact gets its full mu (1 + e) m v_n of friction. Iterated like the relax
 // sweeps: one sweep over simultaneous impacts can leave a pair separating faster than
 // it came in, and the iteration converges to the energy-consistent answer.
-inline float restitute_lanes(Simulation::Scratch& s, RowBlock& B, const ImpactBlock& I, int o, F4 threshold) {
+inline float restitute_lanes(Simulation::Scratch& s, RowBlock& B, const ImpactBlock& I, int o, F4 threshold,
+                             F4 beta) {
   const F4 mass_n = load4(B.mass_n + o), lambda_n = load4(B.lambda_n + o), vn0 = load4(B.vn0 + o), zero = splat4(0.0f);
   const M4 colliding = (mass_n > zero) & (lambda_n > zero) & (vn0 < zero - threshold);
   if (!any4(colliding)) return 0.0f;
@@ -320,7 +322,7 @@ inline float restitute_lanes(Simulation::Scratch& s, RowBlock& B, const ImpactBl
   vr += L.push_normal(n, dn);
   F4 change = select4(bounce, abs4(dn) / mass_n, zero);
   const F4 mu = load4(B.mu + o);
-  const V4 target = (zero - load4(I.beta + o)) * load_v4(I.vtx, I.vty, I.vtz, o);
+  const V4 target = (zero - beta) * load_v4(I.vtx, I.vty, I.vtz, o);
   change = max4(change, relax_tangential(B, o, L, n, ra, rb, vr, target, mu * ln, colliding & (mu > zero)));
   L.store();
   return hmax4(change);
@@ -341,15 +343,15 @@ inline void warm_start_lanes(Simulation::Scratch& s, RowBlock& B, int o) {
 
 // Rolling resistance of one row: an angular impulse against the relative rolling rate,
 // bounded by mu_r r_eff lambda_n. Runs after the block's lanes (its rows are independent).
-inline void relax_rolling(Simulation::Scratch& s, const RowBlock& B, int l, RowExtra& x) {
-  if (!(x.mu_r > 0.0f && x.mass_r > 0.0f)) return;
+inline void relax_rolling(Simulation::Scratch& s, const RowBlock& B, int l, RowExtra& x, float mu_r) {
+  if (!(x.mass_r > 0.0f)) return;
   BodyState& A = s.body[B.a[l]];
   BodyState& Bb = s.body[B.b[l]];
   const Vec3 n{B.nx[l], B.ny[l], B.nz[l]};
   const float ra = B.ra[l], rb = B.rb[l];
   const Vec3 wr = tangential(A.w - Bb.w, n);
   const float r_eff = rb > 0.0f ? ra * rb / (ra + rb) : ra;
-  const Vec3 lr = clamp_length(x.lambda_r - x.mass_r * wr, x.mu_r * r_eff * B.lambda_n[l]);
+  const Vec3 lr = clamp_length(x.lambda_r - x.mass_r * wr, mu_r * r_eff * B.lambda_n[l]);
   const Vec3 d = lr - x.lambda_r;
   x.lambda_r = lr;
   A.w += A.inv_inertia * d;
@@ -389,18 +391,18 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
       RowBlock& B = s.blocks[blk];
       m = std::max(m, std::max(relax_lanes(s, B, 0), relax_lanes(s, B, 4)));
       if (rolling)
-        for (int l = 0; l < kLanes; ++l) relax_rolling(s, B, l, s.extra[blk * kLanes + l]);
+        for (int l = 0; l < kLanes; ++l) relax_rolling(s, B, l, s.extra[blk * kLanes + l], sim.material.rolling_friction);
     }
     return m;
   });
-  const F4 threshold = splat4(ctx.rest_threshold);
+  const F4 threshold = splat4(ctx.rest_threshold), beta = splat4(sim.material.tangential_restitution);
   sim.stats.restitution_sweeps =
       sweep_slabs_until(sim, std::max(1, sim.velocity_iterations), tol, [&](std::int64_t lo, std::int64_t hi) {
         float m = 0.0f;
         for (std::int64_t blk = lo / kLanes; blk < hi / kLanes; ++blk) {
           RowBlock& B = s.blocks[blk];
           const ImpactBlock& I = s.impacts[blk];
-          m = std::max(m, std::max(restitute_lanes(s, B, I, 0, threshold), restitute_lanes(s, B, I, 4, threshold)));
+          m = std::max(m, std::max(restitute_lanes(s, B, I, 0, threshold, beta), restitute_lanes(s, B, I, 4, threshold, beta)));
         }
         return m;
       });

@@ -117,7 +117,7 @@ struct alignas(32) RowBlock {
 
 // What only the restitution sweeps read, in the same blocks.
 struct alignas(32) ImpactBlock {
-  float e[kLanes], beta[kLanes];              // Newton and Walton restitution
+  float e[kLanes];                            // Newton restitution
   float vtx[kLanes], vty[kLanes], vtz[kLanes];  // tangential relative velocity before the solve
 };
 
@@ -125,7 +125,7 @@ struct alignas(32) ImpactBlock {
 // padding row.
 struct RowExtra {
   std::int32_t first, second;  // warm-start key: (min, max) grains, or (grain, -(1 + part))
-  float mu_r, mass_r;
+  float mass_r;                // effective mass of rolling resistance
   Vec3 lambda_r;
 };
 
@@ -223,17 +223,18 @@ class Simulation {
     std::vector<std::int32_t> slab_layer;  // first cell layer (z) of each slab, and the end
     std::vector<std::int32_t> slab_rows;   // row range of each slab, in sweep order (kLanes multiples)
     std::int32_t n_even_slabs = 0;         // sweep order: even slabs, then odd slabs
-    std::vector<std::int32_t> row_contact; // canonical contact of each row, or -(1 + slab) for padding
+    std::vector<std::int32_t> row_contact; // canonical contact of each row, or -1 for padding
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
     std::vector<RowExtra> extra;
     std::vector<PositionBlock> pblocks;
     float margin = 0.0f;  // the largest per-grain reach
-    std::vector<std::int32_t> slab_of;     // slab of each canonical contact
+    // partition_contacts' working arrays
+    std::vector<std::int32_t> by_slab, last_slab, last_block;
+    std::vector<std::vector<std::int32_t>> packed;
     std::vector<std::vector<ContactPoint>> chunks;  // per fixed chunk of grains, concatenated in order
-    // the next state, in the new storage order, swapped in by commit_step
+    // the next state's arrays that commit_step cannot write in place (new storage order)
     struct {
-      std::vector<Vec3> x, v, w;
       std::vector<Quat> q;
       std::vector<float> inv_mass, scale, inv_inertia;
       std::vector<std::int32_t> ids;
