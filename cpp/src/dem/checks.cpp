@@ -41,13 +41,13 @@ void check_state(Simulation& sim, const StepContext& ctx) {
     for (std::int64_t i = i0; i < i1; ++i) {
       const Vec3 p = s.pos[i].x;
       if (!finite3(p) || !finite3(s.body[i].v) || !finite3(s.body[i].w)) {
-        if (bad < 0 || sim.ids[i] < sim.ids[bad]) bad = i;
+        if (bad < 0 || lower_user_index(sim, bad, i)) bad = i;
         continue;
       }
       const float c[3] = {p.x, p.y, p.z};
       for (int d = 0; d < 3; ++d)
         if (!sim.periodic[d] && (c[d] < lo[d] || c[d] > hi[d])) {
-          if (out < 0 || sim.ids[i] < sim.ids[out]) out = i;
+          if (out < 0 || lower_user_index(sim, out, i)) out = i;
           ++count;
           break;
         }
@@ -58,9 +58,8 @@ void check_state(Simulation& sim, const StepContext& ctx) {
   });
   std::int64_t bad_value = -1, outside = -1, n_outside = 0;
   for (std::int64_t b = 0; b < n_blocks; ++b) {
-    const auto lower = [&](std::int64_t i, std::int64_t j) { return j >= 0 && (i < 0 || sim.ids[j] < sim.ids[i]); };
-    if (lower(bad_value, first_bad[b])) bad_value = first_bad[b];
-    if (lower(outside, first_out[b])) outside = first_out[b];
+    if (first_bad[b] >= 0 && (bad_value < 0 || lower_user_index(sim, bad_value, first_bad[b]))) bad_value = first_bad[b];
+    if (first_out[b] >= 0 && (outside < 0 || lower_user_index(sim, outside, first_out[b]))) outside = first_out[b];
     n_outside += count_out[b];
   }
   if (bad_value >= 0)

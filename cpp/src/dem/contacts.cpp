@@ -25,12 +25,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "peclet/core/simd.h"
 #include "step.h"
-
-#if defined(__SSE2__) || defined(_M_X64)
-#include <emmintrin.h>
-#define PECLET_PAIR_SSE 1
-#endif
 
 namespace peclet::dem {
 
@@ -72,7 +68,7 @@ class GrainSearch {
   GrainSearch(const Candidates& c, std::int64_t slot, std::vector<ContactPoint>& out, bool only_greater)
       : c_(c), a_(c.sorted[slot]), xa_(c.pos[slot].x), ra_(c.pos[slot].radius), ma_(c.reach[slot]),
         only_greater_(only_greater), out_(out) {
-#ifdef PECLET_PAIR_SSE
+#ifdef PECLET_SIMD_SSE2
     ax_ = _mm_set1_ps(xa_.x);
     ay_ = _mm_set1_ps(xa_.y);
     az_ = _mm_set1_ps(xa_.z);
@@ -124,7 +120,7 @@ class GrainSearch {
     const PointRadius* pos = c_.pos;
     const float* reach = c_.reach;
     const bool periodic = c_.any_periodic;
-#ifdef PECLET_PAIR_SSE
+#ifdef PECLET_SIMD_SSE2
     for (std::int32_t j = j0; j < j1; j += 4) {
       __m128 x = _mm_loadu_ps(&pos[j].x.x), y = _mm_loadu_ps(&pos[j + 1].x.x);
       __m128 z = _mm_loadu_ps(&pos[j + 2].x.x), r = _mm_loadu_ps(&pos[j + 3].x.x);
@@ -157,7 +153,7 @@ class GrainSearch {
     return n;
   }
 
-#ifdef PECLET_PAIR_SSE
+#ifdef PECLET_SIMD_SSE2
   alignas(16) std::int32_t hits_[kHits];  // a group stores four entries, passing or not
   __m128 ax_, ay_, az_, ra4_, ma4_;
 

@@ -29,6 +29,10 @@ void check_state(Simulation& sim, const StepContext& ctx);             // checks
 void commit_step(Simulation& sim, const StepContext& ctx);             // step.cpp
 
 Quat integrate_orientation(Quat q, Vec3 w, float dt);   // integrate.cpp
+
+// Whether stored grain j has a lower user index than stored grain i: errors name the
+// lowest user index involved, whatever the (spatial) storage order.
+inline bool lower_user_index(const Simulation& sim, std::int64_t i, std::int64_t j) { return sim.ids[j] < sim.ids[i]; }
 Vec3 minimum_image(const Simulation& sim, Vec3 d);       // contacts.cpp
 
 // Replaces dst[offset:] with the chunks' contents in chunk order, copying the chunks in

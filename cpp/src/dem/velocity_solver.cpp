@@ -169,8 +169,10 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         if (const CacheEntry* ce = find_cached(sim, x.first, x.second)) {
           ln = warm_scale * ce->lambda_n;
           lt = clamp_length((orient * warm_scale) * tangential(ce->lambda_t, c.n), mu * ln);
-          const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
-          lr = clamp_length((orient * warm_scale) * tangential(ce->lambda_r, c.n), mat.rolling_friction * r_eff * ln);
+          if (mat.rolling_friction > 0.0f) {
+            const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
+            lr = clamp_length((orient * warm_scale) * tangential(ce->lambda_r, c.n), mat.rolling_friction * r_eff * ln);
+          }
         }
       }
       P.a[l] = c.a;

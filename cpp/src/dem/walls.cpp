@@ -139,13 +139,6 @@ void size_scratch(const Simulation& sim, geom::EvalScratch& es) {
   es.cutoffs.resize(static_cast<size_t>(depth) + 2);
 }
 
-inline float box_distance(const geom::Aabb& b, Vec3 x) {
-  const float dx = std::max(std::max(b.lo.x - x.x, x.x - b.hi.x), 0.0f);
-  const float dy = std::max(std::max(b.lo.y - x.y, x.y - b.hi.y), 0.0f);
-  const float dz = std::max(std::max(b.lo.z - x.z, x.z - b.hi.z), 0.0f);
-  return std::sqrt(dx * dx + dy * dy + dz * dz);
-}
-
 inline float max_abs(Vec3 v) { return std::max(std::fabs(v.x), std::max(std::fabs(v.y), std::fabs(v.z))); }
 
 // Per block of grains: the largest cutoff r + reach of its grains (-inf if empty) and a
@@ -178,7 +171,8 @@ void cull_blocks(Simulation& sim, const BlockGrid& grid) {
         if (part.program.all_leaves_exact()) {
           const float slack = kBlockSlack * (max_abs(c) + lo_scale + magnitude[p] + half_diagonal + cut);
           const float threshold = cut + half_diagonal + slack;
-          if (part.cull_by_box && box_distance(part.program.bounds(), c) * (1.0f - geom::kCullSlack) >= threshold)
+          if (part.cull_by_box &&
+              std::sqrt(geom::box_distance2(part.program.bounds(), c)) * (1.0f - geom::kCullSlack) >= threshold)
             continue;  // the box alone is far enough
           Vec3 g;
           const float value = part.sign * part.program.evaluate(c, &g, part.sign > 0 ? threshold : INFINITY, es);
@@ -222,18 +216,14 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
           const float cutoff = part.sign > 0 ? ri + margin : INFINITY;
           if (part.cull_by_box) {
             // a solid part whose box is out of reach: no contact (evaluate would say so too)
-            const geom::Aabb& b = part.program.bounds();
-            const float dx = std::max(std::max(b.lo.x - xi.x, xi.x - b.hi.x), 0.0f);
-            const float dy = std::max(std::max(b.lo.y - xi.y, xi.y - b.hi.y), 0.0f);
-            const float dz = std::max(std::max(b.lo.z - xi.z, xi.z - b.hi.z), 0.0f);
             const float reach = cutoff / (1.0f - geom::kCullSlack);
-            if (dx * dx + dy * dy + dz * dz >= reach * reach) continue;
+            if (geom::box_distance2(part.program.bounds(), xi) >= reach * reach) continue;
           }
           Vec3 g;
           const float value = part.sign * part.program.evaluate(xi, &g, cutoff, es);
           if (std::isnan(value)) {
             // never read NaN as "no contact": the grain would pass through the wall
-            if (bad_grain[c] < 0) {
+            if (bad_grain[c] < 0 || lower_user_index(sim, bad_grain[c], i)) {
               bad_grain[c] = i;
               bad_part[c] = static_cast<std::int32_t>(p);
             }
@@ -252,11 +242,13 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
     for (auto& chunk : chunks) chunk.clear();
   }
   (void)ctx;
-  for (size_t c = 0; c < bad_grain.size(); ++c)
-    if (bad_grain[c] >= 0)
-      throw StepError("wall " + std::to_string(sim.parts[static_cast<size_t>(bad_part[c])].wall) +
-                      " evaluates to NaN at grain " + std::to_string(sim.ids[bad_grain[c]]) +
-                      " (extreme geometry for float32?); the state is unchanged");
+  size_t bad = 0;
+  for (size_t c = 1; c < bad_grain.size(); ++c)
+    if (bad_grain[c] >= 0 && (bad_grain[bad] < 0 || lower_user_index(sim, bad_grain[bad], bad_grain[c]))) bad = c;
+  if (bad_grain[bad] >= 0)
+    throw StepError("wall " + std::to_string(sim.parts[static_cast<size_t>(bad_part[bad])].wall) +
+                    " evaluates to NaN at grain " + std::to_string(sim.ids[bad_grain[bad]]) +
+                    " (extreme geometry for float32?); the state is unchanged");
   gather_chunks(sim.threads, s.contacts, static_cast<size_t>(s.n_particle_contacts), chunks, n_chunks);
   sim.stats.wall_contacts = static_cast<std::int64_t>(s.contacts.size()) - s.n_particle_contacts;
 }

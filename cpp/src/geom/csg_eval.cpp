@@ -18,17 +18,9 @@ namespace {
 // max() that compiles to one instruction (std::fmax must honour NaN, so it is a call).
 inline float fast_max(float a, float b) { return a > b ? a : b; }
 
-// Distance from x to a box; 0 inside.
-inline float box_distance(const Aabb& b, Vec3 x) {
-  const float dx = fast_max(fast_max(b.lo.x - x.x, x.x - b.hi.x), 0.0f);
-  const float dy = fast_max(fast_max(b.lo.y - x.y, x.y - b.hi.y), 0.0f);
-  const float dz = fast_max(fast_max(b.lo.z - x.z, x.z - b.hi.z), 0.0f);
-  return std::sqrt(dx * dx + dy * dy + dz * dz);
-}
-
 // A lower bound of a cullable node's value if x is outside its box, else 0 (no bound).
 inline float cull_bound(const PlacedNode& n, Vec3 x) {
-  return box_distance(n.box, x) * (1.0f - kCullSlack);
+  return std::sqrt(box_distance2(n.box, x)) * (1.0f - kCullSlack);
 }
 
 inline float leaf_local(const PlacedNode& n, Vec3 p, Vec3* g) {

@@ -88,6 +88,15 @@ struct Aabb {
   bool bounded = true;  // false for a half-space: never culled
 };
 
+// Squared distance from x to a box; 0 inside.
+inline float box_distance2(const Aabb& b, Vec3 x) {
+  const auto max = [](float p, float q) { return p > q ? p : q; };
+  const float dx = max(max(b.lo.x - x.x, x.x - b.hi.x), 0.0f);
+  const float dy = max(max(b.lo.y - x.y, x.y - b.hi.y), 0.0f);
+  const float dz = max(max(b.lo.z - x.z, x.z - b.hi.z), 0.0f);
+  return dx * dx + dy * dy + dz * dz;
+}
+
 struct PlacedNode {
   std::int32_t kind = 0;
   bool cullable = false;  // box distance is a lower bound of this node's value
