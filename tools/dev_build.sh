@@ -14,7 +14,7 @@ if [ ! -f "$b/build.ninja" ]; then
     -DSKBUILD_PROJECT_NAME=peclet -DSKBUILD_PROJECT_VERSION=0.1.0 \
     -DPython_EXECUTABLE="$PWD/$py" -Dpybind11_DIR="$($py -m pybind11 --cmakedir)" ${CMAKE_ARGS:-} >/dev/null
 fi
-cmake --build "$b" >/dev/null
+cmake --build "$b" >"$b/build.log" || { cat "$b/build.log"; exit 1; }
 rm -rf "$b/stage"
 mkdir -p "$b/stage"
 cp -rs "$PWD/python/peclet" "$b/stage/peclet"
