@@ -40,12 +40,12 @@
 // carry the weight of a 25-layer bed down to the floor. A warm start that no longer fits
 // is taken back by the sweeps, because the clamps act on the accumulated impulse.
 //
-// Lanes. Rows come in blocks of kLanes that share no grain (partition.cpp), and each
-// kernel below solves four rows at once, one per F4 lane (core/simd.h): the grains of the
-// four rows are gathered into lanes, updated, and scattered back. Because the rows of a
-// block are independent, this is exactly the sequential Gauss-Seidel update of those rows
-// in any order; what the lanes buy is that four (and with the block's two halves, eight)
-// update chains run side by side instead of each row waiting for the one before it.
+// Lanes. Rows come in blocks of kLanes = 8 that share no grain (partition.cpp), and each
+// kernel below solves a whole block at once, one row per F8 lane (core/simd.h): the
+// grains of the eight rows are gathered into lanes, updated, and scattered back. Because
+// the rows of a block are independent, this is exactly the sequential Gauss-Seidel update
+// of those rows in any order; what the lanes buy is that eight update chains run side by
+// side instead of each row waiting for the one before it.
 #include <algorithm>
 #include <cmath>
 
@@ -197,19 +197,19 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
   });
 }
 
-// The grains of four lanes (rows o..o+3 of a block), gathered into lanes: velocity v,
-// inverse mass m, spin w, inverse inertia i, for a and b. A BodyState is exactly the two
-// four-float groups (v, m) and (w, i), so a gather is two 4x4 transposes per side.
+// The grains of a block's eight rows, gathered into lanes: velocity v, inverse mass m,
+// spin w, inverse inertia i, for a and b. A BodyState is exactly the eight floats
+// (v, m, w, i), so a gather is one 8x8 transpose per side.
 struct LaneBodies {
-  float* pa[4];
-  float* pb[4];
-  V4 av, aw, bv, bw;
-  F4 am, ai, bm, bi;
+  float* pa[kLanes];
+  float* pb[kLanes];
+  V8 av, aw, bv, bw;
+  F8 am, ai, bm, bi;
 
-  LaneBodies(Simulation::Scratch& s, const RowBlock& B, int o) {
-    for (int l = 0; l < 4; ++l) {
-      pa[l] = reinterpret_cast<float*>(&s.body[B.a[o + l]]);
-      pb[l] = reinterpret_cast<float*>(&s.body[B.b[o + l]]);
+  LaneBodies(Simulation::Scratch& s, const RowBlock& B) {
+    for (int l = 0; l < kLanes; ++l) {
+      pa[l] = reinterpret_cast<float*>(&s.body[B.a[l]]);
+      pb[l] = reinterpret_cast<float*>(&s.body[B.b[l]]);
     }
     gather(pa, av, am, aw, ai);
     gather(pb, bv, bm, bw, bi);
@@ -220,18 +220,18 @@ struct LaneBodies {
   }
   // relative velocity of the surfaces at the contact point: the arms lie along n, so it
   // is (v_a - v_b) - (r_a w_a + r_b w_b) x n
-  V4 relative_velocity(V4 n, F4 ra, F4 rb) const { return (av - bv) - cross(ra * aw + rb * bw, n); }
+  V8 relative_velocity(V8 n, F8 ra, F8 rb) const { return (av - bv) - cross(ra * aw + rb * bw, n); }
   // Normal impulse change dn: along n through both centres, so it moves no spin.
   // Returns the relative-velocity change.
-  V4 push_normal(V4 n, F4 dn) {
+  V8 push_normal(V8 n, F8 dn) {
     av += (am * dn) * n;
     bv -= (bm * dn) * n;
     return ((am + bm) * dn) * n;
   }
   // Tangential impulse change d at the contact point: a changes spin by -(i r_a) (n x d),
   // b by +(...) with its own arm, through the arm -r_a n and +r_b n.
-  void push_tangential(V4 n, F4 ra, F4 rb, V4 d) {
-    const V4 c = cross(n, d);
+  void push_tangential(V8 n, F8 ra, F8 rb, V8 d) {
+    const V8 c = cross(n, d);
     av += am * d;
     bv -= bm * d;
     aw -= (ai * ra) * c;
@@ -239,105 +239,99 @@ struct LaneBodies {
   }
 
  private:
-  static void gather(float* const p[4], V4& v, F4& m, V4& w, F4& i) {
-    F4 t[4];
-    transpose4(p, t);
+  static void gather(float* const p[kLanes], V8& v, F8& m, V8& w, F8& i) {
+    F8 t[8];
+    transpose8(p, t);
     v = {t[0], t[1], t[2]}, m = t[3];
-    const float* const q[4] = {p[0] + 4, p[1] + 4, p[2] + 4, p[3] + 4};
-    transpose4(q, t);
-    w = {t[0], t[1], t[2]}, i = t[3];
+    w = {t[4], t[5], t[6]}, i = t[7];
   }
-  static void scatter(float* const p[4], V4 v, F4 m, V4 w, F4 i) {
-    const F4 t[4] = {v.x, v.y, v.z, m};
-    untranspose4(t, p);
-    float* const q[4] = {p[0] + 4, p[1] + 4, p[2] + 4, p[3] + 4};
-    const F4 u[4] = {w.x, w.y, w.z, i};
-    untranspose4(u, q);
+  static void scatter(float* const p[kLanes], V8 v, F8 m, V8 w, F8 i) {
+    const F8 t[8] = {v.x, v.y, v.z, m, w.x, w.y, w.z, i};
+    untranspose8(t, p);
   }
 };
 
-inline V4 load_v4(const float* x, const float* y, const float* z, int o) { return {load4(x + o), load4(y + o), load4(z + o)}; }
-inline void store_v4(float* x, float* y, float* z, int o, V4 v) {
-  store4(x + o, v.x);
-  store4(y + o, v.y);
-  store4(z + o, v.z);
+inline V8 load_v8(const float* x, const float* y, const float* z) { return {load8(x), load8(y), load8(z)}; }
+inline void store_v8(float* x, float* y, float* z, V8 v) {
+  store8(x, v.x);
+  store8(y, v.y);
+  store8(z, v.z);
 }
 
 // Moves the tangential impulses of lanes `on` toward the target tangential velocity,
 // inside the Coulomb disc of radius `limit`, and applies the change. Returns the size of
 // the relative-velocity change in each lane (0 where off).
-inline F4 relax_tangential(RowBlock& B, int o, LaneBodies& L, V4 n, F4 ra, F4 rb, V4 vr, V4 target, F4 limit, M4 on) {
-  const F4 mass_t = load4(B.mass_t + o);
-  const V4 vt = vr - dot(vr, n) * n;
-  const V4 lt0 = load_v4(B.ltx, B.lty, B.ltz, o);
-  V4 lt = lt0 + mass_t * (target - vt);
-  const F4 l2 = dot(lt, lt);
-  lt = select4(l2 > limit * limit, (limit / sqrt4(l2)) * lt, lt);
-  lt = select4(on, lt, lt0);
-  const V4 d = lt - lt0;
-  store_v4(B.ltx, B.lty, B.ltz, o, lt);
+inline F8 relax_tangential(RowBlock& B, LaneBodies& L, V8 n, F8 ra, F8 rb, V8 vr, V8 target, F8 limit, M8 on) {
+  const F8 mass_t = load8(B.mass_t);
+  const V8 vt = vr - dot(vr, n) * n;
+  const V8 lt0 = load_v8(B.ltx, B.lty, B.ltz);
+  V8 lt = lt0 + mass_t * (target - vt);
+  const F8 l2 = dot(lt, lt);
+  lt = select8(l2 > limit * limit, (limit / sqrt8(l2)) * lt, lt);
+  lt = select8(on, lt, lt0);
+  const V8 d = lt - lt0;
+  store_v8(B.ltx, B.lty, B.ltz, lt);
   L.push_tangential(n, ra, rb, d);
-  return select4(on, sqrt4(dot(d, d)) / mass_t, splat4(0.0f));
+  return select8(on, sqrt8(dot(d, d)) / mass_t, splat8(0.0f));
 }
 
-// One projected Gauss-Seidel update of four rows. Returns the largest relative-velocity
-// change. This is the inner loop of the solver.
-inline float relax_lanes(Simulation::Scratch& s, RowBlock& B, int o) {
-  LaneBodies L(s, B, o);
-  const V4 n = load_v4(B.nx, B.ny, B.nz, o);
-  const F4 ra = load4(B.ra + o), rb = load4(B.rb + o);
-  const F4 mass_n = load4(B.mass_n + o), lambda_n = load4(B.lambda_n + o), zero = splat4(0.0f);
-  const M4 live = mass_n > zero;
-  V4 vr = L.relative_velocity(n, ra, rb);
+// One projected Gauss-Seidel update of a block's rows. Returns the largest
+// relative-velocity change. This is the inner loop of the solver.
+inline float relax_block(Simulation::Scratch& s, RowBlock& B) {
+  LaneBodies L(s, B);
+  const V8 n = load_v8(B.nx, B.ny, B.nz);
+  const F8 ra = load8(B.ra), rb = load8(B.rb);
+  const F8 mass_n = load8(B.mass_n), lambda_n = load8(B.lambda_n), zero = splat8(0.0f);
+  const M8 live = mass_n > zero;
+  V8 vr = L.relative_velocity(n, ra, rb);
   // normal
-  const F4 ln = max4(lambda_n + mass_n * (load4(B.bias + o) - dot(vr, n)), zero);
-  const F4 dn = ln - lambda_n;
-  store4(B.lambda_n + o, ln);
+  const F8 ln = max8(lambda_n + mass_n * (load8(B.bias) - dot(vr, n)), zero);
+  const F8 dn = ln - lambda_n;
+  store8(B.lambda_n, ln);
   vr += L.push_normal(n, dn);
-  F4 change = select4(live, abs4(dn) / mass_n, zero);
+  F8 change = select8(live, abs8(dn) / mass_n, zero);
   // Coulomb friction on the surface velocity
-  const F4 mu = load4(B.mu + o);
-  change = max4(change, relax_tangential(B, o, L, n, ra, rb, vr, V4{zero, zero, zero}, mu * ln, live & (mu > zero)));
+  const F8 mu = load8(B.mu);
+  change = max8(change, relax_tangential(B, L, n, ra, rb, vr, V8{zero, zero, zero}, mu * ln, live & (mu > zero)));
   L.store();
-  return hmax4(change);
+  return hmax8(change);
 }
 
-// Restitution and impact friction for the colliding rows among four: the Newton target
+// Restitution and impact friction for the colliding rows of a block: the Newton target
 // v_n = -e v_n0 on the pre-solve approach speed, then friction inside the cone of the
 // raised normal impulse, toward v_t = -beta v_t0 (0 without tangential restitution), so a
 // sliding impact gets its full mu (1 + e) m v_n of friction. Iterated like the relax
 // sweeps: one sweep over simultaneous impacts can leave a pair separating faster than
 // it came in, and the iteration converges to the energy-consistent answer.
-inline float restitute_lanes(Simulation::Scratch& s, RowBlock& B, const ImpactBlock& I, int o, F4 threshold,
-                             F4 beta) {
-  const F4 mass_n = load4(B.mass_n + o), lambda_n = load4(B.lambda_n + o), vn0 = load4(B.vn0 + o), zero = splat4(0.0f);
-  const M4 colliding = (mass_n > zero) & (lambda_n > zero) & (vn0 < zero - threshold);
-  if (!any4(colliding)) return 0.0f;
-  LaneBodies L(s, B, o);
-  const V4 n = load_v4(B.nx, B.ny, B.nz, o);
-  const F4 ra = load4(B.ra + o), rb = load4(B.rb + o), e = load4(I.e + o);
-  V4 vr = L.relative_velocity(n, ra, rb);
-  const M4 bounce = colliding & (e > zero);
-  const F4 ln = select4(bounce, max4(lambda_n + mass_n * ((zero - e) * vn0 - dot(vr, n)), zero), lambda_n);
-  const F4 dn = ln - lambda_n;
-  store4(B.lambda_n + o, ln);
+inline float restitute_block(Simulation::Scratch& s, RowBlock& B, const ImpactBlock& I, F8 threshold, F8 beta) {
+  const F8 mass_n = load8(B.mass_n), lambda_n = load8(B.lambda_n), vn0 = load8(B.vn0), zero = splat8(0.0f);
+  const M8 colliding = (mass_n > zero) & (lambda_n > zero) & (vn0 < zero - threshold);
+  if (!any8(colliding)) return 0.0f;
+  LaneBodies L(s, B);
+  const V8 n = load_v8(B.nx, B.ny, B.nz);
+  const F8 ra = load8(B.ra), rb = load8(B.rb), e = load8(I.e);
+  V8 vr = L.relative_velocity(n, ra, rb);
+  const M8 bounce = colliding & (e > zero);
+  const F8 ln = select8(bounce, max8(lambda_n + mass_n * ((zero - e) * vn0 - dot(vr, n)), zero), lambda_n);
+  const F8 dn = ln - lambda_n;
+  store8(B.lambda_n, ln);
   vr += L.push_normal(n, dn);
-  F4 change = select4(bounce, abs4(dn) / mass_n, zero);
-  const F4 mu = load4(B.mu + o);
-  const V4 target = (zero - beta) * load_v4(I.vtx, I.vty, I.vtz, o);
-  change = max4(change, relax_tangential(B, o, L, n, ra, rb, vr, target, mu * ln, colliding & (mu > zero)));
+  F8 change = select8(bounce, abs8(dn) / mass_n, zero);
+  const F8 mu = load8(B.mu);
+  const V8 target = (zero - beta) * load_v8(I.vtx, I.vty, I.vtz);
+  change = max8(change, relax_tangential(B, L, n, ra, rb, vr, target, mu * ln, colliding & (mu > zero)));
   L.store();
-  return hmax4(change);
+  return hmax8(change);
 }
 
 // Last step's impulses, applied once before the sweeps.
-inline void warm_start_lanes(Simulation::Scratch& s, RowBlock& B, int o) {
-  LaneBodies L(s, B, o);
-  const V4 n = load_v4(B.nx, B.ny, B.nz, o);
-  const F4 ra = load4(B.ra + o), rb = load4(B.rb + o), ln = load4(B.lambda_n + o);
-  const V4 j = ln * n + load_v4(B.ltx, B.lty, B.ltz, o);
+inline void warm_start_block(Simulation::Scratch& s, RowBlock& B) {
+  LaneBodies L(s, B);
+  const V8 n = load_v8(B.nx, B.ny, B.nz);
+  const F8 ra = load8(B.ra), rb = load8(B.rb), ln = load8(B.lambda_n);
+  const V8 j = ln * n + load_v8(B.ltx, B.lty, B.ltz);
   L.av += L.am * j;
-  L.aw += L.ai * cross((splat4(0.0f) - ra) * n, j);
+  L.aw += L.ai * cross((splat8(0.0f) - ra) * n, j);
   L.bv -= L.bm * j;
   L.bw -= L.bi * cross(rb * n, j);
   L.store();
@@ -371,8 +365,7 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
   sweep_slabs(sim, 1, [&](std::int64_t lo, std::int64_t hi) {
     for (std::int64_t blk = lo / kLanes; blk < hi / kLanes; ++blk) {
       RowBlock& B = s.blocks[blk];
-      warm_start_lanes(s, B, 0);
-      warm_start_lanes(s, B, 4);
+      warm_start_block(s, B);
       if (!rolling) continue;
       for (int l = 0; l < kLanes; ++l) {
         const Vec3 lr = s.extra[blk * kLanes + l].lambda_r;
@@ -391,20 +384,20 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
     float m = 0.0f;
     for (std::int64_t blk = lo / kLanes; blk < hi / kLanes; ++blk) {
       RowBlock& B = s.blocks[blk];
-      m = std::max(m, std::max(relax_lanes(s, B, 0), relax_lanes(s, B, 4)));
+      m = std::max(m, relax_block(s, B));
       if (rolling)
         for (int l = 0; l < kLanes; ++l) relax_rolling(s, B, l, s.extra[blk * kLanes + l], sim.material.rolling_friction);
     }
     return m;
   });
-  const F4 threshold = splat4(ctx.rest_threshold), beta = splat4(sim.material.tangential_restitution);
+  const F8 threshold = splat8(ctx.rest_threshold), beta = splat8(sim.material.tangential_restitution);
   sim.stats.restitution_sweeps =
       sweep_slabs_until(sim, std::max(1, sim.velocity_iterations), tol, [&](std::int64_t lo, std::int64_t hi) {
         float m = 0.0f;
         for (std::int64_t blk = lo / kLanes; blk < hi / kLanes; ++blk) {
           RowBlock& B = s.blocks[blk];
           const ImpactBlock& I = s.impacts[blk];
-          m = std::max(m, std::max(restitute_lanes(s, B, I, 0, threshold, beta), restitute_lanes(s, B, I, 4, threshold, beta)));
+          m = std::max(m, restitute_block(s, B, I, threshold, beta));
         }
         return m;
       });

@@ -1,13 +1,14 @@
 // SPDX-License-Identifier: MIT
-// Four float lanes, for kernels that solve four independent rows at once.
+// Float lanes, for kernels that solve independent rows at once.
 //
-// F4 is the smallest SIMD vocabulary the solver needs: lane-wise + - * /, sqrt, max,
-// comparisons into masks, and a select. On x86-64 it is SSE2, which every x86-64 CPU has,
-// so wheels need no CPU dispatch; elsewhere it is a plain array of four floats that the
-// compiler may vectorise. Every operation is a correctly rounded IEEE single-precision
-// operation on each lane (no fused multiply-add, no approximate reciprocal), so a lane
-// computes bit for bit what the same expression computes on scalars, and results do not
-// depend on which backend was compiled. max follows SSE: max(a, b) = a > b ? a : b.
+// F4 (four lanes) and F8 (eight, a whole row block) are the smallest SIMD vocabulary the
+// solver needs: lane-wise + - * /, sqrt, max, comparisons into masks, and a select. On
+// x86-64, F4 is SSE2, which every x86-64 CPU has, so wheels need no CPU dispatch;
+// elsewhere it is a plain array of four floats that the compiler may vectorise. Every
+// operation is a correctly rounded IEEE single-precision operation on each lane (no fused
+// multiply-add, no approximate reciprocal), so a lane computes bit for bit what the same
+// expression computes on scalars, and results do not depend on which backend was compiled.
+// max follows SSE: max(a, b) = a > b ? a : b.
 #pragma once
 
 #include <cstdint>
@@ -119,17 +120,84 @@ inline void untranspose4(const F4 in[4], float* const p[4]) {
 inline F4& operator+=(F4& a, F4 b) { return a = a + b; }
 inline F4& operator-=(F4& a, F4 b) { return a = a - b; }
 
-// Three lanes-of-four: the x, y and z components of four vectors.
-struct V4 {
-  F4 x, y, z;
+// Three lane values: the x, y and z components of four (V4) or eight (V8) vectors.
+template <class F>
+struct Lanes3 {
+  F x, y, z;
 };
-inline V4 operator+(V4 a, V4 b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
-inline V4 operator-(V4 a, V4 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
-inline V4 operator*(F4 s, V4 a) { return {s * a.x, s * a.y, s * a.z}; }
-inline V4& operator+=(V4& a, V4 b) { return a = a + b; }
-inline V4& operator-=(V4& a, V4 b) { return a = a - b; }
-inline F4 dot(V4 a, V4 b) { return (a.x * b.x + a.y * b.y) + a.z * b.z; }
-inline V4 cross(V4 a, V4 b) { return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; }
+template <class F>
+inline Lanes3<F> operator+(Lanes3<F> a, Lanes3<F> b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
+template <class F>
+inline Lanes3<F> operator-(Lanes3<F> a, Lanes3<F> b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+template <class F>
+inline Lanes3<F> operator*(F s, Lanes3<F> a) { return {s * a.x, s * a.y, s * a.z}; }
+template <class F>
+inline Lanes3<F>& operator+=(Lanes3<F>& a, Lanes3<F> b) { return a = a + b; }
+template <class F>
+inline Lanes3<F>& operator-=(Lanes3<F>& a, Lanes3<F> b) { return a = a - b; }
+template <class F>
+inline F dot(Lanes3<F> a, Lanes3<F> b) { return (a.x * b.x + a.y * b.y) + a.z * b.z; }
+template <class F>
+inline Lanes3<F> cross(Lanes3<F> a, Lanes3<F> b) {
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+using V4 = Lanes3<F4>;
 inline V4 select4(M4 m, V4 a, V4 b) { return {select4(m, a.x, b.x), select4(m, a.y, b.y), select4(m, a.z, b.z)}; }
+
+// Eight float lanes: a whole row block (dem/simulation.h, kLanes = 8) in one value, as
+// two F4 halves (the low one lanes 0-3), so a kernel solves a block in one pass instead
+// of two four-lane calls (the velocity sweeps got 7-9 % faster). An AVX build with one
+// 256-bit register per F8 gave the same bits and no measurable speed-up: the sweeps wait
+// on memory and on their dependency chains, not on arithmetic.
+struct F8 {
+  F4 lo, hi;
+};
+struct M8 {
+  M4 lo, hi;
+};
+
+inline F8 load8(const float* p) { return {load4(p), load4(p + 4)}; }  // 16-byte aligned
+inline void store8(float* p, F8 a) { store4(p, a.lo), store4(p + 4, a.hi); }
+inline F8 splat8(float x) { return {splat4(x), splat4(x)}; }
+inline F8 operator+(F8 a, F8 b) { return {a.lo + b.lo, a.hi + b.hi}; }
+inline F8 operator-(F8 a, F8 b) { return {a.lo - b.lo, a.hi - b.hi}; }
+inline F8 operator*(F8 a, F8 b) { return {a.lo * b.lo, a.hi * b.hi}; }
+inline F8 operator/(F8 a, F8 b) { return {a.lo / b.lo, a.hi / b.hi}; }
+inline F8 sqrt8(F8 a) { return {sqrt4(a.lo), sqrt4(a.hi)}; }
+inline F8 max8(F8 a, F8 b) { return {max4(a.lo, b.lo), max4(a.hi, b.hi)}; }
+inline F8 abs8(F8 a) { return {abs4(a.lo), abs4(a.hi)}; }
+inline M8 operator>(F8 a, F8 b) { return {a.lo > b.lo, a.hi > b.hi}; }
+inline M8 operator<(F8 a, F8 b) { return {a.lo < b.lo, a.hi < b.hi}; }
+inline M8 operator&(M8 a, M8 b) { return {a.lo & b.lo, a.hi & b.hi}; }
+inline F8 select8(M8 m, F8 a, F8 b) { return {select4(m.lo, a.lo, b.lo), select4(m.hi, a.hi, b.hi)}; }
+inline bool any8(M8 m) { return any4(m.lo) || any4(m.hi); }
+inline float hmax8(F8 a) { return hmax4(max4(a.lo, a.hi)); }
+// Rows p[0..7] of eight floats (16-byte aligned) become columns: out[j] holds p[0][j],
+// ..., p[7][j].
+inline void transpose8(const float* const p[8], F8 out[8]) {
+  F4 t[4];
+  for (int half = 0; half < 2; ++half)
+    for (int c = 0; c < 8; c += 4) {
+      const float* const q[4] = {p[4 * half] + c, p[4 * half + 1] + c, p[4 * half + 2] + c, p[4 * half + 3] + c};
+      transpose4(q, t);
+      for (int j = 0; j < 4; ++j) (half == 0 ? out[c + j].lo : out[c + j].hi) = t[j];
+    }
+}
+// The inverse: column j of `in` is written to p[0][j], ..., p[7][j].
+inline void untranspose8(const F8 in[8], float* const p[8]) {
+  F4 t[4];
+  for (int half = 0; half < 2; ++half)
+    for (int c = 0; c < 8; c += 4) {
+      float* const q[4] = {p[4 * half] + c, p[4 * half + 1] + c, p[4 * half + 2] + c, p[4 * half + 3] + c};
+      for (int j = 0; j < 4; ++j) t[j] = half == 0 ? in[c + j].lo : in[c + j].hi;
+      untranspose4(t, q);
+    }
+}
+
+inline F8& operator+=(F8& a, F8 b) { return a = a + b; }
+inline F8& operator-=(F8& a, F8 b) { return a = a - b; }
+
+using V8 = Lanes3<F8>;
+inline V8 select8(M8 m, V8 a, V8 b) { return {select8(m, a.x, b.x), select8(m, a.y, b.y), select8(m, a.z, b.z)}; }
 
 }  // namespace peclet
