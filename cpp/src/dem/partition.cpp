@@ -127,19 +127,35 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
   const int n_slabs = static_cast<int>(s.slab_layer.size()) - 1;
   const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
   const std::int64_t per_layer = static_cast<std::int64_t>(s.dims[0]) * s.dims[1];
-  // slab of each layer, then the contacts of each slab in canonical order
+  // slab of each layer
   std::vector<std::int32_t> slab_of_layer(static_cast<size_t>(s.dims[2]));
   for (int k = 0; k < n_slabs; ++k)
     for (int z = s.slab_layer[k]; z < s.slab_layer[k + 1]; ++z) slab_of_layer[z] = k;
+  // The contacts of each slab in canonical order: its grain pairs, then its wall contacts.
+  // The pairs need no sorting: the pair search visits grains in cell order, so the slab of
+  // a pair's first grain never decreases along the list and each slab's pairs are a run,
+  // found by binary search. Only the wall contacts (found in storage order) are bucketed.
+  const auto slab_of = [&](std::int64_t k) { return slab_of_layer[s.cell_of[s.contacts[k].a] / per_layer]; };
+  const std::int64_t n_pairs = s.n_particle_contacts;
+  std::vector<std::int64_t> pair_start(static_cast<size_t>(n_slabs) + 1), start(pair_start.size(), 0);
+  for (int k = 0; k <= n_slabs; ++k) {
+    std::int64_t lo = 0, hi = n_pairs;  // the first pair whose slab is >= k
+    while (lo < hi) {
+      const std::int64_t mid = lo + (hi - lo) / 2;
+      if (slab_of(mid) < k) lo = mid + 1;
+      else hi = mid;
+    }
+    pair_start[k] = lo;
+  }
+  for (std::int64_t k = n_pairs; k < n_contacts; ++k) ++start[slab_of(k) + 1];
+  for (int k = 0; k < n_slabs; ++k) start[k + 1] += start[k];
+  for (int k = 0; k <= n_slabs; ++k) start[k] += pair_start[k];  // walls before k, plus pairs before k
   auto& by_slab = s.by_slab;
   by_slab.resize(static_cast<size_t>(n_contacts));
-  std::vector<std::int64_t> start(static_cast<size_t>(n_slabs) + 1, 0);
-  const auto slab_of = [&](std::int64_t k) { return slab_of_layer[s.cell_of[s.contacts[k].a] / per_layer]; };
-  for (std::int64_t k = 0; k < n_contacts; ++k) ++start[slab_of(k) + 1];
-  for (int k = 0; k < n_slabs; ++k) start[k + 1] += start[k];
   {
-    std::vector<std::int64_t> next(start.begin(), start.end() - 1);
-    for (std::int64_t k = 0; k < n_contacts; ++k) by_slab[next[slab_of(k)]++] = static_cast<std::int32_t>(k);
+    std::vector<std::int64_t> next(static_cast<size_t>(n_slabs));
+    for (int k = 0; k < n_slabs; ++k) next[k] = start[k] + (pair_start[k + 1] - pair_start[k]);
+    for (std::int64_t k = n_pairs; k < n_contacts; ++k) by_slab[next[slab_of(k)]++] = static_cast<std::int32_t>(k);
   }
   // pack each slab into blocks, even slabs together, then odd slabs
   const std::int64_t n = sim.size();
@@ -152,6 +168,8 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
     const int count = parity == 0 ? s.n_even_slabs : n_slabs / 2;
     parallel_tasks(sim.threads, count, [&](std::int64_t t) {
       const int k = parity + 2 * static_cast<int>(t);
+      for (std::int64_t i = pair_start[k]; i < pair_start[k + 1]; ++i)
+        by_slab[start[k] + (i - pair_start[k])] = static_cast<std::int32_t>(i);
       pack_slab(sim, &by_slab[start[k]], start[k + 1] - start[k], k, s.last_slab, s.last_block, packed[k]);
     });
   }
