@@ -107,7 +107,12 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
     g.ids[j] = sim.ids[i];
   });
   // warm-start memory in the new numbering, CSR by the key's first grain, impulses
-  // oriented for that grain; pair keys are (min, max), which renumbering can swap
+  // oriented for that grain; pair keys are (min, max), which renumbering can swap. A
+  // pair's second grain comes after its first in cell order (the half stencil of
+  // contacts.cpp), so every row of a slab has its first grain among the slab's own
+  // grains: each slab counts and fills its own part of the CSR, slabs in parallel, and
+  // the entries are the ones a serial pass over all rows writes, in the same order. A
+  // periodic z axis wraps the stencil into the first slab, so there one pass runs.
   const auto& extra = s.extra;
   const auto key = [&](const RowExtra& x, float& orient) {
     if (x.second < 0) return std::pair{rank[x.first], x.second};
@@ -116,24 +121,37 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
     orient = -orient;
     return std::pair{g, f};
   };
+  const auto& slab_rows = s.slab_rows;
+  const bool by_slab = !sim.periodic[2] && slab_rows.size() > 2;
+  const auto over_slabs = [&](auto&& f) {
+    if (by_slab)
+      parallel_tasks(sim.threads, static_cast<std::int64_t>(slab_rows.size()) - 1,
+                     [&](std::int64_t p) { f(slab_rows[p], slab_rows[p + 1]); });
+    else
+      f(std::int64_t{0}, static_cast<std::int64_t>(extra.size()));
+  };
   sim.cache_start.assign(static_cast<size_t>(n) + 1, 0);
-  for (const RowExtra& x : extra) {
-    float orient = 1.0f;
-    if (x.first >= 0) ++sim.cache_start[key(x, orient).first + 1];
-  }
+  over_slabs([&](std::int64_t lo, std::int64_t hi) {
+    for (std::int64_t k = lo; k < hi; ++k) {
+      float orient = 1.0f;
+      if (extra[k].first >= 0) ++sim.cache_start[key(extra[k], orient).first + 1];
+    }
+  });
   for (std::int64_t i = 0; i < n; ++i) sim.cache_start[i + 1] += sim.cache_start[i];
   sim.cache.resize(static_cast<size_t>(sim.cache_start[n]));
   std::vector<std::int32_t> fill(sim.cache_start.begin(), sim.cache_start.end() - 1);
-  for (size_t k = 0; k < extra.size(); ++k) {
-    const RowExtra& x = extra[k];
-    if (x.first < 0) continue;
-    const RowBlock& B = s.blocks[k / kLanes];
-    const size_t l = k % kLanes;
-    float orient = B.a[l] == x.first ? 1.0f : -1.0f;
-    const auto [first, second] = key(x, orient);
-    const Vec3 lt{B.ltx[l], B.lty[l], B.ltz[l]};
-    sim.cache[fill[first]++] = {second, B.lambda_n[l], orient * lt, orient * x.lambda_r};
-  }
+  over_slabs([&](std::int64_t lo, std::int64_t hi) {
+    for (std::int64_t k = lo; k < hi; ++k) {
+      const RowExtra& x = extra[k];
+      if (x.first < 0) continue;
+      const RowBlock& B = s.blocks[k / kLanes];
+      const std::int64_t l = k % kLanes;
+      float orient = B.a[l] == x.first ? 1.0f : -1.0f;
+      const auto [first, second] = key(x, orient);
+      const Vec3 lt{B.ltx[l], B.lty[l], B.ltz[l]};
+      sim.cache[fill[first]++] = {second, B.lambda_n[l], orient * lt, orient * x.lambda_r};
+    }
+  });
   sim.q.swap(g.q);
   sim.inv_mass.swap(g.inv_mass), sim.scale.swap(g.scale), sim.inv_inertia.swap(g.inv_inertia);
   sim.ids.swap(g.ids);
