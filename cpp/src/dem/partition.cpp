@@ -28,12 +28,14 @@
 // row waits for the previous one's velocity update (a latency chain of a hundred cycles
 // per row). Packing is greedy and keeps each grain's rows in their canonical order: a
 // contact goes to the oldest open block that comes after every block already holding one
-// of its grains, or opens a new one; blocks more than kOpenWindow behind the newest are
-// closed (padded). Rows that share no grain commute, so the sweep computes exactly what
-// the canonical Gauss-Seidel sweep computes, only with eight rows in flight; the packing
-// depends on the contact list only.
+// of its grains, or opens a new one; blocks more than 64 behind the newest are closed
+// (padded). Rows that share no grain commute, so the sweep computes exactly what the
+// canonical Gauss-Seidel sweep computes, only with eight rows in flight; the packing
+// depends on the contact list only. (pack_blocks in step.h; the velocity solver packs its
+// impact rows the same way.)
 #include <algorithm>
 #include <cstdint>
+#include <utility>
 
 #include "step.h"
 
@@ -42,59 +44,6 @@ namespace peclet::dem {
 namespace {
 
 constexpr int kMaxSlabs = 64;
-constexpr int kOpenWindow = 64;  // bits of the open-block mask
-
-inline int lowest_set_bit(std::uint64_t m) {  // m != 0
-#if defined(__GNUC__) || defined(__clang__)
-  return __builtin_ctzll(m);
-#else
-  int i = 0;
-  for (; !(m & 1); m >>= 1) ++i;
-  return i;
-#endif
-}
-
-// Packs one slab's contacts (canonical order) into blocks of kLanes grain-disjoint rows.
-// last_slab/last_block remember, per grain, the latest block of this slab holding it;
-// slabs of one parity share no grain, so they can be packed at the same time.
-void pack_slab(const Simulation& sim, const std::int32_t* contact, std::int64_t count, std::int32_t slab,
-               std::vector<std::int32_t>& last_slab, std::vector<std::int32_t>& last_block,
-               std::vector<std::int32_t>& out) {
-  const auto& contacts = sim.s.contacts;
-  std::vector<std::int32_t> fill;  // rows placed in each block
-  std::uint64_t open = 0;          // bit i: block base + i is open
-  std::int32_t base = 0;
-  out.clear();
-  const auto last = [&](std::int32_t g) { return g >= 0 && last_slab[g] == slab ? last_block[g] : -1; };
-  for (std::int64_t i = 0; i < count; ++i) {
-    const std::int32_t k = contact[i];
-    const std::int32_t a = contacts[k].a, b = contacts[k].b;  // b < 0: a wall, no grain
-    const int skip = std::max(last(a), last(b)) + 1 - base;     // open blocks before this are taken
-    const std::uint64_t allowed = skip <= 0 ? open : skip >= kOpenWindow ? 0 : open & (~std::uint64_t{0} << skip);
-    std::int32_t blk;
-    if (allowed != 0) {
-      blk = base + lowest_set_bit(allowed);
-    } else {
-      blk = static_cast<std::int32_t>(fill.size());
-      fill.push_back(0);
-      out.resize(out.size() + kLanes, -1);
-      if (blk - base >= kOpenWindow) {  // slide the window, closing the blocks left behind
-        const int drop = blk - base - (kOpenWindow - 1);
-        open = drop >= kOpenWindow ? 0 : open >> drop;
-        base += drop;
-      }
-      open |= std::uint64_t{1} << (blk - base);
-    }
-    out[static_cast<size_t>(blk) * kLanes + fill[blk]] = k;
-    last_slab[a] = slab;
-    last_block[a] = blk;
-    if (b >= 0) {
-      last_slab[b] = slab;
-      last_block[b] = blk;
-    }
-    if (++fill[blk] == kLanes) open &= ~(std::uint64_t{1} << (blk - base));
-  }
-}
 
 }  // namespace
 
@@ -170,7 +119,13 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
       const int k = parity + 2 * static_cast<int>(t);
       for (std::int64_t i = pair_start[k]; i < pair_start[k + 1]; ++i)
         by_slab[start[k] + (i - pair_start[k])] = static_cast<std::int32_t>(i);
-      pack_slab(sim, &by_slab[start[k]], start[k + 1] - start[k], k, s.last_slab, s.last_block, packed[k]);
+      const std::int32_t* contact = &by_slab[start[k]];
+      pack_blocks(
+          start[k + 1] - start[k],
+          [&](std::int64_t i) {  // b < 0: a wall, no grain
+            return std::pair{s.contacts[contact[i]].a, s.contacts[contact[i]].b};
+          },
+          [&](std::int64_t i) { return contact[i]; }, k, s.last_slab, s.last_block, packed[k]);
     });
   }
   // sweep order: even slabs, then odd

@@ -3,6 +3,8 @@
 #pragma once
 
 #include <algorithm>
+#include <cstdint>
+#include <initializer_list>
 #include <vector>
 
 #include "peclet/dem/simulation.h"
@@ -29,6 +31,61 @@ void check_state(Simulation& sim, const StepContext& ctx);             // checks
 void commit_step(Simulation& sim, const StepContext& ctx);             // step.cpp
 
 Quat integrate_orientation(Quat q, Vec3 w, float dt);   // integrate.cpp
+
+// The index of the lowest set bit of m != 0.
+inline int lowest_set_bit(std::uint64_t m) {
+#if defined(__GNUC__) || defined(__clang__)
+  return __builtin_ctzll(m);
+#else
+  int i = 0;
+  for (; !(m & 1); m >>= 1) ++i;
+  return i;
+#endif
+}
+
+// Packs items 0..count-1, in order, into blocks of kLanes that share no grain, keeping
+// each grain's items in their order (the rule and why: partition.cpp). grains(i) gives
+// item i's two grains (-1: none), id(i) what its lane stores; out gets kLanes entries per
+// block, -1 for padding. last_stamp/last_block remember, per grain, the latest block of
+// the packing named `stamp` that holds it: packings that may share a grain need distinct
+// stamps and must not run at the same time.
+template <class Grains, class Id>
+void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stamp,
+                 std::vector<std::int32_t>& last_stamp, std::vector<std::int32_t>& last_block,
+                 std::vector<std::int32_t>& out) {
+  constexpr int kOpenWindow = 64;  // bits of the open-block mask
+  std::vector<std::int32_t> fill;  // items placed in each block
+  std::uint64_t open = 0;          // bit i: block base + i is open
+  std::int32_t base = 0;
+  out.clear();
+  const auto last = [&](std::int32_t g) { return g >= 0 && last_stamp[g] == stamp ? last_block[g] : -1; };
+  for (std::int64_t i = 0; i < count; ++i) {
+    const auto [a, b] = grains(i);
+    const int skip = std::max(last(a), last(b)) + 1 - base;  // open blocks before this are taken
+    const std::uint64_t allowed = skip <= 0 ? open : skip >= kOpenWindow ? 0 : open & (~std::uint64_t{0} << skip);
+    std::int32_t blk;
+    if (allowed != 0) {
+      blk = base + lowest_set_bit(allowed);
+    } else {
+      blk = static_cast<std::int32_t>(fill.size());
+      fill.push_back(0);
+      out.resize(out.size() + kLanes, -1);
+      if (blk - base >= kOpenWindow) {  // slide the window, closing the blocks left behind
+        const int drop = blk - base - (kOpenWindow - 1);
+        open = drop >= kOpenWindow ? 0 : open >> drop;
+        base += drop;
+      }
+      open |= std::uint64_t{1} << (blk - base);
+    }
+    out[static_cast<size_t>(blk) * kLanes + fill[blk]] = id(i);
+    for (const std::int32_t g : {a, b})
+      if (g >= 0) {
+        last_stamp[g] = stamp;
+        last_block[g] = blk;
+      }
+    if (++fill[blk] == kLanes) open &= ~(std::uint64_t{1} << (blk - base));
+  }
+}
 
 // Whether stored grain j has a lower user index than stored grain i: errors name the
 // lowest user index involved, whatever the (spatial) storage order.
@@ -78,13 +135,13 @@ void sweep_slabs(const Simulation& sim, int sweeps, F&& f) {
   for (int it = 0; it < sweeps; ++it) f(std::int64_t{0}, total);
 }
 
-// Like sweep_slabs, but f returns the largest velocity change it made in its range, and
-// sweeping stops after the first sweep whose largest change is <= tol (at most
+// Like sweep_slabs, over the slab row ranges `rows` (sim.s.slab_rows, or another row set
+// laid out the same way), but f returns the largest velocity change it made in its range,
+// and sweeping stops after the first sweep whose largest change is <= tol (at most
 // max_sweeps). Returns the sweeps run. A maximum is exact in any order, so every thread
 // sees the same value and stops at the same sweep: early exit without losing determinism.
 template <class F>
-int sweep_slabs_until(const Simulation& sim, int max_sweeps, float tol, F&& f) {
-  const auto& rows = sim.s.slab_rows;
+int sweep_slabs_until(const Simulation& sim, const std::vector<std::int32_t>& rows, int max_sweeps, float tol, F&& f) {
   const int n_slabs = static_cast<int>(rows.size()) - 1;
   if (n_slabs <= 0 || max_sweeps <= 0) return 0;
   const int n_even = sim.s.n_even_slabs;
