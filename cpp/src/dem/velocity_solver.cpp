@@ -362,10 +362,11 @@ inline void relax_rolling(Simulation::Scratch& s, const RowBlock& B, int l, RowE
   Bb.w -= Bb.inv_inertia * d;
 }
 
-// The rows that take part in restitution, copied into blocks of their own ("Impacts"
-// in the essay): per slab, the rows that carried impulse and approach faster than the resting
-// threshold, in sweep order, packed grain-disjoint as the partition packs contacts.
-// s.impact_rows names each lane's row (-1: padding), s.impact_slab_rows each slab's range.
+// The rows that take part in restitution, copied into blocks of their own ("Impacts" in
+// the essay): per slab, the rows that carried impulse and approach faster than the
+// resting threshold, in sweep order, packed grain-disjoint as the partition packs
+// contacts. s.impact_rows names each lane's row (-1: padding), s.impact_slab_rows each
+// slab's range.
 void gather_impacts(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const std::int64_t n = sim.size();
