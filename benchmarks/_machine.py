@@ -35,7 +35,7 @@ def git_state() -> dict:
     def git(*a):
         return subprocess.run(["git", *a], cwd=HERE, capture_output=True, text=True).stdout.strip()
     try:
-        dirty = git("status", "--porcelain", "--untracked-files=no", "--", "cpp", "python")
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", ":/cpp", ":/python")  # from the top
         return {"commit": git("rev-parse", "--short", "HEAD"), "solver_sources_modified": bool(dirty)}
     except OSError:
         return {}
