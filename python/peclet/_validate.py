@@ -71,6 +71,13 @@ def _fit_float32(name: str, arr: np.ndarray, allow_nonfinite: bool = False) -> n
 def float_vector(name: str, value: Any, length: int) -> tuple[float, ...]:
     """A sequence of `length` finite floats that fit in float32 (bool, complex, object and
     str refused with TypeError, a wrong length with ValueError)."""
+    if type(value) in (tuple, list) and len(value) == length and all(
+            type(x) is float or (type(x) is int and -2**63 <= x < 2**63) for x in value):
+        # the common case, a few plain numbers, decided without numpy (this runs every
+        # step); anything else, or a value to refuse, takes the numpy path and its messages
+        out = tuple(float(x) for x in value)
+        if all(math.isfinite(x) and abs(x) <= F32_MAX for x in out):
+            return out
     arr = _as_array(name, value, f"{length} real numbers")
     if arr.dtype.kind not in "fiu":
         raise TypeError(f"{name} must be {length} real numbers, got dtype {arr.dtype}: {value!r}")

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
 
 from peclet import _peclet, dem
 from peclet.core import geom
@@ -400,3 +402,39 @@ def test_grains_on_the_domain_faces_are_inside():
     lo, hi = sim.get_domain()
     sim.set_positions(np.array([lo, hi], np.float32))  # the faces belong to the domain
     assert sim.num_particles == 2
+
+
+class _Tuple(tuple):
+    """A tuple that float_vector does not take for one: it goes the numpy way."""
+
+
+class _List(list):
+    """The same for lists."""
+
+
+def _outcome(value):
+    from peclet._validate import float_vector
+    try:
+        return "ok", tuple(repr(x) for x in float_vector("v", value, 3))  # repr keeps -0.0 apart
+    except (TypeError, ValueError) as exc:
+        return type(exc).__name__, str(exc)
+
+
+_NUMBER = st.one_of(st.floats(-1e6, 1e6), st.floats(allow_nan=True, allow_infinity=True), st.floats(-4e38, 4e38),
+                    st.integers(-10, 10), st.integers(-2**70, 2**70), st.booleans())
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.one_of(st.lists(_NUMBER, min_size=3, max_size=3), st.lists(_NUMBER, min_size=2, max_size=4)))
+@example([-0.0, 0.0, 1])
+@example([2**63 - 1, -2**63, 0])
+@example([2**63, -1, 0])
+@example([2**63, 1, 0])
+@example([3.4028234663852886e38, -3.4028234663852886e38, 0.0])
+@example([3.4028236e38, 0, 0])
+@example([5e-324, 1e-45, 0])
+def test_plain_number_vectors_take_a_shortcut_with_the_same_results(values):
+    # float_vector reads a tuple or list of plain floats and ints without numpy (it runs
+    # every step); whatever it accepts or refuses must match the numpy path, message and all
+    assert _outcome(tuple(values)) == _outcome(_Tuple(values))
+    assert _outcome(list(values)) == _outcome(_List(values))
