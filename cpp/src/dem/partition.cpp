@@ -119,7 +119,7 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
       const int k = parity + 2 * static_cast<int>(t);
       for (std::int64_t i = pair_start[k]; i < pair_start[k + 1]; ++i)
         by_slab[start[k] + (i - pair_start[k])] = static_cast<std::int32_t>(i);
-      const std::int32_t* contact = &by_slab[start[k]];
+      const std::int32_t* contact = by_slab.data() + start[k];
       pack_blocks(
           start[k + 1] - start[k],
           [&](std::int64_t i) {  // b < 0: a wall, no grain
