@@ -41,13 +41,13 @@ void check_state(Simulation& sim, const StepContext& ctx) {
     for (std::int64_t i = i0; i < i1; ++i) {
       const Vec3 p = s.pos[i].x;
       if (!finite3(p) || !finite3(s.body[i].v) || !finite3(s.body[i].w)) {
-        if (bad < 0 || lower_user_index(sim, bad, i)) bad = i;
+        bad = lowest_user_index(sim, bad, i);
         continue;
       }
       const float c[3] = {p.x, p.y, p.z};
       for (int d = 0; d < 3; ++d)
         if (!sim.periodic[d] && (c[d] < lo[d] || c[d] > hi[d])) {
-          if (out < 0 || lower_user_index(sim, out, i)) out = i;
+          out = lowest_user_index(sim, out, i);
           ++count;
           break;
         }
@@ -58,8 +58,8 @@ void check_state(Simulation& sim, const StepContext& ctx) {
   });
   std::int64_t bad_value = -1, outside = -1, n_outside = 0;
   for (std::int64_t b = 0; b < n_blocks; ++b) {
-    if (first_bad[b] >= 0 && (bad_value < 0 || lower_user_index(sim, bad_value, first_bad[b]))) bad_value = first_bad[b];
-    if (first_out[b] >= 0 && (outside < 0 || lower_user_index(sim, outside, first_out[b]))) outside = first_out[b];
+    bad_value = lowest_user_index(sim, bad_value, first_bad[b]);
+    outside = lowest_user_index(sim, outside, first_out[b]);
     n_outside += count_out[b];
   }
   if (bad_value >= 0)

@@ -71,10 +71,6 @@ void Simulation::step(float step_dt) {
   timer.lap(kStageCheck);
 }
 
-namespace {
-
-}  // namespace
-
 void commit_step(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const std::int64_t n = sim.size();

@@ -87,9 +87,11 @@ void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stam
   }
 }
 
-// Whether stored grain j has a lower user index than stored grain i: errors name the
-// lowest user index involved, whatever the (spatial) storage order.
-inline bool lower_user_index(const Simulation& sim, std::int64_t i, std::int64_t j) { return sim.ids[j] < sim.ids[i]; }
+// Of two stored grains (-1: none), the one with the lower user index (i on a tie): errors
+// name the lowest user index involved, whatever the (spatial) storage order.
+inline std::int64_t lowest_user_index(const Simulation& sim, std::int64_t i, std::int64_t j) {
+  return j >= 0 && (i < 0 || sim.ids[j] < sim.ids[i]) ? j : i;
+}
 Vec3 minimum_image(const Simulation& sim, Vec3 d);       // contacts.cpp
 
 // Replaces dst[offset:] with the chunks' contents in chunk order, copying the chunks in

@@ -223,7 +223,7 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
           const float value = part.sign * part.program.evaluate(xi, &g, cutoff, es);
           if (std::isnan(value)) {
             // never read NaN as "no contact": the grain would pass through the wall
-            if (bad_grain[c] < 0 || lower_user_index(sim, bad_grain[c], i)) {
+            if (lowest_user_index(sim, bad_grain[c], i) != bad_grain[c]) {
               bad_grain[c] = i;
               bad_part[c] = static_cast<std::int32_t>(p);
             }
@@ -244,7 +244,7 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   (void)ctx;
   size_t bad = 0;
   for (size_t c = 1; c < bad_grain.size(); ++c)
-    if (bad_grain[c] >= 0 && (bad_grain[bad] < 0 || lower_user_index(sim, bad_grain[bad], bad_grain[c]))) bad = c;
+    if (lowest_user_index(sim, bad_grain[bad], bad_grain[c]) != bad_grain[bad]) bad = c;
   if (bad_grain[bad] >= 0)
     throw StepError("wall " + std::to_string(sim.parts[static_cast<size_t>(bad_part[bad])].wall) +
                     " evaluates to NaN at grain " + std::to_string(sim.ids[bad_grain[bad]]) +
