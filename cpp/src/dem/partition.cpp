@@ -16,9 +16,9 @@
 // slab k and of the first layer of slab k + 1, never slab k + 2: even slabs are
 // independent of each other, and so are odd slabs. A sweep solves all even slabs in
 // parallel, each slab serially in canonical order, then all odd slabs: two barriers.
-// Which thread takes which slab does not matter (the slabs share no grain), so slabs are
-// handed out dynamically for balance and the answer is still bit-identical for any thread
-// count. The slab count depends on the grid only, never on the threads. A periodic z
+// Which thread takes which slab does not matter (the slabs share no grain), so the answer
+// is bit-identical for any thread count; how slabs are handed to threads for cache reuse
+// and balance is in step.h. The slab count depends on the grid only, never on the threads. A periodic z
 // axis needs an even count (the last slab touches the first); a grid too thin to split
 // runs as one slab.
 //

@@ -90,8 +90,9 @@ constexpr std::int64_t kOverlapBlock = 512;  // blocks of rows
 void solve_positions(Simulation& sim, const StepContext& ctx) {
   const bool periodic = sim.periodic[0] || sim.periodic[1] || sim.periodic[2];
   auto& s = sim.s;
-  sweep_slabs(sim, sim.position_iterations, [&](std::int64_t lo, std::int64_t hi) {
-    for (std::int64_t blk = lo / kLanes; blk < hi / kLanes; ++blk) {
+  const auto& rows = s.slab_rows;
+  sweep_slabs(sim, sim.position_iterations, [&](int k) {
+    for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk) {
       const PositionBlock& P = s.pblocks[blk];
       if (periodic) {
         for (int l = 0; l < kLanes; ++l) project_row(s, P, l, sim, true);

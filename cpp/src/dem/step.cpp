@@ -121,8 +121,7 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   const bool by_slab = !sim.periodic[2] && slab_rows.size() > 2;
   const auto over_slabs = [&](auto&& f) {
     if (by_slab)
-      parallel_tasks(sim.threads, static_cast<std::int64_t>(slab_rows.size()) - 1,
-                     [&](std::int64_t p) { f(slab_rows[p], slab_rows[p + 1]); });
+      sweep_slabs(sim, 1, [&](int p) { f(std::int64_t{slab_rows[p]}, std::int64_t{slab_rows[p + 1]}); });
     else
       f(std::int64_t{0}, static_cast<std::int64_t>(extra.size()));
   };

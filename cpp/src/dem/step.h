@@ -3,6 +3,7 @@
 #pragma once
 
 #include <algorithm>
+#include <atomic>
 #include <cstdint>
 #include <initializer_list>
 #include <vector>
@@ -106,69 +107,142 @@ inline void gather_chunks(const ThreadPolicy& threads, std::vector<ContactPoint>
   });
 }
 
-// Runs f(begin, end) on the row range of every slab, `sweeps` times: each sweep solves
-// the even slabs in parallel, then the odd slabs (see partition.cpp); f works through its
-// range in order on one thread. Slabs of one parity share no grain, so the result does
-// not depend on which thread takes which slab. Ranges are multiples of kLanes rows.
+// Slabs and threads. Slabs of one parity share no grain (partition.cpp), so any thread
+// may solve any of them and the answer is the same. Which thread does is still worth
+// choosing: each thread owns one contiguous run of the even slabs and one of the odd
+// slabs, cut where the rows reach equal shares, the same runs for the whole step. The rows
+// it builds are the rows it sweeps, and the grains of its slabs stay in its core's cache
+// from sweep to sweep instead of moving between cores (handing every slab out dynamically
+// left each thread 15-20 % slower than alone). Equal rows are not equal time, so a thread
+// that finishes its run steals slabs from the far end of another's; the phase then ends
+// within one slab of balanced, and waiting threads spin instead of going to sleep. The
+// runs depend on the rows and the thread count, the results on neither.
+struct OwnedSlabs {
+  int even_lo, even_hi, odd_lo, odd_hi;  // slab ranges in sweep order
+};
+
+// The runs of thread `thread` of `threads`, over the row ranges sim.s.slab_rows.
+inline OwnedSlabs owned_slabs(const Simulation& sim, int thread, int threads) {
+  const auto& rows = sim.s.slab_rows;
+  const int n_even = sim.s.n_even_slabs, n_slabs = static_cast<int>(rows.size()) - 1;
+  // the slab boundary of [first, last) closest to share u / threads of its rows
+  const auto cut = [&](int first, int last, int u) {
+    if (u == 0 || u == threads) return u == 0 ? first : last;
+    const std::int64_t lo = rows[first], target = lo + (rows[last] - lo) * u / threads;
+    int k = first;
+    while (k < last && rows[k + 1] <= target) ++k;
+    if (k < last && rows[k + 1] - target < target - rows[k]) ++k;
+    return k;
+  };
+  return {cut(0, n_even, thread), cut(0, n_even, thread + 1), cut(n_even, n_slabs, thread),
+          cut(n_even, n_slabs, thread + 1)};
+}
+
+// The slabs of one thread's run still to do in the current phase: the owner takes them
+// from the front, other threads from the back. Empty between phases.
+class SlabRun {
+ public:
+  void reset(int lo, int hi) { range_.store(pack(lo, hi)); }
+  int take_front() { return take(true); }
+  int take_back() { return take(false); }
+
+ private:
+  alignas(64) std::atomic<std::uint64_t> range_{0};  // front << 32 | back
+  static std::uint64_t pack(int lo, int hi) { return std::uint64_t(std::uint32_t(lo)) << 32 | std::uint32_t(hi); }
+  int take(bool front) {
+    std::uint64_t r = range_.load();
+    for (;;) {
+      const int lo = static_cast<int>(r >> 32), hi = static_cast<int>(r & 0xffffffffu);
+      if (lo >= hi) return -1;
+      if (range_.compare_exchange_weak(r, front ? pack(lo + 1, hi) : pack(lo, hi - 1))) return front ? lo : hi - 1;
+    }
+  }
+};
+
+// One phase on thread `tid` of `threads`: its own run reset to [lo, hi), then f(k) for
+// every slab it takes, its own first.
+template <class F>
+void run_phase(std::vector<SlabRun>& runs, int tid, int threads, int lo, int hi, F&& f) {
+  runs[tid].reset(lo, hi);
+  for (int k; (k = runs[tid].take_front()) >= 0;) f(k);
+  for (int o = 1; o < threads; ++o)
+    for (int k; (k = runs[(tid + o) % threads].take_back()) >= 0;) f(k);
+}
+
 // Below this many rows a sweep runs on the calling thread: two barriers per sweep cost
 // more than the work of a few thousand rows.
 constexpr std::int64_t kParallelSweepRows = 8192;
 
+inline bool sweep_in_parallel(const Simulation& sim, std::int64_t rows) {
+#ifdef PECLET_HAS_OPENMP
+  return sim.threads.num_threads > 1 && sim.s.slab_rows.size() > 2 && rows >= kParallelSweepRows;
+#else
+  (void)sim, (void)rows;
+  return false;
+#endif
+}
+
+// Runs f(k) for every slab k, `sweeps` times: each sweep solves the even slabs, then the
+// odd slabs; f works through its slab in order on one thread.
 template <class F>
 void sweep_slabs(const Simulation& sim, int sweeps, F&& f) {
-  const auto& rows = sim.s.slab_rows;
-  const int n_slabs = static_cast<int>(rows.size()) - 1;
+  const int n_slabs = static_cast<int>(sim.s.slab_rows.size()) - 1;
   if (n_slabs <= 0 || sweeps <= 0) return;
-  const int n_even = sim.s.n_even_slabs;
-  const std::int64_t total = rows.back();
 #ifdef PECLET_HAS_OPENMP
-  if (sim.threads.num_threads > 1 && n_slabs > 1 && total >= kParallelSweepRows) {
+  if (sweep_in_parallel(sim, sim.s.slab_rows.back())) {
+    std::vector<SlabRun> runs(static_cast<size_t>(sim.threads.num_threads));
 #pragma omp parallel num_threads(sim.threads.num_threads)
-    for (int it = 0; it < sweeps; ++it) {
-#pragma omp for schedule(dynamic, 1)
-      for (int k = 0; k < n_even; ++k) f(rows[k], rows[k + 1]);
-#pragma omp for schedule(dynamic, 1)
-      for (int k = n_even; k < n_slabs; ++k) f(rows[k], rows[k + 1]);
+    {
+      const int tid = omp_get_thread_num(), threads = omp_get_num_threads();
+      const OwnedSlabs own = owned_slabs(sim, tid, threads);
+      for (int it = 0; it < sweeps; ++it) {
+        run_phase(runs, tid, threads, own.even_lo, own.even_hi, f);
+#pragma omp barrier
+        run_phase(runs, tid, threads, own.odd_lo, own.odd_hi, f);
+#pragma omp barrier
+      }
     }
     return;
   }
 #endif
-  (void)n_even;
-  for (int it = 0; it < sweeps; ++it) f(std::int64_t{0}, total);
+  for (int it = 0; it < sweeps; ++it)
+    for (int k = 0; k < n_slabs; ++k) f(k);
 }
 
-// Like sweep_slabs, over the slab row ranges `rows` (sim.s.slab_rows, or another row set
-// laid out the same way), but f returns the largest velocity change it made in its range,
-// and sweeping stops after the first sweep whose largest change is <= tol (at most
-// max_sweeps). Returns the sweeps run. A maximum is exact in any order, so every thread
-// sees the same value and stops at the same sweep: early exit without losing determinism.
+// Like sweep_slabs, but f(k) returns the largest velocity change it made in slab k, and
+// sweeping stops after the first sweep whose largest change is <= tol (at most
+// max_sweeps); `rows` (sim.s.slab_rows, or another row set laid out the same way) only
+// decides whether the sweeps are worth threads. Returns the sweeps run. A maximum is
+// exact in any order, so every thread sees the same value and stops at the same sweep:
+// early exit without losing determinism. Two barriers per sweep: the one after the odd
+// slabs also publishes the maxima, which alternate between two sets of slots so that a
+// slot is never rewritten while a slower thread may still read it.
 template <class F>
 int sweep_slabs_until(const Simulation& sim, const std::vector<std::int32_t>& rows, int max_sweeps, float tol, F&& f) {
   const int n_slabs = static_cast<int>(rows.size()) - 1;
   if (n_slabs <= 0 || max_sweeps <= 0) return 0;
-  const int n_even = sim.s.n_even_slabs;
-  const std::int64_t total = rows.back();
 #ifdef PECLET_HAS_OPENMP
-  if (sim.threads.num_threads > 1 && n_slabs > 1 && total >= kParallelSweepRows) {
-    std::vector<float> part(static_cast<size_t>(sim.threads.num_threads), 0.0f);
+  if (sweep_in_parallel(sim, rows.back())) {
+    const int max_threads = sim.threads.num_threads;
+    std::vector<SlabRun> runs(static_cast<size_t>(max_threads));
+    std::vector<float> part(2 * static_cast<size_t>(max_threads), 0.0f);
     int done = max_sweeps;
-#pragma omp parallel num_threads(sim.threads.num_threads)
+#pragma omp parallel num_threads(max_threads)
     {
-      const int tid = omp_get_thread_num();
+      const int tid = omp_get_thread_num(), threads = omp_get_num_threads();
+      const OwnedSlabs own = owned_slabs(sim, tid, threads);
       for (int it = 0; it < max_sweeps; ++it) {
         float m = 0.0f;
-#pragma omp for schedule(dynamic, 1)
-        for (int k = 0; k < n_even; ++k) m = std::max(m, f(rows[k], rows[k + 1]));
-#pragma omp for schedule(dynamic, 1)
-        for (int k = n_even; k < n_slabs; ++k) m = std::max(m, f(rows[k], rows[k + 1]));
-        part[static_cast<size_t>(tid)] = m;
+        const auto g = [&](int k) { m = std::max(m, f(k)); };
+        run_phase(runs, tid, threads, own.even_lo, own.even_hi, g);
 #pragma omp barrier
-        float all = 0.0f;
-        for (float p : part) all = std::max(all, p);
+        run_phase(runs, tid, threads, own.odd_lo, own.odd_hi, g);
+        float* slots = part.data() + (it % 2) * max_threads;
+        slots[tid] = m;
 #pragma omp barrier
+        const float all = *std::max_element(slots, slots + max_threads);
         if (all <= tol) {
-#pragma omp single nowait
-          done = it + 1;
+          if (tid == 0) done = it + 1;
           break;
         }
       }
@@ -176,9 +250,11 @@ int sweep_slabs_until(const Simulation& sim, const std::vector<std::int32_t>& ro
     return done;
   }
 #endif
-  (void)n_even;
-  for (int it = 0; it < max_sweeps; ++it)
-    if (f(std::int64_t{0}, total) <= tol) return it + 1;
+  for (int it = 0; it < max_sweeps; ++it) {
+    float m = 0.0f;
+    for (int k = 0; k < n_slabs; ++k) m = std::max(m, f(k));
+    if (m <= tol) return it + 1;
+  }
   return max_sweeps;
 }
 

@@ -106,13 +106,11 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
   const bool warm = ctx.dynamics && sim.cache_dt > 0.0f && sim.cache_start.size() == static_cast<size_t>(n) + 1;
   const float warm_scale = warm ? ctx.dt / sim.cache_dt : 0.0f;
   const Material& mat = sim.material;
-  parallel_for(sim.threads, static_cast<std::int64_t>(s.blocks.size()), [&](std::int64_t blk) {
+  // a block of the slab whose sweep position `slab` names its dummy body and position slot
+  const auto build_block = [&](std::int64_t blk, std::int32_t slab) {
     RowBlock& B = s.blocks[blk];
     ImpactBlock& I = s.impacts[blk];
     PositionBlock& P = s.pblocks[blk];
-    // the slab's sweep position names its dummy body and position slot
-    const auto slab = static_cast<std::int32_t>(
-        std::upper_bound(s.slab_rows.begin(), s.slab_rows.end(), blk * kLanes) - s.slab_rows.begin() - 1);
     for (int l = 0; l < kLanes; ++l) {
       const std::int64_t row = blk * kLanes + l;
       const std::int32_t k = s.row_contact[row];
@@ -202,6 +200,10 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
       x.mass_r = iw > 0.0f ? 1.0f / iw : 0.0f;
       x.lambda_r = lr;
     }
+  };
+  // slab by slab, each on the thread that sweeps it
+  sweep_slabs(sim, 1, [&](int slab) {
+    for (std::int64_t blk = s.slab_rows[slab] / kLanes; blk < s.slab_rows[slab + 1] / kLanes; ++blk) build_block(blk, slab);
   });
 }
 
@@ -375,24 +377,23 @@ void gather_impacts(Simulation& sim, const StepContext& ctx) {
   const float threshold = ctx.rest_threshold;
   const auto lane = [&](std::int32_t row) { return std::pair{&s.blocks[row / kLanes], row % kLanes}; };
   s.impact_packed.resize(static_cast<size_t>(std::max(n_slabs, 0)));
-  for (int parity = 0; parity < 2; ++parity) {  // slabs of one parity share no grain
-    const int p0 = parity == 0 ? 0 : s.n_even_slabs, p1 = parity == 0 ? s.n_even_slabs : n_slabs;
-    parallel_tasks(sim.threads, p1 - p0, [&](std::int64_t t) {
-      const int p = p0 + static_cast<int>(t);
-      std::vector<std::int32_t> colliding;
-      for (std::int32_t row = rows[p]; row < rows[p + 1]; ++row) {
-        const auto [B, l] = lane(row);
-        if (B->mass_n[l] > 0.0f && B->lambda_n[l] > 0.0f && B->vn0[l] < 0.0f - threshold) colliding.push_back(row);
-      }
-      pack_blocks(
-          static_cast<std::int64_t>(colliding.size()),
-          [&](std::int64_t i) {
-            const auto [B, l] = lane(colliding[i]);
-            return std::pair{B->a[l], B->b[l] < n ? B->b[l] : -1};  // a wall's virtual body is no grain
-          },
-          [&](std::int64_t i) { return colliding[i]; }, n_slabs + p, s.last_slab, s.last_block, s.impact_packed[p]);
-    });
-  }
+  s.impact_colliding.resize(s.impact_packed.size());
+  // slabs of one parity share no grain, so they may pack at once (stamps: step.h)
+  sweep_slabs(sim, 1, [&](int p) {
+    auto& colliding = s.impact_colliding[p];
+    colliding.clear();
+    for (std::int32_t row = rows[p]; row < rows[p + 1]; ++row) {
+      const auto [B, l] = lane(row);
+      if (B->mass_n[l] > 0.0f && B->lambda_n[l] > 0.0f && B->vn0[l] < 0.0f - threshold) colliding.push_back(row);
+    }
+    pack_blocks(
+        static_cast<std::int64_t>(colliding.size()),
+        [&](std::int64_t i) {
+          const auto [B, l] = lane(colliding[i]);
+          return std::pair{B->a[l], B->b[l] < n ? B->b[l] : -1};  // a wall's virtual body is no grain
+        },
+        [&](std::int64_t i) { return colliding[i]; }, n_slabs + p, s.last_slab, s.last_block, s.impact_packed[p]);
+  });
   auto& at = s.impact_slab_rows;
   at.assign(static_cast<size_t>(std::max(n_slabs, 0)) + 1, 0);
   for (int p = 0; p < n_slabs; ++p) at[p + 1] = at[p] + static_cast<std::int32_t>(s.impact_packed[p].size());
@@ -401,10 +402,9 @@ void gather_impacts(Simulation& sim, const StepContext& ctx) {
   const std::int64_t first_dummy = n + static_cast<std::int64_t>(s.contacts.size()) - s.n_particle_contacts;
   s.impact_blocks.resize(s.impact_rows.size() / kLanes);
   s.impact_iblocks.resize(s.impact_blocks.size());
-  parallel_for(sim.threads, static_cast<std::int64_t>(s.impact_blocks.size()), [&](std::int64_t blk) {
+  const auto copy_block = [&](std::int64_t blk, std::int32_t slab) {
     RowBlock& C = s.impact_blocks[blk];
     ImpactBlock& J = s.impact_iblocks[blk];
-    const auto slab = static_cast<std::int32_t>(std::upper_bound(at.begin(), at.end(), blk * kLanes) - at.begin() - 1);
     for (int l = 0; l < kLanes; ++l) {
       const std::int32_t row = s.impact_rows[blk * kLanes + l];
       if (row < 0) {  // padding: the slab's dummy body against itself, no mass
@@ -424,6 +424,9 @@ void gather_impacts(Simulation& sim, const StepContext& ctx) {
       C.lambda_n[l] = B.lambda_n[k], C.mu[l] = B.mu[k];
       J.e[l] = I.e[k], J.vtx[l] = I.vtx[k], J.vty[l] = I.vty[k], J.vtz[l] = I.vtz[k];
     }
+  };
+  sweep_slabs(sim, 1, [&](int p) {
+    for (std::int64_t blk = at[p] / kLanes; blk < at[p + 1] / kLanes; ++blk) copy_block(blk, p);
   });
 }
 
@@ -435,8 +438,9 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const bool rolling = sim.material.rolling_friction > 0.0f;
   // warm start: apply last step's impulses
-  sweep_slabs(sim, 1, [&](std::int64_t lo, std::int64_t hi) {
-    for (std::int64_t blk = lo / kLanes; blk < hi / kLanes; ++blk) {
+  const auto& rows = s.slab_rows;
+  sweep_slabs(sim, 1, [&](int k) {
+    for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk) {
       RowBlock& B = s.blocks[blk];
       warm_start_block(s, B);
       if (!rolling) continue;
@@ -453,9 +457,9 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
   // resting threshold (what upstream's adaptive stop uses too); with no gravity they
   // always run to the count
   const float tol = 0.02f * ctx.rest_threshold;
-  sim.stats.relax_sweeps = sweep_slabs_until(sim, s.slab_rows, sim.velocity_iterations, tol, [&](std::int64_t lo, std::int64_t hi) {
+  sim.stats.relax_sweeps = sweep_slabs_until(sim, rows, sim.velocity_iterations, tol, [&](int k) {
     float m = 0.0f;
-    for (std::int64_t blk = lo / kLanes; blk < hi / kLanes; ++blk) {
+    for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk) {
       RowBlock& B = s.blocks[blk];
       m = std::max(m, relax_block(s, B));
       if (rolling)
@@ -465,21 +469,24 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
   });
   gather_impacts(sim, ctx);
   const F8 threshold = splat8(ctx.rest_threshold), beta = splat8(sim.material.tangential_restitution);
+  const auto& impact_rows = s.impact_slab_rows;
   sim.stats.restitution_sweeps = sweep_slabs_until(
-      sim, s.impact_slab_rows, std::max(1, sim.velocity_iterations), tol, [&](std::int64_t lo, std::int64_t hi) {
+      sim, impact_rows, std::max(1, sim.velocity_iterations), tol, [&](int k) {
         float m = 0.0f;
-        for (std::int64_t blk = lo / kLanes; blk < hi / kLanes; ++blk)
+        for (std::int64_t blk = impact_rows[k] / kLanes; blk < impact_rows[k + 1] / kLanes; ++blk)
           m = std::max(m, restitute_block(s, s.impact_blocks[blk], s.impact_iblocks[blk], threshold, beta));
         return m;
       });
   // the impulses back to their rows
-  parallel_for(sim.threads, static_cast<std::int64_t>(s.impact_rows.size()), [&](std::int64_t i) {
-    const std::int32_t row = s.impact_rows[i];
-    if (row < 0) return;
-    const RowBlock& C = s.impact_blocks[i / kLanes];
-    RowBlock& B = s.blocks[row / kLanes];
-    const std::int64_t l = i % kLanes, k = row % kLanes;
-    B.lambda_n[k] = C.lambda_n[l], B.ltx[k] = C.ltx[l], B.lty[k] = C.lty[l], B.ltz[k] = C.ltz[l];
+  sweep_slabs(sim, 1, [&](int p) {
+    for (std::int32_t i = impact_rows[p]; i < impact_rows[p + 1]; ++i) {
+      const std::int32_t row = s.impact_rows[i];
+      if (row < 0) continue;
+      const RowBlock& C = s.impact_blocks[i / kLanes];
+      RowBlock& B = s.blocks[row / kLanes];
+      const std::int32_t l = i % kLanes, k = row % kLanes;
+      B.lambda_n[k] = C.lambda_n[l], B.ltx[k] = C.ltx[l], B.lty[k] = C.lty[l], B.ltz[k] = C.ltz[l];
+    }
   });
 }
 

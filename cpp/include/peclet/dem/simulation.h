@@ -229,11 +229,11 @@ class Simulation {
     std::vector<RowExtra> extra;
     std::vector<PositionBlock> pblocks;
     // the restitution sweeps' rows (velocity_solver.cpp): each lane's row, copies of those
-    // rows in blocks, and each slab's range
+    // rows in blocks, and each slab's range; per slab, its colliding rows and their packing
     std::vector<std::int32_t> impact_rows, impact_slab_rows;
     std::vector<RowBlock> impact_blocks;
     std::vector<ImpactBlock> impact_iblocks;
-    std::vector<std::vector<std::int32_t>> impact_packed;
+    std::vector<std::vector<std::int32_t>> impact_colliding, impact_packed;
     float margin = 0.0f;  // the largest per-grain reach
     // partition_contacts' working arrays
     std::vector<std::int32_t> by_slab, last_slab, last_block;
