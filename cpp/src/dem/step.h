@@ -170,8 +170,9 @@ void run_phase(std::vector<SlabRun>& runs, int tid, int threads, int lo, int hi,
 }
 
 // Below this many rows a sweep runs on the calling thread: two barriers per sweep cost
-// more than the work of a few thousand rows.
-constexpr std::int64_t kParallelSweepRows = 8192;
+// more than the work of a couple of thousand rows (about 25 us on one core). The stirred
+// column's restitution sweeps (about 4 000 colliding rows) are above it.
+constexpr std::int64_t kParallelSweepRows = 2048;
 
 inline bool sweep_in_parallel(const Simulation& sim, std::int64_t rows) {
 #ifdef PECLET_HAS_OPENMP
