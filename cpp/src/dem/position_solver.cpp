@@ -83,8 +83,6 @@ inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o)
   untranspose4(oa, pa);
 }
 
-constexpr std::int64_t kOverlapBlock = 512;  // blocks of rows
-
 }  // namespace
 
 void solve_positions(Simulation& sim, const StepContext& ctx) {
@@ -105,16 +103,17 @@ void solve_positions(Simulation& sim, const StepContext& ctx) {
   (void)ctx;
 }
 
-// Largest overlap among the contact rows at the positions in sim.s.pos. A maximum is
-// exact in any order, so the blocks need no fixed combination order.
+// Largest overlap among the contact rows at the positions in sim.s.pos, slab by slab on
+// the threads that own the slabs. A maximum is exact in any order, so the slabs need no
+// fixed combination order.
 float measure_overlap(const Simulation& sim) {
   const auto& s = sim.s;
   const bool periodic = sim.periodic[0] || sim.periodic[1] || sim.periodic[2];
-  const auto n = static_cast<std::int64_t>(s.pblocks.size());
-  std::vector<float> worst(static_cast<size_t>((n + kOverlapBlock - 1) / kOverlapBlock + 1), 0.0f);
-  parallel_blocks(sim.threads, n, kOverlapBlock, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
+  const auto& rows = s.slab_rows;
+  std::vector<float> worst(std::max<size_t>(rows.size(), 1), 0.0f);
+  sweep_slabs(sim, 1, [&](int k) {
     float w = 0.0f;
-    for (std::int64_t blk = lo; blk < hi; ++blk) {
+    for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk) {
       const PositionBlock& P = s.pblocks[blk];
       for (int l = 0; l < kLanes; ++l) {
         const Vec3 xa = s.pos[P.a[l]].x;
@@ -129,7 +128,7 @@ float measure_overlap(const Simulation& sim) {
         w = std::max(w, -C);
       }
     }
-    worst[static_cast<size_t>(chunk)] = w;
+    worst[static_cast<size_t>(k)] = w;
   });
   return *std::max_element(worst.begin(), worst.end());
 }
