@@ -3,7 +3,6 @@
 #pragma once
 
 #include <algorithm>
-#include <atomic>
 #include <cstdint>
 #include <initializer_list>
 #include <vector>
@@ -114,7 +113,8 @@ inline void gather_chunks(const ThreadPolicy& threads, std::vector<ContactPoint>
 // it builds are the rows it sweeps, and the grains of its slabs stay in its core's cache
 // from sweep to sweep instead of moving between cores (handing every slab out dynamically
 // left each thread 15-20 % slower than alone). Equal rows are not equal time, so a thread
-// that finishes its run steals slabs from the far end of another's; the phase then ends
+// that finishes its run steals slabs from the far end of another's (StealableRun in
+// core/parallel.h); the phase then ends
 // within one slab of balanced, and waiting threads spin instead of going to sleep. The
 // runs depend on the rows and the thread count, the results on neither.
 struct OwnedSlabs {
@@ -136,37 +136,6 @@ inline OwnedSlabs owned_slabs(const Simulation& sim, int thread, int threads) {
   };
   return {cut(0, n_even, thread), cut(0, n_even, thread + 1), cut(n_even, n_slabs, thread),
           cut(n_even, n_slabs, thread + 1)};
-}
-
-// The slabs of one thread's run still to do in the current phase: the owner takes them
-// from the front, other threads from the back. Empty between phases.
-class SlabRun {
- public:
-  void reset(int lo, int hi) { range_.store(pack(lo, hi)); }
-  int take_front() { return take(true); }
-  int take_back() { return take(false); }
-
- private:
-  alignas(64) std::atomic<std::uint64_t> range_{0};  // front << 32 | back
-  static std::uint64_t pack(int lo, int hi) { return std::uint64_t(std::uint32_t(lo)) << 32 | std::uint32_t(hi); }
-  int take(bool front) {
-    std::uint64_t r = range_.load();
-    for (;;) {
-      const int lo = static_cast<int>(r >> 32), hi = static_cast<int>(r & 0xffffffffu);
-      if (lo >= hi) return -1;
-      if (range_.compare_exchange_weak(r, front ? pack(lo + 1, hi) : pack(lo, hi - 1))) return front ? lo : hi - 1;
-    }
-  }
-};
-
-// One phase on thread `tid` of `threads`: its own run reset to [lo, hi), then f(k) for
-// every slab it takes, its own first.
-template <class F>
-void run_phase(std::vector<SlabRun>& runs, int tid, int threads, int lo, int hi, F&& f) {
-  runs[tid].reset(lo, hi);
-  for (int k; (k = runs[tid].take_front()) >= 0;) f(k);
-  for (int o = 1; o < threads; ++o)
-    for (int k; (k = runs[(tid + o) % threads].take_back()) >= 0;) f(k);
 }
 
 // Below this many rows a sweep runs on the calling thread: two barriers per sweep cost
@@ -191,15 +160,15 @@ void sweep_slabs(const Simulation& sim, int sweeps, F&& f) {
   if (n_slabs <= 0 || sweeps <= 0) return;
 #ifdef PECLET_HAS_OPENMP
   if (sweep_in_parallel(sim, sim.s.slab_rows.back())) {
-    std::vector<SlabRun> runs(static_cast<size_t>(sim.threads.num_threads));
+    std::vector<StealableRun> runs(static_cast<size_t>(sim.threads.num_threads));
 #pragma omp parallel num_threads(sim.threads.num_threads)
     {
       const int tid = omp_get_thread_num(), threads = omp_get_num_threads();
       const OwnedSlabs own = owned_slabs(sim, tid, threads);
       for (int it = 0; it < sweeps; ++it) {
-        run_phase(runs, tid, threads, own.even_lo, own.even_hi, f);
+        run_and_steal(runs, tid, threads, own.even_lo, own.even_hi, f);
 #pragma omp barrier
-        run_phase(runs, tid, threads, own.odd_lo, own.odd_hi, f);
+        run_and_steal(runs, tid, threads, own.odd_lo, own.odd_hi, f);
 #pragma omp barrier
       }
     }
@@ -225,7 +194,7 @@ int sweep_slabs_until(const Simulation& sim, const std::vector<std::int32_t>& ro
 #ifdef PECLET_HAS_OPENMP
   if (sweep_in_parallel(sim, rows.back())) {
     const int max_threads = sim.threads.num_threads;
-    std::vector<SlabRun> runs(static_cast<size_t>(max_threads));
+    std::vector<StealableRun> runs(static_cast<size_t>(max_threads));
     std::vector<float> part(2 * static_cast<size_t>(max_threads), 0.0f);
     int done = max_sweeps;
 #pragma omp parallel num_threads(max_threads)
@@ -235,9 +204,9 @@ int sweep_slabs_until(const Simulation& sim, const std::vector<std::int32_t>& ro
       for (int it = 0; it < max_sweeps; ++it) {
         float m = 0.0f;
         const auto g = [&](int k) { m = std::max(m, f(k)); };
-        run_phase(runs, tid, threads, own.even_lo, own.even_hi, g);
+        run_and_steal(runs, tid, threads, own.even_lo, own.even_hi, g);
 #pragma omp barrier
-        run_phase(runs, tid, threads, own.odd_lo, own.odd_hi, g);
+        run_and_steal(runs, tid, threads, own.odd_lo, own.odd_hi, g);
         float* slots = part.data() + (it % 2) * max_threads;
         slots[tid] = m;
 #pragma omp barrier

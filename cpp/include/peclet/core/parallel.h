@@ -4,9 +4,10 @@
 // Every hot loop in peclet is a kernel over an index range, written through the two
 // shims below, with its data in flat arrays. That keeps three promises:
 //
-//  * Determinism. `parallel_for` uses a static schedule and kernels only write to
-//    disjoint memory, so the answer does not depend on how indices are split between
-//    threads. `parallel_sum` reduces in fixed blocks of kReduceBlock indices whose
+//  * Determinism. Kernels only write to disjoint memory, so the answer does not depend
+//    on how indices are split between threads (`parallel_for` splits them statically,
+//    `parallel_blocks` statically with stealing at the end; the only atomics hand out
+//    work). `parallel_sum` reduces in fixed blocks of kReduceBlock indices whose
 //    partial sums are combined serially in block order: the rounding is the same for
 //    1, 2 or 64 threads. There is no `omp reduction` on floats and no float atomic.
 //  * Portability. Without OpenMP (PECLET_HAS_OPENMP undefined) both shims are plain
@@ -15,6 +16,7 @@
 //    bodies could be launched by Kokkos or CUDA without rewriting the physics.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <vector>
 
@@ -44,19 +46,64 @@ inline void parallel_for(const ThreadPolicy& pol, std::int64_t n, F&& f) {
   for (std::int64_t i = 0; i < n; ++i) f(i);
 }
 
+// A run of work items [lo, hi) that one thread owns: the owner takes items from the
+// front, threads that finished their own runs steal from the back. Each thread starts on
+// the items a static split would give it (cache locality, the same split every time),
+// and a thread that starts late or meets costlier items than the others is helped
+// instead of waited for, so threads reach the closing barrier together and spin there
+// briefly instead of going to sleep. Who runs an item never changes what it computes.
+// A run must be empty (as constructed) whenever another thread may reset it.
+class StealableRun {
+ public:
+  void reset(std::int32_t lo, std::int32_t hi) { range_.store(pack(lo, hi)); }
+  std::int32_t take_front() { return take(true); }
+  std::int32_t take_back() { return take(false); }
+
+ private:
+  alignas(64) std::atomic<std::uint64_t> range_{0};  // front << 32 | back
+  static std::uint64_t pack(std::int32_t lo, std::int32_t hi) {
+    return std::uint64_t{static_cast<std::uint32_t>(lo)} << 32 | static_cast<std::uint32_t>(hi);
+  }
+  std::int32_t take(bool front) {
+    std::uint64_t r = range_.load();
+    for (;;) {
+      const auto lo = static_cast<std::int32_t>(r >> 32), hi = static_cast<std::int32_t>(r & 0xffffffffu);
+      if (lo >= hi) return -1;
+      if (range_.compare_exchange_weak(r, front ? pack(lo + 1, hi) : pack(lo, hi - 1))) return front ? lo : hi - 1;
+    }
+  }
+};
+
+// On thread `tid` of `threads`: resets its own run to [lo, hi), then calls f(item) for
+// every item it takes, its own run first, then the other runs' far ends.
+template <class F>
+inline void run_and_steal(std::vector<StealableRun>& runs, int tid, int threads, std::int32_t lo, std::int32_t hi, F&& f) {
+  runs[static_cast<size_t>(tid)].reset(lo, hi);
+  for (std::int32_t k; (k = runs[static_cast<size_t>(tid)].take_front()) >= 0;) f(k);
+  for (int o = 1; o < threads; ++o)
+    for (std::int32_t k; (k = runs[static_cast<size_t>((tid + o) % threads)].take_back()) >= 0;) f(k);
+}
+
 // Runs f(block, begin, end) for fixed-size blocks of [0, n); block boundaries depend on
-// n and block only, never on the thread count.
+// n and block only, never on the thread count. Each thread owns a contiguous share of
+// the blocks and steals from the others when it runs out (StealableRun).
 template <class F>
 inline void parallel_blocks(const ThreadPolicy& pol, std::int64_t n, std::int64_t block, F&& f) {
   const std::int64_t nb = (n + block - 1) / block;
+  const auto run = [&](std::int64_t b) { f(b, b * block, (b + 1) * block < n ? (b + 1) * block : n); };
 #ifdef PECLET_HAS_OPENMP
-  if (pol.num_threads > 1 && nb > 1) {
-#pragma omp parallel for schedule(static) num_threads(pol.num_threads)
-    for (std::int64_t b = 0; b < nb; ++b) f(b, b * block, (b + 1) * block < n ? (b + 1) * block : n);
+  if (pol.num_threads > 1 && nb > 1 && nb < (std::int64_t{1} << 31)) {
+    std::vector<StealableRun> runs(static_cast<size_t>(pol.num_threads));
+#pragma omp parallel num_threads(pol.num_threads)
+    {
+      const int tid = omp_get_thread_num(), threads = omp_get_num_threads();
+      run_and_steal(runs, tid, threads, static_cast<std::int32_t>(nb * tid / threads),
+                    static_cast<std::int32_t>(nb * (tid + 1) / threads), run);
+    }
     return;
   }
 #endif
-  for (std::int64_t b = 0; b < nb; ++b) f(b, b * block, (b + 1) * block < n ? (b + 1) * block : n);
+  for (std::int64_t b = 0; b < nb; ++b) run(b);
 }
 
 // Runs f(i) for i in [0, n), handing the indices to threads one at a time: for a few
