@@ -106,14 +106,17 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
   for (std::int64_t i = 0; i < n; ++i) ++s.cell_start[s.cell_of[i] + 1];
   for (std::int64_t c = 0; c < n_cells; ++c) s.cell_start[c + 1] += s.cell_start[c];
   s.sorted.resize(static_cast<size_t>(n));
-  s.sorted_pos.resize(static_cast<size_t>(n));
-  s.sorted_reach.resize(static_cast<size_t>(n));
+  for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach})
+    v->resize(static_cast<size_t>(n));
   {
     std::vector<std::int32_t> fill(s.cell_start.begin(), s.cell_start.end() - 1);
     for (std::int64_t i = 0; i < n; ++i) {
       const std::int32_t slot = fill[s.cell_of[i]]++;
       s.sorted[slot] = static_cast<std::int32_t>(i);
-      s.sorted_pos[slot] = s.pos[i];
+      s.sorted_x[slot] = s.pos[i].x.x;
+      s.sorted_y[slot] = s.pos[i].x.y;
+      s.sorted_z[slot] = s.pos[i].x.z;
+      s.sorted_radius[slot] = s.pos[i].radius;
       s.sorted_reach[slot] = s.reach[i];
     }
   }

@@ -19,9 +19,10 @@
 //
 // The search is split in two passes per grain: a filter that only decides which slots
 // are within reach, and the contact arithmetic for those (about one candidate in ten).
-// With SSE2 the filter tests four consecutive slots at once (the sorted copies carry
-// three slots of padding for that), lane by lane with the scalar test's float operations
-// in the scalar order, so it passes exactly the candidates the scalar test passes.
+// With SSE2 the filter tests four consecutive slots at once, read straight from the
+// sorted copies, which are structure-of-arrays for that (x, y, z, radius, reach; three
+// slots of padding), lane by lane with the scalar test's float operations in the scalar
+// order, so it passes exactly the candidates the scalar test passes.
 #include <algorithm>
 #include <cmath>
 
@@ -50,13 +51,14 @@ inline int offset_cell(int c, int o, int dim, bool periodic) {
   return (k < 0 || k >= dim) ? -1 : k;
 }
 
-// The grains' sorted copies, as the search reads them.
+// The grains' sorted copies, as the search reads them; padded: four slots may be read
+// from any slot below the end.
 struct Candidates {
   const Simulation& sim;
   const std::int32_t* sorted;
-  const PointRadius* pos;  // padded: four slots may be read from any slot below the end
-  const float* reach;
+  const float *x, *y, *z, *radius, *reach;
   bool any_periodic;
+  Vec3 at(std::int32_t j) const { return {x[j], y[j], z[j]}; }
 };
 
 // The search of one grain a: its candidate ranges are filtered into a buffer of the
@@ -66,7 +68,7 @@ struct Candidates {
 class GrainSearch {
  public:
   GrainSearch(const Candidates& c, std::int64_t slot, std::vector<ContactPoint>& out, bool only_greater)
-      : c_(c), a_(c.sorted[slot]), xa_(c.pos[slot].x), ra_(c.pos[slot].radius), ma_(c.reach[slot]),
+      : c_(c), a_(c.sorted[slot]), xa_(c.at(static_cast<std::int32_t>(slot))), ra_(c.radius[slot]), ma_(c.reach[slot]),
         only_greater_(only_greater), out_(out) {
 #ifdef PECLET_SIMD_SSE2
     ax_ = _mm_set1_ps(xa_.x);
@@ -94,9 +96,9 @@ class GrainSearch {
       const std::int32_t j = hits_[k];
       const std::int32_t b = c_.sorted[j];
       if (only_greater_ && b <= a_) continue;
-      Vec3 d = xa_ - c_.pos[j].x;
+      Vec3 d = xa_ - c_.at(j);
       if (c_.any_periodic) d = wrap_delta(c_.sim, d);
-      const float rb = c_.pos[j].radius;
+      const float rb = c_.radius[j];
       const float dist = std::sqrt(dot(d, d));
       out_.push_back({a_, b, dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f}, dist - ra_ - rb, ra_, rb});
     }
@@ -117,14 +119,12 @@ class GrainSearch {
   // Appends the slots of [j0, j1) within reach to the buffer, which holds n; returns the
   // new count.
   int filter(std::int32_t j0, std::int32_t j1, int n) {
-    const PointRadius* pos = c_.pos;
     const float* reach = c_.reach;
     const bool periodic = c_.any_periodic;
 #ifdef PECLET_SIMD_SSE2
     for (std::int32_t j = j0; j < j1; j += 4) {
-      __m128 x = _mm_loadu_ps(&pos[j].x.x), y = _mm_loadu_ps(&pos[j + 1].x.x);
-      __m128 z = _mm_loadu_ps(&pos[j + 2].x.x), r = _mm_loadu_ps(&pos[j + 3].x.x);
-      _MM_TRANSPOSE4_PS(x, y, z, r);  // lanes: four candidates' x, y, z, radius
+      const __m128 x = _mm_loadu_ps(c_.x + j), y = _mm_loadu_ps(c_.y + j), z = _mm_loadu_ps(c_.z + j);
+      const __m128 r = _mm_loadu_ps(c_.radius + j);
       __m128 dx = _mm_sub_ps(ax_, x), dy = _mm_sub_ps(ay_, y), dz = _mm_sub_ps(az_, z);
       if (periodic) {
         const Vec3 ext = c_.sim.domain_hi - c_.sim.domain_lo;
@@ -144,9 +144,9 @@ class GrainSearch {
     }
 #else
     for (std::int32_t j = j0; j < j1; ++j) {
-      Vec3 d = xa_ - pos[j].x;
+      Vec3 d = xa_ - c_.at(j);
       if (periodic) d = wrap_delta(c_.sim, d);
-      const float reach_ab = ra_ + pos[j].radius + ma_ + reach[j];
+      const float reach_ab = ra_ + c_.radius[j] + ma_ + reach[j];
       if (!(dot(d, d) >= reach_ab * reach_ab)) hits_[n++] = j;
     }
 #endif
@@ -194,9 +194,10 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   auto& chunks = s.chunks;
   chunks.resize(static_cast<size_t>(std::max<std::int64_t>(n_chunks, 1)));
   // three slots of padding: a group of four read from a range's last slot stays in bounds
-  s.sorted_pos.resize(static_cast<size_t>(n) + 3);
-  s.sorted_reach.resize(static_cast<size_t>(n) + 3);
-  const Candidates cand{sim, s.sorted.data(), s.sorted_pos.data(), s.sorted_reach.data(),
+  for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach})
+    v->resize(static_cast<size_t>(n) + 3);
+  const Candidates cand{sim, s.sorted.data(), s.sorted_x.data(), s.sorted_y.data(), s.sorted_z.data(),
+                        s.sorted_radius.data(), s.sorted_reach.data(),
                         sim.periodic[0] || sim.periodic[1] || sim.periodic[2]};
   const int* dims = s.dims;
   bool half = true;

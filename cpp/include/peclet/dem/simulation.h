@@ -215,8 +215,8 @@ class Simulation {
     float cell = 1.0f;
     int dims[3] = {1, 1, 1};
     std::vector<std::int32_t> cell_start, cell_of, sorted;
-    std::vector<PointRadius> sorted_pos;
-    std::vector<float> reach, sorted_reach;  // per grain: how far its surface may move this step
+    std::vector<float> reach;  // per grain: how far its surface may move this step
+    std::vector<float> sorted_x, sorted_y, sorted_z, sorted_radius, sorted_reach;  // in slot order
     // contacts in canonical order and the solver rows, in sweep order
     std::vector<ContactPoint> contacts;
     std::int64_t n_particle_contacts = 0;
