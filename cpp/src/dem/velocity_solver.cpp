@@ -85,128 +85,6 @@ inline const CacheEntry* find_cached(const Simulation& sim, std::int32_t first, 
   return nullptr;
 }
 
-// Rows in sweep order from the canonical contacts, with last step's impulses. Body
-// indices: grains, then one virtual body per wall contact, then one dummy per slab for
-// the padding lanes.
-void build_rows(Simulation& sim, const StepContext& ctx) {
-  auto& s = sim.s;
-  const std::int64_t n = sim.size();
-  const std::int64_t first_wall = s.n_particle_contacts;
-  const std::int64_t n_wall = static_cast<std::int64_t>(s.contacts.size()) - first_wall;
-  const std::int64_t first_dummy = n + n_wall;
-  const auto n_rows = static_cast<std::int64_t>(s.row_contact.size());
-  s.body.resize(static_cast<size_t>(first_dummy) + s.slab_rows.size() - 1);
-  std::fill(s.body.begin() + first_dummy, s.body.end(), BodyState{});
-  s.blocks.resize(static_cast<size_t>(n_rows / kLanes));
-  s.impacts.resize(s.blocks.size());
-  s.extra.resize(static_cast<size_t>(n_rows));
-  s.pblocks.resize(s.blocks.size());
-  s.pos.resize(static_cast<size_t>(n) + s.slab_rows.size() - 1);  // a dummy slot per slab
-  std::fill(s.pos.begin() + n, s.pos.end(), PointRadius{});
-  const bool warm = ctx.dynamics && sim.cache_dt > 0.0f && sim.cache_start.size() == static_cast<size_t>(n) + 1;
-  const float warm_scale = warm ? ctx.dt / sim.cache_dt : 0.0f;
-  const Material& mat = sim.material;
-  // a block of the slab whose sweep position `slab` names its dummy body and position slot
-  const auto build_block = [&](std::int64_t blk, std::int32_t slab) {
-    RowBlock& B = s.blocks[blk];
-    ImpactBlock& I = s.impacts[blk];
-    PositionBlock& P = s.pblocks[blk];
-    for (int l = 0; l < kLanes; ++l) {
-      const std::int64_t row = blk * kLanes + l;
-      const std::int32_t k = s.row_contact[row];
-      RowExtra& x = s.extra[row];
-      if (k < 0) {  // padding: a dummy body against itself, no mass, no effect
-        const auto dummy = static_cast<std::int32_t>(first_dummy + slab);
-        B.a[l] = B.b[l] = dummy;
-        B.nx[l] = B.ny[l] = B.nz[l] = B.ra[l] = B.rb[l] = 0.0f;
-        B.ltx[l] = B.lty[l] = B.ltz[l] = 0.0f;
-        B.mass_n[l] = B.mass_t[l] = B.bias[l] = B.vn0[l] = B.lambda_n[l] = B.mu[l] = 0.0f;
-        I.e[l] = I.vtx[l] = I.vty[l] = I.vtz[l] = 0.0f;
-        x = {-1, 0, 0.0f, Vec3{}};
-        P.a[l] = P.b[l] = static_cast<std::int32_t>(n + slab);
-        P.nx[l] = P.ny[l] = P.nz[l] = 0.0f;
-        P.plane[l] = -INFINITY;
-        P.wa[l] = P.wb[l] = P.pair[l] = 0.0f;
-        continue;
-      }
-      const ContactPoint& c = s.contacts[k];
-      std::int32_t b;
-      float mu, e;
-      float orient = 1.0f;  // +1 if the cached impulse is stored for this step's a
-      if (c.b >= 0) {
-        b = c.b;
-        mu = mat.friction;
-        e = mat.restitution;
-        x.first = std::min(c.a, c.b);
-        x.second = std::max(c.a, c.b);
-        orient = c.a < c.b ? 1.0f : -1.0f;
-        P.b[l] = c.b;
-        P.plane[l] = c.ra + c.rb;
-        P.wb[l] = s.body[c.b].inv_mass;
-        P.pair[l] = 1.0f;
-      } else {
-        const WallPart& part = sim.parts[static_cast<size_t>(-1 - c.b)];
-        const Wall& wall = sim.walls[static_cast<size_t>(part.wall)];
-        b = static_cast<std::int32_t>(n + (k - first_wall));
-        const Vec3 xa = s.pos[c.a].x;
-        const Vec3 p_wall = xa - (c.gap + c.ra) * c.n;
-        s.body[b] = {wall.lin_vel + cross(wall.ang_vel, p_wall - wall.center), 0.0f, Vec3{}, 0.0f};
-        mu = wall.friction;
-        e = wall.restitution;
-        x.first = c.a;
-        x.second = c.b;
-        P.b[l] = static_cast<std::int32_t>(n + slab);
-        P.plane[l] = dot(c.n, xa) - c.gap;
-        P.wb[l] = P.pair[l] = 0.0f;
-      }
-      const BodyState& A = s.body[c.a];
-      const BodyState& Bb = s.body[b];
-      const float im = A.inv_mass + Bb.inv_mass;
-      const float ii = c.ra * c.ra * A.inv_inertia + c.rb * c.rb * Bb.inv_inertia;
-      const float iw = A.inv_inertia + Bb.inv_inertia;
-      const Vec3 vr = (A.v + cross(A.w, (-c.ra) * c.n)) - (Bb.v + cross(Bb.w, c.rb * c.n));
-      const float vn0 = dot(vr, c.n);
-      const Vec3 vt0 = tangential(vr, c.n);
-      // a slow contact within the slop counts as touching: see "Resting gaps" above
-      const bool resting = c.gap <= kRestingSlop * (c.ra + c.rb) && vn0 >= -ctx.rest_threshold;
-      float ln = 0.0f;
-      Vec3 lt, lr;
-      if (warm) {
-        if (const CacheEntry* ce = find_cached(sim, x.first, x.second)) {
-          ln = warm_scale * ce->lambda_n;
-          lt = clamp_length((orient * warm_scale) * tangential(ce->lambda_t, c.n), mu * ln);
-          if (mat.rolling_friction > 0.0f) {
-            const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
-            lr = clamp_length((orient * warm_scale) * tangential(ce->lambda_r, c.n), mat.rolling_friction * r_eff * ln);
-          }
-        }
-      }
-      P.a[l] = c.a;
-      P.nx[l] = c.n.x, P.ny[l] = c.n.y, P.nz[l] = c.n.z;
-      P.wa[l] = A.inv_mass;
-      B.a[l] = c.a;
-      B.b[l] = b;
-      B.nx[l] = c.n.x, B.ny[l] = c.n.y, B.nz[l] = c.n.z;
-      B.ra[l] = c.ra, B.rb[l] = c.rb;
-      B.ltx[l] = lt.x, B.lty[l] = lt.y, B.ltz[l] = lt.z;
-      B.mass_n[l] = im > 0.0f ? 1.0f / im : 0.0f;
-      B.mass_t[l] = im + ii > 0.0f ? 1.0f / (im + ii) : 0.0f;
-      B.bias[l] = ctx.dynamics && c.gap > 0.0f && !resting ? -c.gap / ctx.dt : 0.0f;
-      B.vn0[l] = vn0;
-      B.lambda_n[l] = ln;
-      B.mu[l] = mu;
-      I.e[l] = e;
-      I.vtx[l] = vt0.x, I.vty[l] = vt0.y, I.vtz[l] = vt0.z;
-      x.mass_r = iw > 0.0f ? 1.0f / iw : 0.0f;
-      x.lambda_r = lr;
-    }
-  };
-  // slab by slab, each on the thread that sweeps it
-  sweep_slabs(sim, 1, [&](int slab) {
-    for (std::int64_t blk = s.slab_rows[slab] / kLanes; blk < s.slab_rows[slab + 1] / kLanes; ++blk) build_block(blk, slab);
-  });
-}
-
 // The grains of a block's eight rows, gathered into lanes: velocity v, inverse mass m,
 // spin w, inverse inertia i, for a and b. A BodyState is exactly the eight floats
 // (v, m, w, i), so a gather is one 8x8 transpose per side.
@@ -266,6 +144,139 @@ inline void store_v8(float* x, float* y, float* z, V8 v) {
   store8(x, v.x);
   store8(y, v.y);
   store8(z, v.z);
+}
+
+// Rows in sweep order from the canonical contacts, with last step's impulses. Body
+// indices: grains, then one virtual body per wall contact, then one dummy per slab for
+// the padding lanes. Per block, a pass over the lanes sets what each row's contact and
+// warm start give (indices, normal, arms, friction, cached impulses, the wall's surface
+// velocity), then one pass on eight lanes computes what needs the grains' velocities and
+// masses: effective masses, the pre-solve approach speed, the bias.
+void build_rows(Simulation& sim, const StepContext& ctx) {
+  auto& s = sim.s;
+  const std::int64_t n = sim.size();
+  const std::int64_t first_wall = s.n_particle_contacts;
+  const std::int64_t n_wall = static_cast<std::int64_t>(s.contacts.size()) - first_wall;
+  const std::int64_t first_dummy = n + n_wall;
+  const auto n_rows = static_cast<std::int64_t>(s.row_contact.size());
+  s.body.resize(static_cast<size_t>(first_dummy) + s.slab_rows.size() - 1);
+  std::fill(s.body.begin() + first_dummy, s.body.end(), BodyState{});
+  s.blocks.resize(static_cast<size_t>(n_rows / kLanes));
+  s.impacts.resize(s.blocks.size());
+  s.extra.resize(static_cast<size_t>(n_rows));
+  s.pblocks.resize(s.blocks.size());
+  s.pos.resize(static_cast<size_t>(n) + s.slab_rows.size() - 1);  // a dummy slot per slab
+  std::fill(s.pos.begin() + n, s.pos.end(), PointRadius{});
+  const bool warm = ctx.dynamics && sim.cache_dt > 0.0f && sim.cache_start.size() == static_cast<size_t>(n) + 1;
+  const float warm_scale = warm ? ctx.dt / sim.cache_dt : 0.0f;
+  const Material& mat = sim.material;
+  const F8 zero = splat8(0.0f), slop = splat8(kRestingSlop), fast = splat8(-ctx.rest_threshold);
+  const F8 step = splat8(ctx.dt);
+  // a block of the slab whose sweep position `slab` names its dummy body and position slot
+  const auto build_block = [&](std::int64_t blk, std::int32_t slab) {
+    RowBlock& B = s.blocks[blk];
+    ImpactBlock& I = s.impacts[blk];
+    PositionBlock& P = s.pblocks[blk];
+    alignas(16) float gap[kLanes];
+    for (int l = 0; l < kLanes; ++l) {
+      const std::int64_t row = blk * kLanes + l;
+      const std::int32_t k = s.row_contact[row];
+      RowExtra& x = s.extra[row];
+      if (k < 0) {  // padding: a dummy body against itself, no mass, no effect
+        const auto dummy = static_cast<std::int32_t>(first_dummy + slab);
+        B.a[l] = B.b[l] = dummy;
+        B.nx[l] = B.ny[l] = B.nz[l] = B.ra[l] = B.rb[l] = 0.0f;
+        B.ltx[l] = B.lty[l] = B.ltz[l] = 0.0f;
+        B.lambda_n[l] = B.mu[l] = gap[l] = 0.0f;
+        I.e[l] = 0.0f;
+        x = {-1, 0, 0.0f, Vec3{}};
+        P.a[l] = P.b[l] = static_cast<std::int32_t>(n + slab);
+        P.nx[l] = P.ny[l] = P.nz[l] = 0.0f;
+        P.plane[l] = -INFINITY;
+        P.pair[l] = 0.0f;
+        continue;
+      }
+      const ContactPoint& c = s.contacts[k];
+      std::int32_t b;
+      float mu, e;
+      float orient = 1.0f;  // +1 if the cached impulse is stored for this step's a
+      if (c.b >= 0) {
+        b = c.b;
+        mu = mat.friction;
+        e = mat.restitution;
+        x.first = std::min(c.a, c.b);
+        x.second = std::max(c.a, c.b);
+        orient = c.a < c.b ? 1.0f : -1.0f;
+        P.b[l] = c.b;
+        P.plane[l] = c.ra + c.rb;
+        P.pair[l] = 1.0f;
+      } else {
+        const WallPart& part = sim.parts[static_cast<size_t>(-1 - c.b)];
+        const Wall& wall = sim.walls[static_cast<size_t>(part.wall)];
+        b = static_cast<std::int32_t>(n + (k - first_wall));
+        const Vec3 xa = s.pos[c.a].x;
+        const Vec3 p_wall = xa - (c.gap + c.ra) * c.n;
+        s.body[b] = {wall.lin_vel + cross(wall.ang_vel, p_wall - wall.center), 0.0f, Vec3{}, 0.0f};
+        mu = wall.friction;
+        e = wall.restitution;
+        x.first = c.a;
+        x.second = c.b;
+        P.b[l] = static_cast<std::int32_t>(n + slab);
+        P.plane[l] = dot(c.n, xa) - c.gap;
+        P.pair[l] = 0.0f;
+      }
+      float ln = 0.0f;
+      Vec3 lt, lr;
+      if (warm) {
+        if (const CacheEntry* ce = find_cached(sim, x.first, x.second)) {
+          ln = warm_scale * ce->lambda_n;
+          lt = clamp_length((orient * warm_scale) * tangential(ce->lambda_t, c.n), mu * ln);
+          if (mat.rolling_friction > 0.0f) {
+            const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
+            lr = clamp_length((orient * warm_scale) * tangential(ce->lambda_r, c.n), mat.rolling_friction * r_eff * ln);
+          }
+        }
+      }
+      P.a[l] = c.a;
+      P.nx[l] = c.n.x, P.ny[l] = c.n.y, P.nz[l] = c.n.z;
+      B.a[l] = c.a;
+      B.b[l] = b;
+      B.nx[l] = c.n.x, B.ny[l] = c.n.y, B.nz[l] = c.n.z;
+      B.ra[l] = c.ra, B.rb[l] = c.rb;
+      B.ltx[l] = lt.x, B.lty[l] = lt.y, B.ltz[l] = lt.z;
+      B.lambda_n[l] = ln;
+      B.mu[l] = mu;
+      gap[l] = c.gap;
+      I.e[l] = e;
+      x.lambda_r = lr;
+    }
+    // the lanes' grains (a wall's virtual body and the padding's dummy have no mass)
+    const LaneBodies L(s, B);
+    const V8 nrm = load_v8(B.nx, B.ny, B.nz);
+    const F8 ra = load8(B.ra), rb = load8(B.rb), g = load8(gap);
+    const F8 im = L.am + L.bm;
+    const F8 ii = ra * ra * L.ai + rb * rb * L.bi;
+    const F8 iw = L.ai + L.bi;
+    const V8 vr = (L.av + cross(L.aw, (-ra) * nrm)) - (L.bv + cross(L.bw, rb * nrm));
+    const F8 vn0 = dot(vr, nrm);
+    const V8 vt0 = vr - vn0 * nrm;
+    // a slow contact within the slop counts as touching: see "Resting gaps" above
+    const M8 resting = (g <= slop * (ra + rb)) & (vn0 >= fast);
+    store8(P.wa, L.am);
+    store8(P.wb, L.bm);  // 0 for a wall's virtual body and the padding's dummy
+    store8(B.mass_n, select8(im > zero, splat8(1.0f) / im, zero));
+    store8(B.mass_t, select8(im + ii > zero, splat8(1.0f) / (im + ii), zero));
+    store8(B.bias, ctx.dynamics ? select8(andnot8(resting, g > zero), (-g) / step, zero) : zero);
+    store8(B.vn0, vn0);
+    store_v8(I.vtx, I.vty, I.vtz, vt0);
+    alignas(16) float mass_r[kLanes];
+    store8(mass_r, select8(iw > zero, splat8(1.0f) / iw, zero));
+    for (int l = 0; l < kLanes; ++l) s.extra[blk * kLanes + l].mass_r = mass_r[l];
+  };
+  // slab by slab, each on the thread that sweeps it
+  sweep_slabs(sim, 1, [&](int slab) {
+    for (std::int64_t blk = s.slab_rows[slab] / kLanes; blk < s.slab_rows[slab + 1] / kLanes; ++blk) build_block(blk, slab);
+  });
 }
 
 // Moves the tangential impulses of lanes `on` toward the target tangential velocity,

@@ -42,6 +42,9 @@ inline F4 max4(F4 a, F4 b) { return {_mm_max_ps(a.v, b.v)}; }
 inline F4 abs4(F4 a) { return {_mm_andnot_ps(_mm_set1_ps(-0.0f), a.v)}; }
 inline M4 operator>(F4 a, F4 b) { return {_mm_cmpgt_ps(a.v, b.v)}; }
 inline M4 operator<(F4 a, F4 b) { return {_mm_cmplt_ps(a.v, b.v)}; }
+inline M4 operator>=(F4 a, F4 b) { return {_mm_cmpge_ps(a.v, b.v)}; }
+inline M4 operator<=(F4 a, F4 b) { return {_mm_cmple_ps(a.v, b.v)}; }
+inline F4 operator-(F4 a) { return {_mm_xor_ps(a.v, _mm_set1_ps(-0.0f))}; }  // exact, as -x
 inline M4 operator&(M4 a, M4 b) { return {_mm_and_ps(a.m, b.m)}; }
 inline M4 operator|(M4 a, M4 b) { return {_mm_or_ps(a.m, b.m)}; }
 inline M4 andnot4(M4 a, M4 b) { return {_mm_andnot_ps(a.m, b.m)}; }  // b and not a
@@ -94,6 +97,9 @@ inline F4 max4(F4 a, F4 b) { PECLET_F4_MAP(a.v[i] > b.v[i] ? a.v[i] : b.v[i]); }
 inline F4 abs4(F4 a) { PECLET_F4_MAP(__builtin_fabsf(a.v[i])); }
 inline M4 operator>(F4 a, F4 b) { PECLET_M4_MAP(a.v[i] > b.v[i]); }
 inline M4 operator<(F4 a, F4 b) { PECLET_M4_MAP(a.v[i] < b.v[i]); }
+inline M4 operator>=(F4 a, F4 b) { PECLET_M4_MAP(a.v[i] >= b.v[i]); }
+inline M4 operator<=(F4 a, F4 b) { PECLET_M4_MAP(a.v[i] <= b.v[i]); }
+inline F4 operator-(F4 a) { PECLET_F4_MAP(-a.v[i]); }
 inline M4 operator&(M4 a, M4 b) { PECLET_M4_MAP(a.m[i] && b.m[i]); }
 inline M4 operator|(M4 a, M4 b) { PECLET_M4_MAP(a.m[i] || b.m[i]); }
 inline M4 andnot4(M4 a, M4 b) { PECLET_M4_MAP(!a.m[i] && b.m[i]); }
@@ -168,6 +174,10 @@ inline F8 max8(F8 a, F8 b) { return {max4(a.lo, b.lo), max4(a.hi, b.hi)}; }
 inline F8 abs8(F8 a) { return {abs4(a.lo), abs4(a.hi)}; }
 inline M8 operator>(F8 a, F8 b) { return {a.lo > b.lo, a.hi > b.hi}; }
 inline M8 operator<(F8 a, F8 b) { return {a.lo < b.lo, a.hi < b.hi}; }
+inline M8 operator>=(F8 a, F8 b) { return {a.lo >= b.lo, a.hi >= b.hi}; }
+inline M8 operator<=(F8 a, F8 b) { return {a.lo <= b.lo, a.hi <= b.hi}; }
+inline F8 operator-(F8 a) { return {-a.lo, -a.hi}; }
+inline M8 andnot8(M8 a, M8 b) { return {andnot4(a.lo, b.lo), andnot4(a.hi, b.hi)}; }  // b and not a
 inline M8 operator&(M8 a, M8 b) { return {a.lo & b.lo, a.hi & b.hi}; }
 inline F8 select8(M8 m, F8 a, F8 b) { return {select4(m.lo, a.lo, b.lo), select4(m.hi, a.hi, b.hi)}; }
 inline bool any8(M8 m) { return any4(m.lo) || any4(m.hi); }
