@@ -179,39 +179,39 @@ void sweep_slabs(const Simulation& sim, int sweeps, F&& f) {
     for (int k = 0; k < n_slabs; ++k) f(k);
 }
 
-// Like sweep_slabs, but f(k) returns the largest velocity change it made in slab k, and
-// sweeping stops after the first sweep whose largest change is <= tol (at most
-// max_sweeps); `rows` (sim.s.slab_rows, or another row set laid out the same way) only
-// decides whether the sweeps are worth threads. Returns the sweeps run. A maximum is
-// exact in any order, so every thread sees the same value and stops at the same sweep:
-// early exit without losing determinism. Two barriers per sweep: the one after the odd
-// slabs also publishes the maxima, which alternate between two sets of slots so that a
-// slot is never rewritten while a slower thread may still read it.
+// Like sweep_slabs, but f(k) returns whether a row of slab k still changed its relative
+// velocity by more than the solver's tolerance, and sweeping stops after the first sweep
+// in which none did (at most max_sweeps); `rows` (sim.s.slab_rows, or another row set
+// laid out the same way) only decides whether the sweeps are worth threads. Returns the
+// sweeps run. Whether any slab moved does not depend on which thread solved it, so every
+// thread stops at the same sweep: early exit without losing determinism. Two barriers per
+// sweep: the one after the odd slabs also publishes the threads' flags, which alternate
+// between two sets of slots so that a slot is never rewritten while a slower thread may
+// still read it.
 template <class F>
-int sweep_slabs_until(const Simulation& sim, const std::vector<std::int32_t>& rows, int max_sweeps, float tol, F&& f) {
+int sweep_slabs_until(const Simulation& sim, const std::vector<std::int32_t>& rows, int max_sweeps, F&& f) {
   const int n_slabs = static_cast<int>(rows.size()) - 1;
   if (n_slabs <= 0 || max_sweeps <= 0) return 0;
 #ifdef PECLET_HAS_OPENMP
   if (sweep_in_parallel(sim, rows.back())) {
     const int max_threads = sim.threads.num_threads;
     std::vector<StealableRun> runs(static_cast<size_t>(max_threads));
-    std::vector<float> part(2 * static_cast<size_t>(max_threads), 0.0f);
+    std::vector<char> moved(2 * static_cast<size_t>(max_threads), 0);
     int done = max_sweeps;
 #pragma omp parallel num_threads(max_threads)
     {
       const int tid = omp_get_thread_num(), threads = omp_get_num_threads();
       const OwnedSlabs own = owned_slabs(sim, tid, threads);
       for (int it = 0; it < max_sweeps; ++it) {
-        float m = 0.0f;
-        const auto g = [&](int k) { m = std::max(m, f(k)); };
+        bool m = false;
+        const auto g = [&](int k) { m |= f(k); };
         run_and_steal(runs, tid, threads, own.even_lo, own.even_hi, g);
 #pragma omp barrier
         run_and_steal(runs, tid, threads, own.odd_lo, own.odd_hi, g);
-        float* slots = part.data() + (it % 2) * max_threads;
+        char* slots = moved.data() + (it % 2) * max_threads;
         slots[tid] = m;
 #pragma omp barrier
-        const float all = *std::max_element(slots, slots + max_threads);
-        if (all <= tol) {
+        if (std::find(slots, slots + max_threads, char{1}) == slots + max_threads) {
           if (tid == 0) done = it + 1;
           break;
         }
@@ -221,9 +221,9 @@ int sweep_slabs_until(const Simulation& sim, const std::vector<std::int32_t>& ro
   }
 #endif
   for (int it = 0; it < max_sweeps; ++it) {
-    float m = 0.0f;
-    for (int k = 0; k < n_slabs; ++k) m = std::max(m, f(k));
-    if (m <= tol) return it + 1;
+    bool m = false;
+    for (int k = 0; k < n_slabs; ++k) m |= f(k);
+    if (!m) return it + 1;
   }
   return max_sweeps;
 }

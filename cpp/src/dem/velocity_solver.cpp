@@ -280,9 +280,10 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
 }
 
 // Moves the tangential impulses of lanes `on` toward the target tangential velocity,
-// inside the Coulomb disc of radius `limit`, and applies the change. Returns the size of
-// the relative-velocity change in each lane (0 where off).
-inline F8 relax_tangential(RowBlock& B, LaneBodies& L, V8 n, F8 ra, F8 rb, V8 vr, V8 target, F8 limit, M8 on) {
+// inside the Coulomb disc of radius `limit`, and applies the change. Returns the lanes
+// whose relative velocity changed by more than tol (|change| = |impulse change| / mass,
+// compared without the square root and the division).
+inline M8 relax_tangential(RowBlock& B, LaneBodies& L, V8 n, F8 ra, F8 rb, V8 vr, V8 target, F8 limit, M8 on, F8 tol) {
   const F8 mass_t = load8(B.mass_t);
   const V8 vt = vr - dot(vr, n) * n;
   const V8 lt0 = load_v8(B.ltx, B.lty, B.ltz);
@@ -293,12 +294,13 @@ inline F8 relax_tangential(RowBlock& B, LaneBodies& L, V8 n, F8 ra, F8 rb, V8 vr
   const V8 d = lt - lt0;
   store_v8(B.ltx, B.lty, B.ltz, lt);
   L.push_tangential(n, ra, rb, d);
-  return select8(on, sqrt8(dot(d, d)) / mass_t, splat8(0.0f));
+  const F8 bound = tol * mass_t;
+  return on & (dot(d, d) > bound * bound);
 }
 
-// One projected Gauss-Seidel update of a block's rows. Returns the largest
-// relative-velocity change. This is the inner loop of the solver.
-inline float relax_block(Simulation::Scratch& s, RowBlock& B) {
+// One projected Gauss-Seidel update of a block's rows. Returns whether a row changed its
+// relative velocity by more than tol. This is the inner loop of the solver.
+inline bool relax_block(Simulation::Scratch& s, RowBlock& B, F8 tol) {
   LaneBodies L(s, B);
   const V8 n = load_v8(B.nx, B.ny, B.nz);
   const F8 ra = load8(B.ra), rb = load8(B.rb);
@@ -310,12 +312,12 @@ inline float relax_block(Simulation::Scratch& s, RowBlock& B) {
   const F8 dn = ln - lambda_n;
   store8(B.lambda_n, ln);
   vr += L.push_normal(n, dn);
-  F8 change = select8(live, abs8(dn) / mass_n, zero);
+  const M8 moved = live & (abs8(dn) > tol * mass_n);
   // Coulomb friction on the surface velocity
   const F8 mu = load8(B.mu);
-  change = max8(change, relax_tangential(B, L, n, ra, rb, vr, V8{zero, zero, zero}, mu * ln, live & (mu > zero)));
+  const M8 slid = relax_tangential(B, L, n, ra, rb, vr, V8{zero, zero, zero}, mu * ln, live & (mu > zero), tol);
   L.store();
-  return hmax8(change);
+  return any8(moved | slid);
 }
 
 // Restitution and impact friction for the colliding rows of a block: the Newton target
@@ -324,10 +326,10 @@ inline float relax_block(Simulation::Scratch& s, RowBlock& B) {
 // sliding impact gets its full mu (1 + e) m v_n of friction. Iterated like the relax
 // sweeps: one sweep over simultaneous impacts can leave a pair separating faster than
 // it came in, and the iteration converges to the energy-consistent answer.
-inline float restitute_block(Simulation::Scratch& s, RowBlock& B, const ImpactBlock& I, F8 threshold, F8 beta) {
+inline bool restitute_block(Simulation::Scratch& s, RowBlock& B, const ImpactBlock& I, F8 threshold, F8 beta, F8 tol) {
   const F8 mass_n = load8(B.mass_n), lambda_n = load8(B.lambda_n), vn0 = load8(B.vn0), zero = splat8(0.0f);
   const M8 colliding = (mass_n > zero) & (lambda_n > zero) & (vn0 < zero - threshold);
-  if (!any8(colliding)) return 0.0f;
+  if (!any8(colliding)) return false;
   LaneBodies L(s, B);
   const V8 n = load_v8(B.nx, B.ny, B.nz);
   const F8 ra = load8(B.ra), rb = load8(B.rb), e = load8(I.e);
@@ -337,12 +339,12 @@ inline float restitute_block(Simulation::Scratch& s, RowBlock& B, const ImpactBl
   const F8 dn = ln - lambda_n;
   store8(B.lambda_n, ln);
   vr += L.push_normal(n, dn);
-  F8 change = select8(bounce, abs8(dn) / mass_n, zero);
+  const M8 moved = bounce & (abs8(dn) > tol * mass_n);
   const F8 mu = load8(B.mu);
   const V8 target = (zero - beta) * load_v8(I.vtx, I.vty, I.vtz);
-  change = max8(change, relax_tangential(B, L, n, ra, rb, vr, target, mu * ln, colliding & (mu > zero)));
+  const M8 slid = relax_tangential(B, L, n, ra, rb, vr, target, mu * ln, colliding & (mu > zero), tol);
   L.store();
-  return hmax8(change);
+  return any8(moved | slid);
 }
 
 // Last step's impulses, applied once before the sweeps.
@@ -467,26 +469,26 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
   // sweeps stop early once no row changes a relative velocity by more than 2% of the
   // resting threshold (what upstream's adaptive stop uses too); with no gravity they
   // always run to the count
-  const float tol = 0.02f * ctx.rest_threshold;
-  sim.stats.relax_sweeps = sweep_slabs_until(sim, rows, sim.velocity_iterations, tol, [&](int k) {
-    float m = 0.0f;
+  const F8 tol = splat8(0.02f * ctx.rest_threshold);
+  sim.stats.relax_sweeps = sweep_slabs_until(sim, rows, sim.velocity_iterations, [&](int k) {
+    bool moved = false;
     for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk) {
       RowBlock& B = s.blocks[blk];
-      m = std::max(m, relax_block(s, B));
+      moved |= relax_block(s, B, tol);
       if (rolling)
         for (int l = 0; l < kLanes; ++l) relax_rolling(s, B, l, s.extra[blk * kLanes + l], sim.material.rolling_friction);
     }
-    return m;
+    return moved;
   });
   gather_impacts(sim, ctx);
   const F8 threshold = splat8(ctx.rest_threshold), beta = splat8(sim.material.tangential_restitution);
   const auto& impact_rows = s.impact_slab_rows;
   sim.stats.restitution_sweeps = sweep_slabs_until(
-      sim, impact_rows, std::max(1, sim.velocity_iterations), tol, [&](int k) {
-        float m = 0.0f;
+      sim, impact_rows, std::max(1, sim.velocity_iterations), [&](int k) {
+        bool moved = false;
         for (std::int64_t blk = impact_rows[k] / kLanes; blk < impact_rows[k + 1] / kLanes; ++blk)
-          m = std::max(m, restitute_block(s, s.impact_blocks[blk], s.impact_iblocks[blk], threshold, beta));
-        return m;
+          moved |= restitute_block(s, s.impact_blocks[blk], s.impact_iblocks[blk], threshold, beta, tol);
+        return moved;
       });
   // the impulses back to their rows
   sweep_slabs(sim, 1, [&](int p) {

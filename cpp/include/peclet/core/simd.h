@@ -50,10 +50,6 @@ inline M4 operator|(M4 a, M4 b) { return {_mm_or_ps(a.m, b.m)}; }
 inline M4 andnot4(M4 a, M4 b) { return {_mm_andnot_ps(a.m, b.m)}; }  // b and not a
 inline F4 select4(M4 m, F4 a, F4 b) { return {_mm_or_ps(_mm_and_ps(m.m, a.v), _mm_andnot_ps(m.m, b.v))}; }
 inline bool any4(M4 m) { return _mm_movemask_ps(m.m) != 0; }
-inline float hmax4(F4 a) {
-  const __m128 h = _mm_max_ps(a.v, _mm_movehl_ps(a.v, a.v));
-  return _mm_cvtss_f32(_mm_max_ss(h, _mm_shuffle_ps(h, h, 1)));
-}
 // Rows p[0..3] of four floats each become columns: out[j] holds p[0][j], ..., p[3][j].
 inline void transpose4(const float* const p[4], F4 out[4]) {
   __m128 r0 = _mm_load_ps(p[0]), r1 = _mm_load_ps(p[1]), r2 = _mm_load_ps(p[2]), r3 = _mm_load_ps(p[3]);
@@ -105,10 +101,6 @@ inline M4 operator|(M4 a, M4 b) { PECLET_M4_MAP(a.m[i] || b.m[i]); }
 inline M4 andnot4(M4 a, M4 b) { PECLET_M4_MAP(!a.m[i] && b.m[i]); }
 inline F4 select4(M4 m, F4 a, F4 b) { PECLET_F4_MAP(m.m[i] ? a.v[i] : b.v[i]); }
 inline bool any4(M4 m) { return m.m[0] || m.m[1] || m.m[2] || m.m[3]; }
-inline float hmax4(F4 a) {
-  const float h0 = a.v[0] > a.v[2] ? a.v[0] : a.v[2], h1 = a.v[1] > a.v[3] ? a.v[1] : a.v[3];
-  return h0 > h1 ? h0 : h1;
-}
 inline void transpose4(const float* const p[4], F4 out[4]) {
   for (int j = 0; j < 4; ++j)
     for (int i = 0; i < 4; ++i) out[j].v[i] = p[i][j];
@@ -179,9 +171,9 @@ inline M8 operator<=(F8 a, F8 b) { return {a.lo <= b.lo, a.hi <= b.hi}; }
 inline F8 operator-(F8 a) { return {-a.lo, -a.hi}; }
 inline M8 andnot8(M8 a, M8 b) { return {andnot4(a.lo, b.lo), andnot4(a.hi, b.hi)}; }  // b and not a
 inline M8 operator&(M8 a, M8 b) { return {a.lo & b.lo, a.hi & b.hi}; }
+inline M8 operator|(M8 a, M8 b) { return {a.lo | b.lo, a.hi | b.hi}; }
 inline F8 select8(M8 m, F8 a, F8 b) { return {select4(m.lo, a.lo, b.lo), select4(m.hi, a.hi, b.hi)}; }
 inline bool any8(M8 m) { return any4(m.lo) || any4(m.hi); }
-inline float hmax8(F8 a) { return hmax4(max4(a.lo, a.hi)); }
 // Rows p[0..7] of eight floats (16-byte aligned) become columns: out[j] holds p[0][j],
 // ..., p[7][j].
 inline void transpose8(const float* const p[8], F8 out[8]) {
