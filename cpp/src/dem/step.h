@@ -114,9 +114,9 @@ inline void gather_chunks(const ThreadPolicy& threads, std::vector<ContactPoint>
 // from sweep to sweep instead of moving between cores (handing every slab out dynamically
 // left each thread 15-20 % slower than alone). Equal rows are not equal time, so a thread
 // that finishes its run steals slabs from the far end of another's (StealableRun in
-// core/parallel.h); the phase then ends
-// within one slab of balanced, and waiting threads spin instead of going to sleep. The
-// runs depend on the rows and the thread count, the results on neither.
+// core/parallel.h); the phase then ends within one slab of balanced, and waiting threads
+// spin instead of going to sleep. The runs depend on the rows and the thread count, the
+// results on neither.
 struct OwnedSlabs {
   int even_lo, even_hi, odd_lo, odd_hi;  // slab ranges in sweep order
 };
