@@ -177,7 +177,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
     RowBlock& B = s.blocks[blk];
     ImpactBlock& I = s.impacts[blk];
     PositionBlock& P = s.pblocks[blk];
-    alignas(16) float gap[kLanes];
+    alignas(16) float gap[kLanes], warm_factor[kLanes];  // warm_factor: orientation x dt ratio
     for (int l = 0; l < kLanes; ++l) {
       const std::int64_t row = blk * kLanes + l;
       const std::int32_t k = s.row_contact[row];
@@ -187,7 +187,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         B.a[l] = B.b[l] = dummy;
         B.nx[l] = B.ny[l] = B.nz[l] = B.ra[l] = B.rb[l] = 0.0f;
         B.ltx[l] = B.lty[l] = B.ltz[l] = 0.0f;
-        B.lambda_n[l] = B.mu[l] = gap[l] = 0.0f;
+        B.lambda_n[l] = B.mu[l] = gap[l] = warm_factor[l] = 0.0f;
         I.e[l] = 0.0f;
         x = {-1, 0, 0.0f, Vec3{}};
         P.a[l] = P.b[l] = static_cast<std::int32_t>(n + slab);
@@ -225,12 +225,13 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         P.plane[l] = dot(c.n, xa) - c.gap;
         P.pair[l] = 0.0f;
       }
-      float ln = 0.0f;
-      Vec3 lt, lr;
+      float ln = 0.0f, factor = 0.0f;
+      Vec3 lt, lr;  // lt: the cached tangential impulse, projected and clamped below
       if (warm) {
         if (const CacheEntry* ce = find_cached(sim, x.first, x.second)) {
           ln = warm_scale * ce->lambda_n;
-          lt = clamp_length((orient * warm_scale) * tangential(ce->lambda_t, c.n), mu * ln);
+          lt = ce->lambda_t;
+          factor = orient * warm_scale;
           if (mat.rolling_friction > 0.0f) {
             const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
             lr = clamp_length((orient * warm_scale) * tangential(ce->lambda_r, c.n), mat.rolling_friction * r_eff * ln);
@@ -247,6 +248,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
       B.lambda_n[l] = ln;
       B.mu[l] = mu;
       gap[l] = c.gap;
+      warm_factor[l] = factor;
       I.e[l] = e;
       x.lambda_r = lr;
     }
@@ -254,6 +256,13 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
     const LaneBodies L(s, B);
     const V8 nrm = load_v8(B.nx, B.ny, B.nz);
     const F8 ra = load8(B.ra), rb = load8(B.rb), g = load8(gap);
+    // the warm start's tangential impulse: in this step's tangent plane, scaled, inside the
+    // friction cone (clamp_length on eight lanes)
+    const V8 cached = load_v8(B.ltx, B.lty, B.ltz);
+    V8 lt = load8(warm_factor) * (cached - dot(cached, nrm) * nrm);
+    const F8 limit = load8(B.mu) * load8(B.lambda_n), l2 = dot(lt, lt), len = sqrt8(l2);
+    lt = select8(l2 > limit * limit, select8(len > zero, (limit / len) * lt, V8{zero, zero, zero}), lt);
+    store_v8(B.ltx, B.lty, B.ltz, lt);
     const F8 im = L.am + L.bm;
     const F8 ii = ra * ra * L.ai + rb * rb * L.bi;
     const F8 iw = L.ai + L.bi;
