@@ -83,6 +83,24 @@ inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o)
   untranspose4(oa, pa);
 }
 
+// The overlap -C of four rows (lanes o..o+3) at the current positions: a pair's
+// r_a + r_b - |x_a - x_b|, a wall contact's depth below its plane, -infinity for padding.
+inline F4 overlap_lanes(const Simulation::Scratch& s, const PositionBlock& P, int o) {
+  const float* pa[4];
+  const float* pb[4];
+  for (int l = 0; l < 4; ++l) {
+    pa[l] = &s.pos[P.a[o + l]].x.x;
+    pb[l] = &s.pos[P.b[o + l]].x.x;
+  }
+  F4 ta[4], tb[4];
+  transpose4(pa, ta);
+  transpose4(pb, tb);
+  const V4 xa{ta[0], ta[1], ta[2]}, d = xa - V4{tb[0], tb[1], tb[2]};
+  const V4 n{load4(P.nx + o), load4(P.ny + o), load4(P.nz + o)};
+  const F4 plane = load4(P.plane + o);
+  return -select4(load4(P.pair + o) > splat4(0.0f), sqrt4(dot(d, d)) - plane, dot(n, xa) - plane);
+}
+
 }  // namespace
 
 void solve_positions(Simulation& sim, const StepContext& ctx) {
@@ -104,27 +122,32 @@ void solve_positions(Simulation& sim, const StepContext& ctx) {
 }
 
 // Largest overlap among the contact rows at the positions in sim.s.pos, slab by slab on
-// the threads that own the slabs. A maximum is exact in any order, so the slabs need no
-// fixed combination order.
+// the threads that own the slabs; four rows at a time, or one at a time through the
+// minimum image in a periodic domain. A maximum is exact in any order, so the slabs need
+// no fixed combination order.
 float measure_overlap(const Simulation& sim) {
   const auto& s = sim.s;
   const bool periodic = sim.periodic[0] || sim.periodic[1] || sim.periodic[2];
   const auto& rows = s.slab_rows;
   std::vector<float> worst(std::max<size_t>(rows.size(), 1), 0.0f);
   sweep_slabs(sim, 1, [&](int k) {
+    const std::int64_t b0 = rows[k] / kLanes, b1 = rows[k + 1] / kLanes;
+    if (!periodic) {
+      F4 w = splat4(0.0f);
+      for (std::int64_t blk = b0; blk < b1; ++blk)
+        for (int o = 0; o < kLanes; o += 4) w = max4(overlap_lanes(s, s.pblocks[blk], o), w);
+      alignas(16) float lanes[4];
+      store4(lanes, w);
+      worst[static_cast<size_t>(k)] = std::max(std::max(lanes[0], lanes[1]), std::max(lanes[2], lanes[3]));
+      return;
+    }
     float w = 0.0f;
-    for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk) {
+    for (std::int64_t blk = b0; blk < b1; ++blk) {
       const PositionBlock& P = s.pblocks[blk];
       for (int l = 0; l < kLanes; ++l) {
         const Vec3 xa = s.pos[P.a[l]].x;
-        float C;
-        if (!(P.pair[l] > 0.0f)) {
-          C = dot(Vec3{P.nx[l], P.ny[l], P.nz[l]}, xa) - P.plane[l];  // padding: +infinity
-        } else {
-          Vec3 d = xa - s.pos[P.b[l]].x;
-          if (periodic) d = minimum_image(sim, d);
-          C = length(d) - P.plane[l];
-        }
+        const float C = P.pair[l] > 0.0f ? length(minimum_image(sim, xa - s.pos[P.b[l]].x)) - P.plane[l]
+                                         : dot(Vec3{P.nx[l], P.ny[l], P.nz[l]}, xa) - P.plane[l];  // padding: +inf
         w = std::max(w, -C);
       }
     }
