@@ -51,17 +51,22 @@ inline void project_row(Simulation::Scratch& s, const PositionBlock& P, int l, c
   pos[P.b[l]].x -= (ib * lambda) * u;
 }
 
+// Lanes o..o+3 of a block: the (x, radius) records of the rows' grains a and b, as the
+// transposes take them (Float is float, or const float to only read).
+template <class Float, class Points>
+inline void row_points(Points& pos, const PositionBlock& P, int o, Float* pa[4], Float* pb[4]) {
+  for (int l = 0; l < 4; ++l) {
+    pa[l] = &pos[P.a[o + l]].x.x;
+    pb[l] = &pos[P.b[o + l]].x.x;
+  }
+}
+
 // Four rows (lanes o..o+3) at once; rows whose constraint holds are left alone.
 inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o) {
-  float* pa[4];
-  float* pb[4];
-  for (int l = 0; l < 4; ++l) {
-    pa[l] = &s.pos[P.a[o + l]].x.x;
-    pb[l] = &s.pos[P.b[o + l]].x.x;
-  }
+  float *pa[4], *pb[4];
+  row_points(s.pos, P, o, pa, pb);
   F4 ta[4], tb[4];
-  transpose4(pa, ta);
-  transpose4(pb, tb);
+  transpose4(pa, ta), transpose4(pb, tb);
   const V4 xa{ta[0], ta[1], ta[2]}, xb{tb[0], tb[1], tb[2]};
   const V4 n{load4(P.nx + o), load4(P.ny + o), load4(P.nz + o)};
   const F4 plane = load4(P.plane + o), wa = load4(P.wa + o), wb = load4(P.wb + o), zero = splat4(0.0f);
@@ -86,15 +91,10 @@ inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o)
 // The overlap -C of four rows (lanes o..o+3) at the current positions: a pair's
 // r_a + r_b - |x_a - x_b|, a wall contact's depth below its plane, -infinity for padding.
 inline F4 overlap_lanes(const Simulation::Scratch& s, const PositionBlock& P, int o) {
-  const float* pa[4];
-  const float* pb[4];
-  for (int l = 0; l < 4; ++l) {
-    pa[l] = &s.pos[P.a[o + l]].x.x;
-    pb[l] = &s.pos[P.b[o + l]].x.x;
-  }
+  const float *pa[4], *pb[4];
+  row_points(s.pos, P, o, pa, pb);
   F4 ta[4], tb[4];
-  transpose4(pa, ta);
-  transpose4(pb, tb);
+  transpose4(pa, ta), transpose4(pb, tb);
   const V4 xa{ta[0], ta[1], ta[2]}, d = xa - V4{tb[0], tb[1], tb[2]};
   const V4 n{load4(P.nx + o), load4(P.ny + o), load4(P.nz + o)};
   const F4 plane = load4(P.plane + o);
