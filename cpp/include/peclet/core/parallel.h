@@ -1,16 +1,15 @@
 // SPDX-License-Identifier: MIT
 // The one place the solver touches a threading backend.
 //
-// Every hot loop in peclet is a kernel over an index range, written through the two
-// shims below, with its data in flat arrays. That keeps three promises:
+// Every hot loop in peclet is a kernel over an index range, written through the shims
+// below, with its data in flat arrays. That keeps three promises:
 //
 //  * Determinism. Kernels only write to disjoint memory, so the answer does not depend
-//    on how indices are split between threads (`parallel_for` splits them statically,
-//    `parallel_blocks` statically with stealing at the end; the only atomics hand out
-//    work). `parallel_sum` reduces in fixed blocks of kReduceBlock indices whose
+//    on how indices are split between threads (static shares with stealing at the end;
+//    the only atomics hand out work). `parallel_sum` reduces in fixed blocks of kReduceBlock indices whose
 //    partial sums are combined serially in block order: the rounding is the same for
 //    1, 2 or 64 threads. There is no `omp reduction` on floats and no float atomic.
-//  * Portability. Without OpenMP (PECLET_HAS_OPENMP undefined) both shims are plain
+//  * Portability. Without OpenMP (PECLET_HAS_OPENMP undefined) the shims are plain
 //    loops and every test still passes.
 //  * A future backend. The kernels take indices and views, not threads, so the same
 //    bodies could be launched by Kokkos or CUDA without rewriting the physics.
@@ -30,21 +29,6 @@ namespace peclet {
 struct ThreadPolicy {
   int num_threads = 1;
 };
-
-// Below this many indices a kernel runs on the calling thread: the fork costs more.
-constexpr std::int64_t kSerialBelow = 512;
-
-template <class F>
-inline void parallel_for(const ThreadPolicy& pol, std::int64_t n, F&& f) {
-#ifdef PECLET_HAS_OPENMP
-  if (pol.num_threads > 1 && n >= kSerialBelow) {
-#pragma omp parallel for schedule(static) num_threads(pol.num_threads)
-    for (std::int64_t i = 0; i < n; ++i) f(i);
-    return;
-  }
-#endif
-  for (std::int64_t i = 0; i < n; ++i) f(i);
-}
 
 // A run of work items [lo, hi) that one thread owns: the owner takes items from the
 // front, threads that finished their own runs steal from the back. Each thread starts on
@@ -104,6 +88,25 @@ inline void parallel_blocks(const ThreadPolicy& pol, std::int64_t n, std::int64_
   }
 #endif
   for (std::int64_t b = 0; b < nb; ++b) run(b);
+}
+
+// Below this many indices a kernel runs on the calling thread: the fork costs more.
+constexpr std::int64_t kSerialBelow = 512;
+// parallel_for hands out indices in chunks of this many.
+constexpr std::int64_t kForChunk = 1024;
+
+// Runs f(i) for i in [0, n): each thread starts on its static share and steals chunks
+// of the others' when done (parallel_blocks), so a thread that wakes late for the fork
+// does not hold the others back.
+template <class F>
+inline void parallel_for(const ThreadPolicy& pol, std::int64_t n, F&& f) {
+  if (pol.num_threads > 1 && n >= kSerialBelow) {
+    parallel_blocks(pol, n, kForChunk, [&](std::int64_t, std::int64_t lo, std::int64_t hi) {
+      for (std::int64_t i = lo; i < hi; ++i) f(i);
+    });
+    return;
+  }
+  for (std::int64_t i = 0; i < n; ++i) f(i);
 }
 
 // Runs f(i) for i in [0, n), handing the indices to threads one at a time: for a few
