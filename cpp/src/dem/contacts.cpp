@@ -61,25 +61,33 @@ struct Candidates {
   Vec3 at(std::int32_t j) const { return {x[j], y[j], z[j]}; }
 };
 
-// The search of one grain a: its candidate ranges are filtered into a buffer of the
-// slots within reach, in slot order, and the buffer becomes contacts when it is full and
-// when the grain is done. Keeping the contact arithmetic out of the filter's loop keeps
-// that loop free of calls and its constants in registers.
-class GrainSearch {
+// The search of a chunk's grains, one grain a at a time: a's candidate ranges are
+// filtered into a buffer of (a, slot) hits in order, and the buffer becomes contacts when
+// it is full and when the chunk is done. Keeping the contact arithmetic out of the
+// filter's loop keeps that loop free of calls and its constants in registers, and a
+// buffer that spans grains keeps the contact loop's exit from mispredicting once a grain.
+class ChunkSearch {
  public:
-  GrainSearch(const Candidates& c, std::int64_t slot, std::vector<ContactPoint>& out, bool only_greater)
-      : c_(c), a_(c.sorted[slot]), xa_(c.at(static_cast<std::int32_t>(slot))), ra_(c.radius[slot]), ma_(c.reach[slot]),
-        only_greater_(only_greater), out_(out) {
+  ChunkSearch(const Candidates& c, std::vector<ContactPoint>& out, bool only_greater)
+      : c_(c), only_greater_(only_greater), out_(out) {}
+
+  // Makes the grain in `slot` the one whose candidates scan() filters.
+  void begin_grain(std::int64_t slot) {
+    slot_ = static_cast<std::int32_t>(slot);
+    xa_ = c_.at(slot_);
+    ra_ = c_.radius[slot];
+    ma_ = c_.reach[slot];
 #ifdef PECLET_SIMD_SSE2
     ax_ = _mm_set1_ps(xa_.x);
     ay_ = _mm_set1_ps(xa_.y);
     az_ = _mm_set1_ps(xa_.z);
     ra4_ = _mm_set1_ps(ra_);
     ma4_ = _mm_set1_ps(ma_);
+    slot4_ = _mm_set1_epi32(slot_);
 #endif
   }
 
-  // Candidates j0 <= j < j1, in spans that fit the buffer.
+  // Candidates j0 <= j < j1 of the current grain, in spans that fit the buffer.
   void scan(std::int32_t j0, std::int32_t j1) {
     for (;;) {
       const std::int32_t hi = j1 - j0 > kSpan ? j0 + kSpan : j1;
@@ -90,30 +98,30 @@ class GrainSearch {
     }
   }
 
-  // Turns the buffered slots into contacts.
+  // Turns the buffered hits into contacts.
   void flush() {
     for (int k = 0; k < n_hits_; ++k) {
-      const std::int32_t j = hits_[k];
-      const std::int32_t b = c_.sorted[j];
-      if (only_greater_ && b <= a_) continue;
-      Vec3 d = xa_ - c_.at(j);
+      const std::int32_t i = hits_a_[k], j = hits_[k];
+      const std::int32_t a = c_.sorted[i], b = c_.sorted[j];
+      if (only_greater_ && b <= a) continue;
+      Vec3 d = c_.at(i) - c_.at(j);
       if (c_.any_periodic) d = wrap_delta(c_.sim, d);
-      const float rb = c_.radius[j];
+      const float ra = c_.radius[i], rb = c_.radius[j];
       const float dist = std::sqrt(dot(d, d));
-      out_.push_back({a_, b, dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f}, dist - ra_ - rb, ra_, rb});
+      out_.push_back({a, b, dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f}, dist - ra - rb, ra, rb});
     }
     n_hits_ = 0;
   }
 
  private:
-  static constexpr int kHits = 64;
-  static constexpr std::int32_t kSpan = kHits - 3;  // a span of n slots may store n + 3 entries
+  static constexpr int kHits = 256;
+  static constexpr std::int32_t kSpan = 61;  // a span of n slots may store n + 3 entries
   const Candidates& c_;
-  const std::int32_t a_;
-  const Vec3 xa_;
-  const float ra_, ma_;
   const bool only_greater_;
   std::vector<ContactPoint>& out_;
+  std::int32_t slot_ = 0;
+  Vec3 xa_;
+  float ra_ = 0.0f, ma_ = 0.0f;
   int n_hits_ = 0;
 
   // Appends the slots of [j0, j1) within reach to the buffer, which holds n; returns the
@@ -135,11 +143,12 @@ class GrainSearch {
       const __m128 reach_ab = _mm_add_ps(_mm_add_ps(_mm_add_ps(ra4_, r), ma4_), _mm_loadu_ps(reach + j));
       const __m128 d2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
       // !(d2 >= reach^2), as the scalar test reads; lanes past j1 are dropped
-      int mask = _mm_movemask_ps(_mm_cmpnge_ps(d2, _mm_mul_ps(reach_ab, reach_ab)));
-      if (j1 - j < 4) mask &= (1 << (j1 - j)) - 1;
+      const int mask = _mm_movemask_ps(_mm_cmpnge_ps(d2, _mm_mul_ps(reach_ab, reach_ab))) &
+                       kFirstLanes[std::min(j1 - j, 4)];
       // append the passing slots without a branch: their lane numbers, packed by a table
       const __m128i lanes = _mm_load_si128(reinterpret_cast<const __m128i*>(kPacked[mask]));
       _mm_storeu_si128(reinterpret_cast<__m128i*>(hits_ + n), _mm_add_epi32(_mm_set1_epi32(j), lanes));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(hits_a_ + n), slot4_);
       n += kPopCount[mask];
     }
 #else
@@ -147,7 +156,10 @@ class GrainSearch {
       Vec3 d = xa_ - c_.at(j);
       if (periodic) d = wrap_delta(c_.sim, d);
       const float reach_ab = ra_ + c_.radius[j] + ma_ + reach[j];
-      if (!(dot(d, d) >= reach_ab * reach_ab)) hits_[n++] = j;
+      if (!(dot(d, d) >= reach_ab * reach_ab)) {
+        hits_a_[n] = slot_;
+        hits_[n++] = j;
+      }
     }
 #endif
     return n;
@@ -155,7 +167,9 @@ class GrainSearch {
 
 #ifdef PECLET_SIMD_SSE2
   alignas(16) std::int32_t hits_[kHits];  // a group stores four entries, passing or not
+  alignas(16) std::int32_t hits_a_[kHits];
   __m128 ax_, ay_, az_, ra4_, ma4_;
+  __m128i slot4_;
 
   // x - L nearbyint(x / L) on four lanes, exactly as the scalar wrap computes it. Below
   // 2^23, adding and subtracting 2^23 rounds a magnitude to an integer, ties to even;
@@ -178,8 +192,9 @@ class GrainSearch {
       {1, 2, 0, 0}, {0, 1, 2, 0}, {3, 0, 0, 0}, {0, 3, 0, 0}, {1, 3, 0, 0}, {0, 1, 3, 0},
       {2, 3, 0, 0}, {0, 2, 3, 0}, {1, 2, 3, 0}, {0, 1, 2, 3}};
   static constexpr int kPopCount[16] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4};
+  static constexpr int kFirstLanes[5] = {0, 1, 3, 7, 15};  // the lanes below a count
 #else
-  std::int32_t hits_[kHits];
+  std::int32_t hits_[kHits], hits_a_[kHits];
 #endif
 };
 
@@ -215,6 +230,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
     std::int32_t range_lo[27], range_hi[27];
     int n_ranges = 0;
     std::int32_t current = -1;
+    ChunkSearch search(cand, out, !half);
     for (std::int64_t slot = lo; slot < hi; ++slot) {
       const std::int32_t cell = s.cell_of[s.sorted[slot]];
       if (cell != current) {
@@ -277,7 +293,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
       }
       // the half stencil starts with the own cell's later grains, joined with the first
       // neighbour range when that continues them (usually the next cell)
-      GrainSearch search(cand, slot, out, !half);
+      search.begin_grain(slot);
       std::int32_t j0 = 0, j1 = 0;
       int k = 0;
       if (half) {
@@ -291,8 +307,8 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
         j0 = range_lo[k];
         j1 = range_hi[k++];
       }
-      search.flush();
     }
+    search.flush();
   });
   (void)ctx;
   gather_chunks(sim.threads, s.contacts, 0, chunks, n_chunks);
