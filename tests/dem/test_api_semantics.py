@@ -41,6 +41,25 @@ def test_step_without_dt_advances_nothing_but_relaxes_overlap():
     assert sim.max_overlap() < 1e-5
 
 
+def test_free_spin_turns_the_orientation_by_w_t():
+    # a grain without contacts keeps its spin, so its orientation turns by |w| t about the
+    # world axis w: spun about y, then about a tilted axis, it ends at R(w2 t) R(w1 t)
+    # (the integrator's first-order error is (|w| dt)^3 / 12 per step: 1e-4 rad here)
+    sim = new_sim(4, (-9.0,) * 3, (9.0,) * 3, R, gravity=(0.0, 0.0, 0.0))
+    sim.set_positions(np.array([[0.0, 0.0, 0.0]], np.float32))
+    dt, steps = 1e-3, 600
+    exact = (0.0, 0.0, 0.0, 1.0)  # grains start unrotated
+    for w in ((0.0, 10.0, 0.0), (3.0, -4.0, 12.0)):
+        sim.set_angular_velocities(np.array([w], np.float32))
+        for _ in range(steps):
+            sim.step(dt)
+        exact = quat_product(quat_axis_angle(w, float(np.linalg.norm(w)) * dt * steps), exact)
+    q = sim.get_orientations()[0].astype(float)
+    angle = 2.0 * math.acos(min(1.0, abs(float(np.dot(q, exact)))))
+    assert angle < 1e-3, f"the orientation is {angle:.2e} rad from R(w2 t) R(w1 t)"
+    assert np.linalg.norm(q) == pytest.approx(1.0, abs=1e-6)
+
+
 # -- wall transforms ---------------------------------------------------------------------------
 
 def _probe_points(n=4000, seed=5):

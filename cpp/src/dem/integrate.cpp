@@ -4,8 +4,9 @@
 // predict_velocities() copies the state into the solver's per-grain records and adds
 // gravity (v* = v + g dt) to every grain with mass; a grain of zero inverse mass is
 // kinematic: it keeps the velocity the user gave it. The solved velocities then move the
-// grains (x' = x + v dt, symplectic Euler) and turn their orientations, and the position
-// pass corrects x' without touching v, so overlap removal never creates kinetic energy.
+// grains (x' = x + v dt, symplectic Euler) and turn their orientations (in commit_step,
+// with integrate_orientation of step.h), and the position pass corrects x' without
+// touching v, so overlap removal never creates kinetic energy.
 #include <cmath>
 
 #include "step.h"
@@ -42,15 +43,6 @@ void integrate_positions(Simulation& sim, const StepContext& ctx) {
   parallel_for(sim.threads, sim.size(), [&](std::int64_t i) {
     s.pos[i].x = sim.x[i] + dt * s.body[i].v;
   });
-}
-
-// Orientation: q' = normalise(q + dt/2 (w, 0) q). Spheres do not need it for their
-// physics; it is kept so that output and user fields can show the spin.
-Quat integrate_orientation(Quat q, Vec3 w, float dt) {
-  const Quat dq = qmul(Quat{w.x, w.y, w.z, 0.0f}, q);
-  Quat r{q.x + 0.5f * dt * dq.x, q.y + 0.5f * dt * dq.y, q.z + 0.5f * dt * dq.z, q.w + 0.5f * dt * dq.w};
-  const float l = std::sqrt(r.x * r.x + r.y * r.y + r.z * r.z + r.w * r.w);
-  return {r.x / l, r.y / l, r.z / l, r.w / l};
 }
 
 }  // namespace peclet::dem

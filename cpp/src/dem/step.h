@@ -3,6 +3,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <initializer_list>
 #include <vector>
@@ -30,7 +31,17 @@ void accumulate_wall_loads(Simulation& sim, const StepContext& ctx);   // walls.
 void check_state(Simulation& sim, const StepContext& ctx);             // checks.cpp
 void commit_step(Simulation& sim, const StepContext& ctx);             // step.cpp
 
-Quat integrate_orientation(Quat q, Vec3 w, float dt);   // integrate.cpp
+// Orientation: q' = normalise(q + dt/2 (w, 0) q), w in the world frame. Spheres do not
+// need it for their physics; it is kept so that output and user fields can show the
+// spin. commit_step applies it on its pass over the state, so it lives here to be inlined
+// (with one division, not four: 0.4 ms of a 16.5 ms stirring step at 1 thread).
+inline Quat integrate_orientation(Quat q, Vec3 w, float dt) {
+  const Quat dq = qmul(Quat{w.x, w.y, w.z, 0.0f}, q);
+  const float h = 0.5f * dt;
+  const Quat r{q.x + h * dq.x, q.y + h * dq.y, q.z + h * dq.z, q.w + h * dq.w};
+  const float inv = 1.0f / std::sqrt(r.x * r.x + r.y * r.y + r.z * r.z + r.w * r.w);
+  return {inv * r.x, inv * r.y, inv * r.z, inv * r.w};
+}
 
 // The index of the lowest set bit of m != 0.
 inline int lowest_set_bit(std::uint64_t m) {
