@@ -78,11 +78,27 @@ inline Vec3 clamp_length(Vec3 v, float limit) {
 
 inline Vec3 tangential(Vec3 v, Vec3 n) { return v - dot(v, n) * n; }
 
-// Last step's impulses for this contact, oriented for this step's (a, b), or null.
-inline const CacheEntry* find_cached(const Simulation& sim, std::int32_t first, std::int32_t second) {
-  for (std::int32_t k = sim.cache_start[first]; k < sim.cache_start[first + 1]; ++k)
-    if (sim.cache[k].second == second) return &sim.cache[k];
-  return nullptr;
+// Each contact's warm-start entry: the index in sim.cache of last step's impulses for its
+// key, or -1. The look-up runs over the contacts in canonical order, which visits the
+// cache's grains in ascending order, as the cache is stored; the rows come in sweep order,
+// which jumps through the cache, and looking up from there cost 35 % of the row build
+// (1.1 of 18.6 ms per stirring step at 1 thread, most of it waiting on memory).
+void match_warm_starts(Simulation& sim) {
+  auto& s = sim.s;
+  const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
+  s.contact_cache.resize(static_cast<size_t>(n_contacts));
+  parallel_for(sim.threads, n_contacts, [&](std::int64_t k) {
+    const ContactPoint& c = s.contacts[k];
+    const std::int32_t first = c.b >= 0 ? std::min(c.a, c.b) : c.a;
+    const std::int32_t second = c.b >= 0 ? std::max(c.a, c.b) : c.b;
+    std::int32_t found = -1;
+    for (std::int32_t e = sim.cache_start[first]; e < sim.cache_start[first + 1]; ++e)
+      if (sim.cache[e].second == second) {
+        found = e;
+        break;
+      }
+    s.contact_cache[k] = found;
+  });
 }
 
 // The grains of a block's eight rows, gathered into lanes: velocity v, inverse mass m,
@@ -169,6 +185,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
   std::fill(s.pos.begin() + n, s.pos.end(), PointRadius{});
   const bool warm = ctx.dynamics && sim.cache_dt > 0.0f && sim.cache_start.size() == static_cast<size_t>(n) + 1;
   const float warm_scale = warm ? ctx.dt / sim.cache_dt : 0.0f;
+  if (warm) match_warm_starts(sim);
   const Material& mat = sim.material;
   const F8 zero = splat8(0.0f), slop = splat8(kRestingSlop), fast = splat8(-ctx.rest_threshold);
   const F8 step = splat8(ctx.dt);
@@ -227,15 +244,14 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
       }
       float ln = 0.0f, factor = 0.0f;
       Vec3 lt, lr;  // lt: the cached tangential impulse, projected and clamped below
-      if (warm) {
-        if (const CacheEntry* ce = find_cached(sim, x.first, x.second)) {
-          ln = warm_scale * ce->lambda_n;
-          lt = ce->lambda_t;
-          factor = orient * warm_scale;
-          if (mat.rolling_friction > 0.0f) {
-            const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
-            lr = clamp_length((orient * warm_scale) * tangential(ce->lambda_r, c.n), mat.rolling_friction * r_eff * ln);
-          }
+      if (warm && s.contact_cache[k] >= 0) {
+        const CacheEntry& ce = sim.cache[s.contact_cache[k]];
+        ln = warm_scale * ce.lambda_n;
+        lt = ce.lambda_t;
+        factor = orient * warm_scale;
+        if (mat.rolling_friction > 0.0f) {
+          const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
+          lr = clamp_length((orient * warm_scale) * tangential(ce.lambda_r, c.n), mat.rolling_friction * r_eff * ln);
         }
       }
       P.a[l] = c.a;

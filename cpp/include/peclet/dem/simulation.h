@@ -224,6 +224,7 @@ class Simulation {
     std::vector<std::int32_t> slab_rows;   // row range of each slab, in sweep order (kLanes multiples)
     std::int32_t n_even_slabs = 0;         // sweep order: even slabs, then odd slabs
     std::vector<std::int32_t> row_contact; // canonical contact of each row, or -1 for padding
+    std::vector<std::int32_t> contact_cache;  // each contact's warm-start entry in cache, or -1
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
     std::vector<RowExtra> extra;
