@@ -125,6 +125,27 @@ def test_wall_sdf_sign_container_positive_inside_solid_positive_outside():
     assert np.asarray(sim.wall_sdf_at(solid, pts)) == pytest.approx(-inside_distance, abs=1e-6)
 
 
+def test_every_part_of_a_wall_with_many_parts_holds_grains():
+    # a union of 70 spheres splits into 70 parts; the first 64 are culled by blocks of
+    # grains, the rest are evaluated for every grain: both kinds must stop a grain dropped
+    # on them, which then rests with its centre r_sphere + r_grain from the sphere's
+    b = geom.SceneBuilder()
+    centres = [(3.0 * k, 0.0, 0.0) for k in range(70)]
+    root = b.add_leaf("sphere", [1.0], translation=list(centres[0]))
+    for c in centres[1:]:
+        root = b.add_union(root, b.add_leaf("sphere", [1.0], translation=list(c)))
+    sim = new_sim(8, (-5.0, -5.0, -5.0), (215.0, 6.0, 5.0), R)
+    add_wall(sim, b, root, False, 0.0, 0.0)
+    on = [0, 63, 64, 69]
+    sim.set_positions(np.array([[centres[k][0], 1.0 + R + 0.1, 0.0] for k in on], np.float32))
+    for _ in range(300):
+        sim.step(1e-3)
+    x = sim.get_positions()
+    for row, k in enumerate(on):
+        d = float(np.linalg.norm(x[row] - np.array(centres[k])))
+        assert d == pytest.approx(1.0 + R, abs=1e-3), f"sphere {k}: the grain's centre is {d:.4f} from its centre"
+
+
 def test_grain_in_container_touches_the_inside():
     """A grain dropped in an inverted box rests on its floor from inside, at y = -hy + r."""
     sim = new_sim(1, (-5.0,) * 3, (5.0,) * 3, R)

@@ -141,16 +141,18 @@ void size_scratch(const Simulation& sim, geom::EvalScratch& es) {
 
 inline float max_abs(Vec3 v) { return std::max(std::fabs(v.x), std::max(std::fabs(v.y), std::fabs(v.z))); }
 
-// Per block of grains: the largest cutoff r + reach of its grains (-inf if empty) and a
-// bit per part that may be within reach of one of them.
+// Each grain's block; per block of grains the largest cutoff r + reach of its grains
+// (-inf if empty) and a bit per part that may be within reach of one of them.
 void cull_blocks(Simulation& sim, const BlockGrid& grid) {
   auto& s = sim.s;
   const std::int64_t n = sim.size();
   const std::int64_t n_blocks = grid.count();
+  s.wall_block.resize(static_cast<size_t>(n));
+  parallel_for(sim.threads, n, [&](std::int64_t i) { s.wall_block[i] = grid.block_of(s.pos[i].x); });
   s.wall_block_cutoff.assign(static_cast<size_t>(n_blocks), -INFINITY);
   s.wall_block_parts.resize(static_cast<size_t>(n_blocks));
   for (std::int64_t i = 0; i < n; ++i) {
-    const std::int64_t b = grid.block_of(s.pos[i].x);
+    const std::int64_t b = s.wall_block[i];
     if (b >= 0) s.wall_block_cutoff[b] = std::max(s.wall_block_cutoff[b], s.pos[i].radius + s.reach[i]);
   }
   const size_t n_parts = std::min(sim.parts.size(), kBlockParts);
@@ -198,6 +200,8 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   if (!sim.parts.empty()) {
     const BlockGrid grid(sim);
     cull_blocks(sim, grid);
+    const std::uint64_t culled =  // a bit for each of the parts that blocks cull
+        sim.parts.size() >= kBlockParts ? ~std::uint64_t{0} : (std::uint64_t{1} << sim.parts.size()) - 1;
     parallel_blocks(sim.threads, n, kWallChunk, [&](std::int64_t c, std::int64_t lo, std::int64_t hi) {
       auto& out = chunks[static_cast<size_t>(c)];
       out.clear();
@@ -207,17 +211,13 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
         const Vec3 xi = s.pos[i].x;
         const float ri = s.pos[i].radius;
         const float margin = s.reach[i];
-        const std::int64_t blk = grid.block_of(xi);
-        const std::uint64_t in_reach = blk >= 0 ? s.wall_block_parts[blk] : ~std::uint64_t{0};
-        if (in_reach == 0 && sim.parts.size() <= kBlockParts) continue;
-        for (size_t p = 0; p < sim.parts.size(); ++p) {
-          if (p < kBlockParts && !((in_reach >> p) & 1)) continue;
+        const auto visit = [&](size_t p) {
           const WallPart& part = sim.parts[p];
           const float cutoff = part.sign > 0 ? ri + margin : INFINITY;
           if (part.cull_by_box) {
             // a solid part whose box is out of reach: no contact (evaluate would say so too)
             const float reach = cutoff / (1.0f - geom::kCullSlack);
-            if (geom::box_distance2(part.program.bounds(), xi) >= reach * reach) continue;
+            if (geom::box_distance2(part.program.bounds(), xi) >= reach * reach) return;
           }
           Vec3 g;
           const float value = part.sign * part.program.evaluate(xi, &g, cutoff, es);
@@ -227,15 +227,21 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
               bad_grain[c] = i;
               bad_part[c] = static_cast<std::int32_t>(p);
             }
-            continue;
+            return;
           }
           const float gap = value - ri;
-          if (!(gap < margin)) continue;
+          if (!(gap < margin)) return;
           g = part.sign * g;
           const float gl = length(g);
           const Vec3 nrm = gl > 0.0f ? (1.0f / gl) * g : Vec3{0.0f, 1.0f, 0.0f};
           out.push_back({static_cast<std::int32_t>(i), -(1 + static_cast<std::int32_t>(p)), nrm, gap, ri, 0.0f});
-        }
+        };
+        // the block-culled parts that may be in reach, bit by bit, then any parts past them
+        const std::int64_t blk = s.wall_block[i];
+        for (std::uint64_t todo = (blk >= 0 ? s.wall_block_parts[blk] : ~std::uint64_t{0}) & culled; todo != 0;
+             todo &= todo - 1)
+          visit(static_cast<size_t>(lowest_set_bit(todo)));
+        for (size_t p = kBlockParts; p < sim.parts.size(); ++p) visit(p);
       }
     });
   } else {

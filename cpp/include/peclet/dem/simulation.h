@@ -249,6 +249,7 @@ class Simulation {
     // wall contacts (walls.cpp): per block of grains, the largest cutoff and the parts in reach
     std::vector<float> wall_block_cutoff;
     std::vector<std::uint64_t> wall_block_parts;
+    std::vector<std::int64_t> wall_block;  // per grain: its block, or -1 off the grid
   } s;
 
   std::int64_t size() const { return static_cast<std::int64_t>(x.size()); }
