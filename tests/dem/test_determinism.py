@@ -16,6 +16,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import peclet
@@ -104,4 +105,19 @@ def test_periodic_box_identical_at_every_thread_count():
     sim = periodic_box_scene(1)
     sim.run(150, 2e-3)
     digests["1 again"] = state_digest(sim)
+    assert len(set(digests.values())) == 1, ", ".join(f"{t}: {d[:12]}" for t, d in digests.items())
+
+
+def test_large_box_identical_at_every_thread_count():
+    # over 8192 grains the cell sort runs in one run per thread (broad_phase.cpp); stored
+    # in shuffled order, the first step's grains are far from cell order, the later
+    # steps' in it
+    digests = {}
+    for threads in THREADS:
+        sim = periodic_box_scene(threads, n_side=22)
+        order = np.random.default_rng(11).permutation(sim.num_particles)
+        sim.set_positions(np.ascontiguousarray(sim.get_positions()[order]))
+        sim.set_velocities(np.ascontiguousarray(sim.get_velocities()[order]))
+        sim.run(20, 2e-3)
+        digests[threads] = state_digest(sim)
     assert len(set(digests.values())) == 1, ", ".join(f"{t}: {d[:12]}" for t, d in digests.items())
