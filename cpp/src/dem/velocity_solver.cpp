@@ -78,26 +78,27 @@ inline Vec3 clamp_length(Vec3 v, float limit) {
 
 inline Vec3 tangential(Vec3 v, Vec3 n) { return v - dot(v, n) * n; }
 
-// Each contact's warm-start entry: the index in sim.cache of last step's impulses for its
-// key, or -1. The look-up runs over the contacts in canonical order, which visits the
-// cache's grains in ascending order, as the cache is stored; the rows come in sweep order,
-// which jumps through the cache, and looking up from there cost 35 % of the row build
-// (1.1 of 18.6 ms per stirring step at 1 thread, most of it waiting on memory).
+// Each contact's warm start: last step's impulses for its key, copied next to the
+// contact in canonical order (entry -1: none). The look-up runs over the contacts in
+// canonical order, which visits the cache's grains in ascending order, as the cache is
+// stored; the rows come in sweep order, which jumps through the cache, and reading the
+// cache from there cost a third of the row build (1.1 of 18.6 ms per stirring step at 1
+// thread, most of it waiting on memory). Only rolling resistance goes back to the entry.
 void match_warm_starts(Simulation& sim) {
   auto& s = sim.s;
   const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
-  s.contact_cache.resize(static_cast<size_t>(n_contacts));
+  s.warm.resize(static_cast<size_t>(n_contacts));
   parallel_for(sim.threads, n_contacts, [&](std::int64_t k) {
     const ContactPoint& c = s.contacts[k];
     const std::int32_t first = c.b >= 0 ? std::min(c.a, c.b) : c.a;
     const std::int32_t second = c.b >= 0 ? std::max(c.a, c.b) : c.b;
-    std::int32_t found = -1;
+    WarmStart w{-1, 0.0f, Vec3{}};
     for (std::int32_t e = sim.cache_start[first]; e < sim.cache_start[first + 1]; ++e)
       if (sim.cache[e].second == second) {
-        found = e;
+        w = {e, sim.cache[e].lambda_n, sim.cache[e].lambda_t};
         break;
       }
-    s.contact_cache[k] = found;
+    s.warm[k] = w;
   });
 }
 
@@ -244,14 +245,15 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
       }
       float ln = 0.0f, factor = 0.0f;
       Vec3 lt, lr;  // lt: the cached tangential impulse, projected and clamped below
-      if (warm && s.contact_cache[k] >= 0) {
-        const CacheEntry& ce = sim.cache[s.contact_cache[k]];
-        ln = warm_scale * ce.lambda_n;
-        lt = ce.lambda_t;
+      if (warm && s.warm[k].entry >= 0) {
+        const WarmStart& w = s.warm[k];
+        ln = warm_scale * w.lambda_n;
+        lt = w.lambda_t;
         factor = orient * warm_scale;
         if (mat.rolling_friction > 0.0f) {
           const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
-          lr = clamp_length((orient * warm_scale) * tangential(ce.lambda_r, c.n), mat.rolling_friction * r_eff * ln);
+          const Vec3 cached_r = sim.cache[w.entry].lambda_r;
+          lr = clamp_length((orient * warm_scale) * tangential(cached_r, c.n), mat.rolling_friction * r_eff * ln);
         }
       }
       P.a[l] = c.a;

@@ -146,6 +146,12 @@ struct CacheEntry {  // warm-start memory of one contact
   Vec3 lambda_t, lambda_r;
 };
 
+struct WarmStart {     // last step's impulses of one of this step's contacts
+  std::int32_t entry;  // its CacheEntry (for lambda_r), or -1: none
+  float lambda_n;
+  Vec3 lambda_t;
+};
+
 enum Stage : int {
   kStagePredict,
   kStageBroadPhase,
@@ -224,7 +230,7 @@ class Simulation {
     std::vector<std::int32_t> slab_rows;   // row range of each slab, in sweep order (kLanes multiples)
     std::int32_t n_even_slabs = 0;         // sweep order: even slabs, then odd slabs
     std::vector<std::int32_t> row_contact; // canonical contact of each row, or -1 for padding
-    std::vector<std::int32_t> contact_cache;  // each contact's warm-start entry in cache, or -1
+    std::vector<WarmStart> warm;           // each contact's warm start (velocity_solver.cpp)
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
     std::vector<RowExtra> extra;
