@@ -109,9 +109,8 @@ def test_periodic_box_identical_at_every_thread_count():
 
 
 def test_large_box_identical_at_every_thread_count():
-    # over 8192 grains the cell sort runs in one run per thread (broad_phase.cpp); stored
-    # in shuffled order, the first step's grains are far from cell order, the later
-    # steps' in it
+    # 10 648 grains, more than the other scenes, stored in shuffled order: the first
+    # step's grains are far from cell order, the later steps' in it
     digests = {}
     for threads in THREADS:
         sim = periodic_box_scene(threads, n_side=22)

@@ -25,77 +25,6 @@ namespace {
 // sparse domain gets coarser cells instead of an enormous, empty grid.
 constexpr double kMaxCellsPerGrain = 8.0;
 constexpr double kMinCellBudget = 65536.0;
-// Below this many grains the counting sort runs as one run: a fork costs more.
-constexpr std::int64_t kParallelSortGrains = 8192;
-
-// The counting sort of the grains by cell, stable in storage order: grain i goes to slot
-// cell_start[c] plus the number of grains before i in its cell c. The grains are cut into
-// runs, one per thread; each run counts its own grains and fills their slots from
-// offsets that add the counts of the runs before it, so every grain gets the slot of the
-// serial sort for any cut. A run keeps counts only for the cells between its lowest and
-// its highest: after a step (storage order is the last step's cell order) that is about
-// its share of the grid. Grains far from cell order (just placed by the user) would make
-// every run span the grid, and then a single run sorts them all instead.
-void sort_by_cell(Simulation& sim, std::int64_t n_cells) {
-  auto& s = sim.s;
-  const std::int64_t n = sim.size();
-  struct Run {
-    std::int64_t lo, hi;           // grains
-    std::int32_t first, last;      // lowest and highest cell
-    std::vector<std::int32_t> at;  // per cell of [first, last]: the count, then the next slot
-  };
-  const int n_runs = sim.threads.num_threads > 1 && n >= kParallelSortGrains ? sim.threads.num_threads : 1;
-  std::vector<Run> runs(static_cast<size_t>(n_runs));
-  for (int r = 0; r < n_runs; ++r) runs[r] = {n * r / n_runs, n * (r + 1) / n_runs, 0, -1, {}};
-  parallel_tasks(sim.threads, n_runs, [&](std::int64_t r) {
-    Run& run = runs[r];
-    if (run.lo == run.hi) return;
-    const auto [lo, hi] = std::minmax_element(s.cell_of.begin() + run.lo, s.cell_of.begin() + run.hi);
-    run.first = *lo;
-    run.last = *hi;
-  });
-  std::int64_t span = 0;
-  for (const Run& run : runs) span += run.last - run.first + 1;
-  if (n_runs > 1 && span > n_cells + n) {  // far from cell order
-    runs.resize(1);
-    runs[0] = {0, n, 0, static_cast<std::int32_t>(n_cells) - 1, {}};
-  }
-  const auto n_used = static_cast<std::int64_t>(runs.size());
-  parallel_tasks(sim.threads, n_used, [&](std::int64_t r) {
-    Run& run = runs[r];
-    run.at.assign(static_cast<size_t>(run.last - run.first + 1), 0);
-    for (std::int64_t i = run.lo; i < run.hi; ++i) ++run.at[s.cell_of[i] - run.first];
-  });
-  s.cell_start.assign(static_cast<size_t>(n_cells) + 1, 0);
-  for (const Run& run : runs)
-    for (size_t k = 0; k < run.at.size(); ++k) s.cell_start[run.first + k + 1] += run.at[k];
-  for (std::int64_t c = 0; c < n_cells; ++c) s.cell_start[c + 1] += s.cell_start[c];
-  {  // each run's first slot in each of its cells
-    std::vector<std::int32_t> next(s.cell_start.begin(), s.cell_start.end() - 1);
-    for (Run& run : runs)
-      for (size_t k = 0; k < run.at.size(); ++k) {
-        std::int32_t& slot = next[run.first + k];
-        const std::int32_t count = run.at[k];
-        run.at[k] = slot;
-        slot += count;
-      }
-  }
-  s.sorted.resize(static_cast<size_t>(n));
-  for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach})
-    v->resize(static_cast<size_t>(n));
-  parallel_tasks(sim.threads, n_used, [&](std::int64_t r) {
-    Run& run = runs[r];
-    for (std::int64_t i = run.lo; i < run.hi; ++i) {
-      const std::int32_t slot = run.at[s.cell_of[i] - run.first]++;
-      s.sorted[slot] = static_cast<std::int32_t>(i);
-      s.sorted_x[slot] = s.pos[i].x.x;
-      s.sorted_y[slot] = s.pos[i].x.y;
-      s.sorted_z[slot] = s.pos[i].x.z;
-      s.sorted_radius[slot] = s.pos[i].radius;
-      s.sorted_reach[slot] = s.reach[i];
-    }
-  });
-}
 
 }  // namespace
 
@@ -173,7 +102,24 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
     }
     s.cell_of[i] = static_cast<std::int32_t>(idx[0] + s.dims[0] * (idx[1] + static_cast<std::int64_t>(s.dims[1]) * idx[2]));
   });
-  sort_by_cell(sim, n_cells);
+  s.cell_start.assign(static_cast<size_t>(n_cells) + 1, 0);
+  for (std::int64_t i = 0; i < n; ++i) ++s.cell_start[s.cell_of[i] + 1];
+  for (std::int64_t c = 0; c < n_cells; ++c) s.cell_start[c + 1] += s.cell_start[c];
+  s.sorted.resize(static_cast<size_t>(n));
+  for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach})
+    v->resize(static_cast<size_t>(n));
+  {
+    std::vector<std::int32_t> fill(s.cell_start.begin(), s.cell_start.end() - 1);
+    for (std::int64_t i = 0; i < n; ++i) {
+      const std::int32_t slot = fill[s.cell_of[i]]++;
+      s.sorted[slot] = static_cast<std::int32_t>(i);
+      s.sorted_x[slot] = s.pos[i].x.x;
+      s.sorted_y[slot] = s.pos[i].x.y;
+      s.sorted_z[slot] = s.pos[i].x.z;
+      s.sorted_radius[slot] = s.pos[i].radius;
+      s.sorted_reach[slot] = s.reach[i];
+    }
+  }
   partition_slabs(sim);
 }
 
