@@ -16,6 +16,17 @@ median and the minimum over repeats of the mean ms/step, the median of every sta
 timed steps. Builds that claim to compute the same thing must print the same hash, at
 any thread count. Taking the builds in turn cancels slow drifts of a shared machine's
 load, not its noise: compare medians of several repeats.
+
+    ... --interleave 2 BASE/stage build/dev-mine/stage   # two builds, in lockstep
+
+On a shared VM the same build's step time swings by 20-30 % within a minute, so runs of
+100 steps cannot resolve a change of 1-3 %. ``--interleave K`` keeps one worker per
+build alive, both at the same stirred state, and hands them K steps in turn until each
+has run ``--steps``: only one works at a time, and the noise of any moment falls on both
+builds alike. Printed: each build's median step, the median of B / A over neighbouring
+steps (the i-th step of A with the i-th of B), the same per stage, and the hashes (which
+must agree). On the page's column it
+resolves about 1 % (two runs of a build against itself gave 0.992-1.001).
 """
 
 from __future__ import annotations
@@ -39,6 +50,22 @@ def worker(threads: int, steps: int) -> dict:
     """In a fresh interpreter whose peclet is the build under test: one timed window."""
     import numpy as np
 
+    import _scene
+
+    pc, col, sim = stirred_sim(threads)
+    sim.reset_stage_times()
+    seconds, _ = _scene.stir_steps(sim, pc.w_imp, col, steps, WARM_STIR_STEPS * col.omega * col.dt)
+    digest = hashlib.sha256()
+    for a in (sim.get_positions(), sim.get_velocities(), sim.get_angular_velocities()):
+        digest.update(np.ascontiguousarray(a).tobytes())
+    return {"ms_per_step": 1e3 * float(np.mean(seconds)),
+            "stages": {k: 1e3 * v / steps for k, v in sim.stage_times().items()},
+            "hash": digest.hexdigest()[:16], "module": pc.module}
+
+
+def stirred_sim(threads: int):
+    """The page's column, settled and stirred WARM_STIR_STEPS (cached in benchmarks/.cache,
+    made with the current build if missing), at `threads`."""
     import _machine
     import _scene
     from column import Peclet
@@ -58,14 +85,82 @@ def worker(threads: int, steps: int) -> dict:
         sim.save_checkpoint(stirred)
     sim = pc.dem.Simulation.load_checkpoint(stirred)
     sim.set_num_threads(threads)
-    sim.reset_stage_times()
-    seconds, _ = _scene.stir_steps(sim, pc.w_imp, col, steps, WARM_STIR_STEPS * col.omega * col.dt)
+    return pc, col, sim
+
+
+def lockstep_worker(threads: int) -> None:
+    """Steps the stirred column on request: reads a step count per line, answers each with
+    the steps' wall-clock seconds and stage seconds; an empty line ends it with the hash."""
+    import time
+
+    import numpy as np
+
+    import _scene
+
+    pc, col, sim = stirred_sim(threads)
+    theta = WARM_STIR_STEPS * col.omega * col.dt
+    spin, origin = (0.0, col.omega, 0.0), (0.0, 0.0, 0.0)
+    for line in sys.stdin:
+        if not line.strip():
+            break
+        out = []
+        for _ in range(int(line)):
+            before = sim.stage_times()
+            t0 = time.perf_counter()
+            theta += col.omega * col.dt
+            sim.set_wall_transform(pc.w_imp, origin, _scene.quat_about_y(theta))
+            sim.set_wall_velocity(pc.w_imp, origin, spin, origin)
+            sim.step(col.dt)
+            seconds = time.perf_counter() - t0
+            after = sim.stage_times()
+            out.append({"seconds": seconds, "stages": {k: after[k] - before[k] for k in after}})
+        print(json.dumps(out), flush=True)
     digest = hashlib.sha256()
     for a in (sim.get_positions(), sim.get_velocities(), sim.get_angular_velocities()):
         digest.update(np.ascontiguousarray(a).tobytes())
-    return {"ms_per_step": 1e3 * float(np.mean(seconds)),
-            "stages": {k: 1e3 * v / steps for k, v in sim.stage_times().items()},
-            "hash": digest.hexdigest()[:16], "module": pc.module}
+    print(json.dumps({"hash": digest.hexdigest()[:16]}), flush=True)
+
+
+def interleave(builds: list, threads: int, steps: int, k: int) -> int:
+    """Two builds in lockstep, K steps each in turn (see the module docstring)."""
+    run_one(builds[0], threads, 1)  # makes the cached checkpoint if it is missing
+    workers = []
+    for b in builds:
+        path, _, spins = b.partition(":")
+        env = dict(os.environ, PYTHONPATH=str(Path(path).resolve()))
+        if spins:
+            env["GOMP_SPINCOUNT"] = spins
+        workers.append(subprocess.Popen(
+            [sys.executable, __file__, "--lockstep-worker", "--threads", str(threads)], env=env, cwd=HERE,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True))
+    runs = [[], []]
+    while len(runs[0]) < steps:
+        for w, r in zip(workers, runs):
+            w.stdin.write(f"{k}\n")
+            w.stdin.flush()
+            line = w.stdout.readline()
+            if not line:
+                raise SystemExit("a worker died")
+            r.extend(json.loads(line))
+    hashes = []
+    for w in workers:
+        w.stdin.write("\n")
+        w.stdin.flush()
+        hashes.append(json.loads(w.stdout.readline())["hash"])
+        w.wait()
+    med = statistics.median
+    a, b = runs
+    print(f"{len(a)} stirring steps per build, {k} at a time in turn, {threads} thread(s); "
+          f"load {[round(x, 2) for x in os.getloadavg()]}")
+    for name, r, h in zip(builds, runs, hashes):
+        print(f"{name}\n  median {1e3 * med(x['seconds'] for x in r):.3f} ms/step, state hash {h}")
+    print(f"B / A, median over neighbouring steps: {med(y['seconds'] / x['seconds'] for x, y in zip(a, b)):.4f}")
+    stages = a[0]["stages"].keys()
+    print("  per stage: " + ", ".join(
+        f"{s} {med(y['stages'][s] / max(x['stages'][s], 1e-12) for x, y in zip(a, b)):.3f}" for s in stages))
+    if hashes[0] != hashes[1]:
+        print("\nthe builds computed different states")
+    return 0
 
 
 def run_one(build: str, threads: int, steps: int) -> dict:
@@ -86,13 +181,22 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--steps", type=int, default=100, help="timed stirring steps per run")
+    ap.add_argument("--interleave", type=int, metavar="K", help="two builds in lockstep, K steps each in turn")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--lockstep-worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
         print(json.dumps(worker(args.threads, args.steps)))
         return 0
+    if args.lockstep_worker:
+        lockstep_worker(args.threads)
+        return 0
     if not args.builds:
         ap.error("name at least one build")
+    if args.interleave:
+        if len(args.builds) != 2:
+            ap.error("--interleave compares exactly two builds")
+        return interleave(args.builds, args.threads, args.steps, args.interleave)
     runs = {b: [] for b in args.builds}
     for rep in range(args.repeats):
         for b in args.builds:
