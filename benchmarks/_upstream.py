@@ -4,7 +4,8 @@
 
 ``column.py --upstream PYTHON`` starts this script once per thread count (upstream's
 Kokkos fixes its thread count when it initialises, so one process cannot time both) and
-reads back one line ``RESULT {json}``. The scene and the timed loops are those of
+reads back one line ``RESULT {json}``; ``lockstep.py`` starts it with ``"serve": true``
+in the spec and hands it stirring steps a few at a time. The scene and the timed loops are those of
 ``_scene.py``, unchanged; ``UpstreamSimulation`` translates this project's spellings
 into upstream's:
 
@@ -127,6 +128,18 @@ def main(argv=None):
             del sim
         if "settle" not in phases:
             out["settle"] = []          # settled only to make the state; not a measurement
+    if spec.get("serve"):
+        # lockstep.py: stir on request, K steps per line read, until an empty line
+        sim, w_imp = new_sim()
+        sim.load_state(state)
+        _, theta = _scene.stir_steps(sim, w_imp, col, spec["warmup"])
+        print("READY", flush=True)
+        for line in sys.stdin:
+            if not line.strip():
+                break
+            per_step, theta = _scene.stir_steps(sim, w_imp, col, int(line), theta)
+            print(json.dumps(per_step.tolist()), flush=True)
+        return
     if "stir" in phases:
         for rep in range(spec["repeats"]):
             sim, w_imp = new_sim()

@@ -1,0 +1,112 @@
+#!/usr/bin/env python3
+"""Benchmark: peclet and upstream stirring the page's column in turn, for a ratio that holds.
+
+    .venv/bin/python benchmarks/lockstep.py --upstream /tmp/upstream-venv/bin/python
+    ... --threads 2 --rounds 40 --peclet-steps 20
+
+On a shared VM the host's load moves a step's time by 20-40 % within minutes, and
+``column.py --upstream`` times the two codes minutes apart, so one run's ratio can be off
+by a third. Here both stir at once in separate processes that take turns: each round,
+upstream runs one stirring step and peclet ``--peclet-steps`` (about as long), and the
+round's ratio is upstream's step over peclet's mean step. Whatever the host does during a
+round falls on both. Printed per thread count: the median step of each code over the
+rounds and the median of the rounds' ratios. Both start from their own settled column
+(column.py's caches, made here if missing) and stir ``--warmup`` untimed steps first;
+peclet stirs more steps than upstream in the same rounds, so the two drift apart in
+impeller angle, which the stirring cost does not depend on once the blades have cut in.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import _machine  # noqa: E402
+import _scene  # noqa: E402
+from column import Peclet  # noqa: E402
+
+
+def upstream_server(python, col, fill, threads, warmup, tmp):
+    """Upstream in its own process, settled (cached) and warmed up, waiting for requests."""
+    fill_path = Path(tmp) / "fill.npy"
+    np.save(fill_path, fill)
+    state = _machine.CACHE / (f"upstream-column-{hashlib.sha256(fill.tobytes()).hexdigest()[:12]}"
+                              f"-settled700-{threads}t.npz")
+    state.parent.mkdir(parents=True, exist_ok=True)
+    spec = {"column": json.loads(json.dumps(asdict(col), default=list)), "fill": str(fill_path),
+            "phases": ["stir"], "settle_steps": 700, "steps": 0, "warmup": warmup, "repeats": 1,
+            "settled_state": str(state), "serve": True}
+    spec_path = Path(tmp) / f"spec{threads}.json"
+    spec_path.write_text(json.dumps(spec))
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads), OMP_PROC_BIND="false")
+    env.pop("PYTHONPATH", None)  # upstream's own site-packages only
+    proc = subprocess.Popen([python, str(HERE / "_upstream.py"), "--spec", str(spec_path)], env=env,
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    for line in proc.stdout:
+        if line.strip() == "READY":
+            return proc
+    raise RuntimeError(f"upstream at {threads} threads did not start (exit {proc.wait()})")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap.add_argument("--upstream", metavar="PYTHON", required=True,
+                    help="interpreter of a venv with peclet-dem + peclet-geom")
+    ap.add_argument("--threads", default="1,2", help="thread counts (1,2)")
+    ap.add_argument("--rounds", type=int, default=40, help="turns per thread count (40)")
+    ap.add_argument("--peclet-steps", type=int, default=20, help="peclet's steps per turn (20)")
+    ap.add_argument("--warmup", type=int, default=10, help="untimed stirring steps first (10)")
+    args = ap.parse_args(argv)
+    col = _scene.Column()
+    pc = Peclet(col, _machine.CACHE)
+    ckpt = pc.checkpoint(700)
+    if not ckpt.exists():
+        sim, _ = pc.settle(2, 700)
+        ckpt.parent.mkdir(parents=True, exist_ok=True)
+        sim.save_checkpoint(ckpt)
+    print(f"stirred column: {len(pc.fill)} grains, {_machine.cpu_model()}, nproc {os.cpu_count()}; "
+          f"{args.rounds} rounds of 1 upstream step and {args.peclet_steps} peclet steps")
+    with tempfile.TemporaryDirectory() as tmp:
+        for threads in (int(t) for t in args.threads.split(",")):
+            up = upstream_server(args.upstream, col, pc.fill, threads, args.warmup, tmp)
+            sim = pc.dem.Simulation.load_checkpoint(ckpt)
+            sim.set_num_threads(threads)
+            _, theta = _scene.stir_steps(sim, pc.w_imp, col, args.warmup)
+            ours, theirs, ratios = [], [], []
+            load0, t0 = _machine.load(), time.time()
+            for _ in range(args.rounds):
+                up.stdin.write("1\n")
+                up.stdin.flush()
+                u = float(np.mean(json.loads(up.stdout.readline())))
+                secs, theta = _scene.stir_steps(sim, pc.w_imp, col, args.peclet_steps, theta)
+                p = float(np.mean(secs))
+                ours.append(p)
+                theirs.append(u)
+                ratios.append(u / p)
+            up.stdin.write("\n")
+            up.stdin.flush()
+            up.wait()
+            med = statistics.median
+            print(f"threads {threads}: peclet {1e3 * med(ours):.2f} ms/step, upstream {1e3 * med(theirs):.2f}; "
+                  f"upstream / peclet, median of rounds {med(ratios):.1f}x "
+                  f"(quartiles {np.percentile(ratios, 25):.1f}..{np.percentile(ratios, 75):.1f}); "
+                  f"{time.time() - t0:.0f} s, load {load0[0]} -> {_machine.load()[0]}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
