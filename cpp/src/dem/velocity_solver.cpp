@@ -181,6 +181,8 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
   s.blocks.resize(static_cast<size_t>(n_rows / kLanes));
   s.impacts.resize(s.blocks.size());
   s.extra.resize(static_cast<size_t>(n_rows));
+  const bool rolling = sim.material.rolling_friction > 0.0f;
+  s.rolling.resize(rolling ? static_cast<size_t>(n_rows) : 0);
   s.pblocks.resize(s.blocks.size());
   s.pos.resize(static_cast<size_t>(n) + s.slab_rows.size() - 1);  // a dummy slot per slab
   std::fill(s.pos.begin() + n, s.pos.end(), PointRadius{});
@@ -207,7 +209,8 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         B.ltx[l] = B.lty[l] = B.ltz[l] = 0.0f;
         B.lambda_n[l] = B.mu[l] = gap[l] = warm_factor[l] = 0.0f;
         I.e[l] = 0.0f;
-        x = {-1, 0, 0.0f, Vec3{}};
+        x = {-1, 0};
+        if (rolling) s.rolling[row] = {};
         P.a[l] = P.b[l] = static_cast<std::int32_t>(n + slab);
         P.nx[l] = P.ny[l] = P.nz[l] = 0.0f;
         P.plane[l] = -INFINITY;
@@ -250,7 +253,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         ln = warm_scale * w.lambda_n;
         lt = w.lambda_t;
         factor = orient * warm_scale;
-        if (mat.rolling_friction > 0.0f) {
+        if (rolling) {
           const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
           const Vec3 cached_r = sim.cache[w.entry].lambda_r;
           lr = clamp_length((orient * warm_scale) * tangential(cached_r, c.n), mat.rolling_friction * r_eff * ln);
@@ -268,7 +271,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
       gap[l] = c.gap;
       warm_factor[l] = factor;
       I.e[l] = e;
-      x.lambda_r = lr;
+      if (rolling) s.rolling[row].lambda_r = lr;
     }
     // the lanes' grains (a wall's virtual body and the padding's dummy have no mass)
     const LaneBodies L(s, B);
@@ -296,9 +299,11 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
     store8(B.bias, ctx.dynamics ? select8(andnot8(resting, g > zero), (-g) / step, zero) : zero);
     store8(B.vn0, vn0);
     store_v8(I.vtx, I.vty, I.vtz, vt0);
-    alignas(16) float mass_r[kLanes];
-    store8(mass_r, select8(iw > zero, splat8(1.0f) / iw, zero));
-    for (int l = 0; l < kLanes; ++l) s.extra[blk * kLanes + l].mass_r = mass_r[l];
+    if (rolling) {
+      alignas(16) float mass_r[kLanes];
+      store8(mass_r, select8(iw > zero, splat8(1.0f) / iw, zero));
+      for (int l = 0; l < kLanes; ++l) s.rolling[blk * kLanes + l].mass_r = mass_r[l];
+    }
   };
   // slab by slab, each on the thread that sweeps it
   sweep_slabs(sim, 1, [&](int slab) {
@@ -389,7 +394,7 @@ inline void warm_start_block(Simulation::Scratch& s, RowBlock& B) {
 
 // Rolling resistance of one row: an angular impulse against the relative rolling rate,
 // bounded by mu_r r_eff lambda_n. Runs after the block's lanes (its rows are independent).
-inline void relax_rolling(Simulation::Scratch& s, const RowBlock& B, int l, RowExtra& x, float mu_r) {
+inline void relax_rolling(Simulation::Scratch& s, const RowBlock& B, int l, RowRolling& x, float mu_r) {
   if (!(x.mass_r > 0.0f)) return;
   BodyState& A = s.body[B.a[l]];
   BodyState& Bb = s.body[B.b[l]];
@@ -485,7 +490,7 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
       warm_start_block(s, B);
       if (!rolling) continue;
       for (int l = 0; l < kLanes; ++l) {
-        const Vec3 lr = s.extra[blk * kLanes + l].lambda_r;
+        const Vec3 lr = s.rolling[blk * kLanes + l].lambda_r;
         BodyState& A = s.body[B.a[l]];
         BodyState& Bb = s.body[B.b[l]];
         A.w += A.inv_inertia * lr;
@@ -503,7 +508,7 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
       RowBlock& B = s.blocks[blk];
       moved |= relax_block(s, B, tol);
       if (rolling)
-        for (int l = 0; l < kLanes; ++l) relax_rolling(s, B, l, s.extra[blk * kLanes + l], sim.material.rolling_friction);
+        for (int l = 0; l < kLanes; ++l) relax_rolling(s, B, l, s.rolling[blk * kLanes + l], sim.material.rolling_friction);
     }
     return moved;
   });

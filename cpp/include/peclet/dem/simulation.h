@@ -121,11 +121,15 @@ struct alignas(32) ImpactBlock {
   float vtx[kLanes], vty[kLanes], vtz[kLanes];  // tangential relative velocity before the solve
 };
 
-// Per row, in sweep order: rolling resistance and the warm-start key. first < 0 marks a
-// padding row.
+// Per row, in sweep order: the warm-start key. first < 0 marks a padding row.
 struct RowExtra {
-  std::int32_t first, second;  // warm-start key: (min, max) grains, or (grain, -(1 + part))
-  float mass_r;                // effective mass of rolling resistance
+  std::int32_t first, second;  // (min, max) grains, or (grain, -(1 + part))
+};
+
+// Per row, in sweep order, only with rolling resistance (mu_r > 0): 16 bytes a row that a
+// simulation without it does not keep.
+struct RowRolling {
+  float mass_r;  // effective mass of rolling resistance
   Vec3 lambda_r;
 };
 
@@ -234,6 +238,7 @@ class Simulation {
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
     std::vector<RowExtra> extra;
+    std::vector<RowRolling> rolling;       // empty without rolling resistance
     std::vector<PositionBlock> pblocks;
     // the restitution sweeps' rows (velocity_solver.cpp): each lane's row, copies of those
     // rows in blocks, and each slab's range; per slab, its colliding rows and their packing
