@@ -115,7 +115,9 @@ class ChunkSearch {
 
  private:
   static constexpr int kHits = 256;
-  static constexpr std::int32_t kSpan = 61;  // a span of n slots may store n + 3 entries
+  // candidates filtered per call; a span of n slots may store n + 3 entries, and scan()
+  // flushes first when they would not fit
+  static constexpr std::int32_t kSpan = 61;
   const Candidates& c_;
   const bool only_greater_;
   std::vector<ContactPoint>& out_;

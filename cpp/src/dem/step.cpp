@@ -144,8 +144,7 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
       float orient = B.a[l] == x.first ? 1.0f : -1.0f;
       const auto [first, second] = key(x, orient);
       const Vec3 lt{B.ltx[l], B.lty[l], B.ltz[l]};
-      const Vec3 lr = s.rolling.empty() ? Vec3{} : s.rolling[k].lambda_r;
-      sim.cache[fill[first]++] = {second, B.lambda_n[l], orient * lt, orient * lr};
+      sim.cache[fill[first]++] = {second, B.lambda_n[l], orient * lt, orient * rolling_impulse(s, k)};
     }
   });
   sim.q.swap(g.q);

@@ -78,6 +78,11 @@ inline Vec3 clamp_length(Vec3 v, float limit) {
 
 inline Vec3 tangential(Vec3 v, Vec3 n) { return v - dot(v, n) * n; }
 
+// A contact's warm-start key: (min, max) of a grain pair, (grain, -(1 + part)) for a wall.
+inline RowExtra warm_key(const ContactPoint& c) {
+  return c.b >= 0 ? RowExtra{std::min(c.a, c.b), std::max(c.a, c.b)} : RowExtra{c.a, c.b};
+}
+
 // Each contact's warm start: last step's impulses for its key, copied next to the
 // contact in canonical order (entry -1: none). The look-up runs over the contacts in
 // canonical order, which visits the cache's grains in ascending order, as the cache is
@@ -89,9 +94,7 @@ void match_warm_starts(Simulation& sim) {
   const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
   s.warm.resize(static_cast<size_t>(n_contacts));
   parallel_for(sim.threads, n_contacts, [&](std::int64_t k) {
-    const ContactPoint& c = s.contacts[k];
-    const std::int32_t first = c.b >= 0 ? std::min(c.a, c.b) : c.a;
-    const std::int32_t second = c.b >= 0 ? std::max(c.a, c.b) : c.b;
+    const auto [first, second] = warm_key(s.contacts[k]);
     WarmStart w{-1, 0.0f, Vec3{}};
     for (std::int32_t e = sim.cache_start[first]; e < sim.cache_start[first + 1]; ++e)
       if (sim.cache[e].second == second) {
@@ -218,6 +221,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         continue;
       }
       const ContactPoint& c = s.contacts[k];
+      x = warm_key(c);
       std::int32_t b;
       float mu, e;
       float orient = 1.0f;  // +1 if the cached impulse is stored for this step's a
@@ -225,8 +229,6 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         b = c.b;
         mu = mat.friction;
         e = mat.restitution;
-        x.first = std::min(c.a, c.b);
-        x.second = std::max(c.a, c.b);
         orient = c.a < c.b ? 1.0f : -1.0f;
         P.b[l] = c.b;
         P.plane[l] = c.ra + c.rb;
@@ -240,8 +242,6 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         s.body[b] = {wall.lin_vel + cross(wall.ang_vel, p_wall - wall.center), 0.0f, Vec3{}, 0.0f};
         mu = wall.friction;
         e = wall.restitution;
-        x.first = c.a;
-        x.second = c.b;
         P.b[l] = static_cast<std::int32_t>(n + slab);
         P.plane[l] = dot(c.n, xa) - c.gap;
         P.pair[l] = 0.0f;

@@ -286,7 +286,7 @@ void accumulate_wall_loads(Simulation& sim, const StepContext& ctx) {
       // the impulse on the grain, reversed: what the grain exerts on the wall
       const Vec3 f = -inv_dt * (B.lambda_n[l] * n + Vec3{B.ltx[l], B.lty[l], B.ltz[l]});
       const Vec3 p = sim.x[B.a[l]] - B.ra[l] * n;
-      const Vec3 m = s.rolling.empty() ? cross(p, f) : cross(p, f) - inv_dt * s.rolling[k].lambda_r;
+      const Vec3 m = cross(p, f) - inv_dt * rolling_impulse(s, k);
       double* a = acc + wall * 6;
       a[0] += f.x; a[1] += f.y; a[2] += f.z;
       a[3] += m.x; a[4] += m.y; a[5] += m.z;
