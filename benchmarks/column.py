@@ -147,6 +147,26 @@ def run_peclet_block(pc, args, raw, label):
                       f"others {other.cores:.2f} cores", flush=True)
 
 
+def upstream_state(cache_dir, fill, settle_steps, threads):
+    """Where upstream's settled column is cached (it has no checkpoint: _upstream.py)."""
+    return cache_dir / (f"upstream-column-{hashlib.sha256(fill.tobytes()).hexdigest()[:12]}"
+                        f"-settled{settle_steps}-{threads}t.npz")
+
+
+def upstream_spec(col, fill_path, state, phases, settle_steps, steps, warmup, repeats, **extra):
+    """The JSON spec _upstream.py reads."""
+    return {"column": json.loads(json.dumps(asdict(col), default=list)), "fill": str(fill_path),
+            "phases": phases, "settle_steps": settle_steps, "steps": steps, "warmup": warmup,
+            "repeats": repeats, "settled_state": str(state), **extra}
+
+
+def upstream_env(threads):
+    """Upstream's environment: its thread count, and its own site-packages only."""
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads), OMP_PROC_BIND="false")
+    env.pop("PYTHONPATH", None)
+    return env
+
+
 def run_upstream(args, col, fill, cache_dir):
     """Upstream, one subprocess per thread count; returns {phase: {threads: [rep, ...]}}."""
     out = {"settle": {}, "stir": {}, "versions": {}, "load": {}, "other_cores": {}}
@@ -155,18 +175,15 @@ def run_upstream(args, col, fill, cache_dir):
         fill_path = Path(tmp) / "fill.npy"
         np.save(fill_path, fill)
         for t in args.threads:
-            state = cache_dir / (f"upstream-column-{hashlib.sha256(fill.tobytes()).hexdigest()[:12]}"
-                                 f"-settled{args.settle_steps}-{t}t.npz")
+            state = upstream_state(cache_dir, fill, args.settle_steps, t)
             state.parent.mkdir(parents=True, exist_ok=True)
             if not args.reuse_settled and "settle" in args.phases and state.exists():
                 state.unlink()
-            spec = {"column": json.loads(json.dumps(asdict(col), default=list)), "fill": str(fill_path),
-                    "phases": args.phases, "settle_steps": args.settle_steps, "steps": args.steps,
-                    "warmup": args.warmup, "repeats": args.upstream_repeats, "settled_state": str(state)}
+            spec = upstream_spec(col, fill_path, state, args.phases, args.settle_steps, args.steps,
+                                 args.warmup, args.upstream_repeats)
             spec_path = Path(tmp) / f"spec{t}.json"
             spec_path.write_text(json.dumps(spec))
-            env = dict(os.environ, OMP_NUM_THREADS=str(t), OMP_PROC_BIND="false")
-            env.pop("PYTHONPATH", None)           # upstream's own site-packages only
+            env = upstream_env(t)
             load0 = _machine.load()
             t0 = time.time()
             with _machine.OtherLoad() as other:

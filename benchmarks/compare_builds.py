@@ -91,29 +91,21 @@ def stirred_sim(threads: int):
 def lockstep_worker(threads: int) -> None:
     """Steps the stirred column on request: reads a step count per line, answers each with
     the steps' wall-clock seconds and stage seconds; an empty line ends it with the hash."""
-    import time
-
     import numpy as np
 
     import _scene
 
     pc, col, sim = stirred_sim(threads)
     theta = WARM_STIR_STEPS * col.omega * col.dt
-    spin, origin = (0.0, col.omega, 0.0), (0.0, 0.0, 0.0)
     for line in sys.stdin:
         if not line.strip():
             break
         out = []
         for _ in range(int(line)):
             before = sim.stage_times()
-            t0 = time.perf_counter()
-            theta += col.omega * col.dt
-            sim.set_wall_transform(pc.w_imp, origin, _scene.quat_about_y(theta))
-            sim.set_wall_velocity(pc.w_imp, origin, spin, origin)
-            sim.step(col.dt)
-            seconds = time.perf_counter() - t0
+            seconds, theta = _scene.stir_steps(sim, pc.w_imp, col, 1, theta)
             after = sim.stage_times()
-            out.append({"seconds": seconds, "stages": {k: after[k] - before[k] for k in after}})
+            out.append({"seconds": float(seconds[0]), "stages": {k: after[k] - before[k] for k in after}})
         print(json.dumps(out), flush=True)
     digest = hashlib.sha256()
     for a in (sim.get_positions(), sim.get_velocities(), sim.get_angular_velocities()):

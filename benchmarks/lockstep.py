@@ -19,7 +19,6 @@ impeller angle, which the stirring cost does not depend on once the blades have 
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import statistics
@@ -27,7 +26,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -36,24 +34,19 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 import _machine  # noqa: E402
 import _scene  # noqa: E402
-from column import Peclet  # noqa: E402
+from column import Peclet, upstream_env, upstream_spec, upstream_state  # noqa: E402
 
 
 def upstream_server(python, col, fill, threads, warmup, tmp):
     """Upstream in its own process, settled (cached) and warmed up, waiting for requests."""
     fill_path = Path(tmp) / "fill.npy"
     np.save(fill_path, fill)
-    state = _machine.CACHE / (f"upstream-column-{hashlib.sha256(fill.tobytes()).hexdigest()[:12]}"
-                              f"-settled700-{threads}t.npz")
+    state = upstream_state(_machine.CACHE, fill, 700, threads)
     state.parent.mkdir(parents=True, exist_ok=True)
-    spec = {"column": json.loads(json.dumps(asdict(col), default=list)), "fill": str(fill_path),
-            "phases": ["stir"], "settle_steps": 700, "steps": 0, "warmup": warmup, "repeats": 1,
-            "settled_state": str(state), "serve": True}
+    spec = upstream_spec(col, fill_path, state, ["stir"], 700, 0, warmup, 1, serve=True)
     spec_path = Path(tmp) / f"spec{threads}.json"
     spec_path.write_text(json.dumps(spec))
-    env = dict(os.environ, OMP_NUM_THREADS=str(threads), OMP_PROC_BIND="false")
-    env.pop("PYTHONPATH", None)  # upstream's own site-packages only
-    proc = subprocess.Popen([python, str(HERE / "_upstream.py"), "--spec", str(spec_path)], env=env,
+    proc = subprocess.Popen([python, str(HERE / "_upstream.py"), "--spec", str(spec_path)], env=upstream_env(threads),
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     for line in proc.stdout:
         if line.strip() == "READY":
