@@ -35,15 +35,6 @@ namespace {
 
 constexpr std::int64_t kPairChunk = 256;
 
-// Minimum-image vector on periodic axes.
-inline Vec3 wrap_delta(const Simulation& sim, Vec3 d) {
-  const Vec3 ext = sim.domain_hi - sim.domain_lo;
-  if (sim.periodic[0]) d.x -= ext.x * std::nearbyint(d.x / ext.x);
-  if (sim.periodic[1]) d.y -= ext.y * std::nearbyint(d.y / ext.y);
-  if (sim.periodic[2]) d.z -= ext.z * std::nearbyint(d.z / ext.z);
-  return d;
-}
-
 // Cell coordinate c + o on an axis: wrapped if periodic, -1 if off a bounded grid.
 inline int offset_cell(int c, int o, int dim, bool periodic) {
   int k = c + o;
@@ -105,7 +96,7 @@ class ChunkSearch {
       const std::int32_t a = c_.sorted[i], b = c_.sorted[j];
       if (only_greater_ && b <= a) continue;
       Vec3 d = c_.at(i) - c_.at(j);
-      if (c_.any_periodic) d = wrap_delta(c_.sim, d);
+      if (c_.any_periodic) d = minimum_image(c_.sim, d);
       const float ra = c_.radius[i], rb = c_.radius[j];
       const float dist = std::sqrt(dot(d, d));
       out_.push_back({a, b, dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f}, dist - ra - rb, ra, rb});
@@ -138,9 +129,9 @@ class ChunkSearch {
       __m128 dx = _mm_sub_ps(ax_, x), dy = _mm_sub_ps(ay_, y), dz = _mm_sub_ps(az_, z);
       if (periodic) {
         const Vec3 ext = c_.sim.domain_hi - c_.sim.domain_lo;
-        if (c_.sim.periodic[0]) dx = wrap4(dx, ext.x);
-        if (c_.sim.periodic[1]) dy = wrap4(dy, ext.y);
-        if (c_.sim.periodic[2]) dz = wrap4(dz, ext.z);
+        if (c_.sim.periodic[0]) dx = wrap_axis(F4{dx}, ext.x).v;
+        if (c_.sim.periodic[1]) dy = wrap_axis(F4{dy}, ext.y).v;
+        if (c_.sim.periodic[2]) dz = wrap_axis(F4{dz}, ext.z).v;
       }
       const __m128 reach_ab = _mm_add_ps(_mm_add_ps(_mm_add_ps(ra4_, r), ma4_), _mm_loadu_ps(reach + j));
       const __m128 d2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
@@ -156,7 +147,7 @@ class ChunkSearch {
 #else
     for (std::int32_t j = j0; j < j1; ++j) {
       Vec3 d = xa_ - c_.at(j);
-      if (periodic) d = wrap_delta(c_.sim, d);
+      if (periodic) d = minimum_image(c_.sim, d);
       const float reach_ab = ra_ + c_.radius[j] + ma_ + reach[j];
       if (!(dot(d, d) >= reach_ab * reach_ab)) {
         hits_a_[n] = slot_;
@@ -173,21 +164,6 @@ class ChunkSearch {
   __m128 ax_, ay_, az_, ra4_, ma4_;
   __m128i slot4_;
 
-  // x - L nearbyint(x / L) on four lanes, exactly as the scalar wrap computes it. Below
-  // 2^23, adding and subtracting 2^23 rounds a magnitude to an integer, ties to even;
-  // from 2^23 on every float is an integer already. The sign goes back on last, so a
-  // zero keeps it too.
-  static __m128 wrap4(__m128 x, float L) {
-    const __m128 l = _mm_set1_ps(L), two23 = _mm_set1_ps(8388608.0f), sign_bit = _mm_set1_ps(-0.0f);
-    const __m128 q = _mm_div_ps(x, l);
-    const __m128 mag = _mm_andnot_ps(sign_bit, q);
-    const __m128 small = _mm_cmplt_ps(mag, two23);
-    const __m128 rounded = _mm_sub_ps(_mm_add_ps(mag, two23), two23);
-    const __m128 k = _mm_or_ps(_mm_or_ps(_mm_and_ps(small, rounded), _mm_andnot_ps(small, mag)),
-                               _mm_and_ps(sign_bit, q));
-    return _mm_sub_ps(x, _mm_mul_ps(l, k));
-  }
-
   // for a 4-bit mask: the numbers of its set lanes, in order, and how many there are
   alignas(16) static constexpr std::int32_t kPacked[16][4] = {
       {0, 0, 0, 0}, {0, 0, 0, 0}, {1, 0, 0, 0}, {0, 1, 0, 0}, {2, 0, 0, 0}, {0, 2, 0, 0},
@@ -201,8 +177,6 @@ class ChunkSearch {
 };
 
 }  // namespace
-
-Vec3 minimum_image(const Simulation& sim, Vec3 d) { return wrap_delta(sim, d); }
 
 void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;

@@ -13,8 +13,8 @@
 // of (step displacement)^2 / radius of curvature for curved ones.
 //
 // Rows come in the velocity pass's grain-disjoint blocks, so four rows are tested at once
-// on SIMD lanes and most blocks, with no overlap left, cost one test. Periodic domains
-// take the scalar path (the minimum image).
+// on SIMD lanes and most blocks, with no overlap left, cost one test; in a periodic domain
+// the lanes take the minimum image of each pair's separation (step.h).
 #include <algorithm>
 #include <cmath>
 
@@ -24,32 +24,6 @@
 namespace peclet::dem {
 
 namespace {
-
-// One row, scalar: the reference the lanes below compute bit for bit.
-inline void project_row(Simulation::Scratch& s, const PositionBlock& P, int l, const Simulation& sim, bool periodic) {
-  auto& pos = s.pos;
-  const Vec3 n{P.nx[l], P.ny[l], P.nz[l]};
-  const float ia = P.wa[l];
-  if (!(P.pair[l] > 0.0f)) {
-    if (ia <= 0.0f) return;
-    const float C = dot(n, pos[P.a[l]].x) - P.plane[l];
-    if (C < 0.0f) pos[P.a[l]].x -= C * n;
-    return;
-  }
-  const float ib = P.wb[l];
-  const float wsum = ia + ib;
-  if (wsum <= 0.0f) return;
-  Vec3 d = pos[P.a[l]].x - pos[P.b[l]].x;
-  if (periodic) d = minimum_image(sim, d);
-  const float d2 = dot(d, d);
-  const float plane = P.plane[l];
-  if (d2 >= plane * plane) return;
-  const float dist = std::sqrt(d2);
-  const Vec3 u = dist > 0.0f ? (1.0f / dist) * d : n;
-  const float lambda = (plane - dist) / wsum;
-  pos[P.a[l]].x += (ia * lambda) * u;
-  pos[P.b[l]].x -= (ib * lambda) * u;
-}
 
 // Lanes o..o+3 of a block: the (x, radius) records of the rows' grains a and b, as the
 // transposes take them (Float is float, or const float to only read).
@@ -61,8 +35,9 @@ inline void row_points(Points& pos, const PositionBlock& P, int o, Float* pa[4],
   }
 }
 
-// Four rows (lanes o..o+3) at once; rows whose constraint holds are left alone.
-inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o) {
+// Four rows (lanes o..o+3) at once; rows whose constraint holds are left alone. Grain
+// pairs in a periodic domain use the minimum image of their separation.
+inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o, const Simulation& sim, bool periodic) {
   float *pa[4], *pb[4];
   row_points(s.pos, P, o, pa, pb);
   F4 ta[4], tb[4];
@@ -72,7 +47,7 @@ inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o)
   const F4 plane = load4(P.plane + o), wa = load4(P.wa + o), wb = load4(P.wb + o), zero = splat4(0.0f);
   const M4 pair = load4(P.pair + o) > zero;
   const F4 wsum = wa + wb;
-  const V4 d = xa - xb;
+  const V4 d = periodic ? minimum_image(sim, xa - xb) : xa - xb;
   const F4 d2 = dot(d, d);
   const M4 push = pair & (wsum > zero) & (d2 < plane * plane);
   const F4 C = dot(n, xa) - plane;
@@ -89,13 +64,16 @@ inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o)
 }
 
 // The overlap -C of four rows (lanes o..o+3) at the current positions: a pair's
-// r_a + r_b - |x_a - x_b|, a wall contact's depth below its plane, -infinity for padding.
-inline F4 overlap_lanes(const Simulation::Scratch& s, const PositionBlock& P, int o) {
+// r_a + r_b - |x_a - x_b| (the minimum image in a periodic domain), a wall contact's depth
+// below its plane, -infinity for padding.
+inline F4 overlap_lanes(const Simulation::Scratch& s, const PositionBlock& P, int o, const Simulation& sim,
+                        bool periodic) {
   const float *pa[4], *pb[4];
   row_points(s.pos, P, o, pa, pb);
   F4 ta[4], tb[4];
   transpose4(pa, ta), transpose4(pb, tb);
-  const V4 xa{ta[0], ta[1], ta[2]}, d = xa - V4{tb[0], tb[1], tb[2]};
+  const V4 xa{ta[0], ta[1], ta[2]}, xb{tb[0], tb[1], tb[2]};
+  const V4 d = periodic ? minimum_image(sim, xa - xb) : xa - xb;
   const V4 n{load4(P.nx + o), load4(P.ny + o), load4(P.nz + o)};
   const F4 plane = load4(P.plane + o);
   return -select4(load4(P.pair + o) > splat4(0.0f), sqrt4(dot(d, d)) - plane, dot(n, xa) - plane);
@@ -110,48 +88,28 @@ void solve_positions(Simulation& sim, const StepContext& ctx) {
   sweep_slabs(sim, sim.position_iterations, [&](int k) {
     for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk) {
       const PositionBlock& P = s.pblocks[blk];
-      if (periodic) {
-        for (int l = 0; l < kLanes; ++l) project_row(s, P, l, sim, true);
-      } else {
-        project_lanes(s, P, 0);
-        project_lanes(s, P, 4);
-      }
+      project_lanes(s, P, 0, sim, periodic);
+      project_lanes(s, P, 4, sim, periodic);
     }
   });
   (void)ctx;
 }
 
 // Largest overlap among the contact rows at the positions in sim.s.pos, slab by slab on
-// the threads that own the slabs; four rows at a time, or one at a time through the
-// minimum image in a periodic domain. A maximum is exact in any order, so the slabs need
-// no fixed combination order.
+// the threads that own the slabs, four rows at a time. A maximum is exact in any order, so
+// the slabs need no fixed combination order.
 float measure_overlap(const Simulation& sim) {
   const auto& s = sim.s;
   const bool periodic = sim.periodic[0] || sim.periodic[1] || sim.periodic[2];
   const auto& rows = s.slab_rows;
   std::vector<float> worst(std::max<size_t>(rows.size(), 1), 0.0f);
   sweep_slabs(sim, 1, [&](int k) {
-    const std::int64_t b0 = rows[k] / kLanes, b1 = rows[k + 1] / kLanes;
-    if (!periodic) {
-      F4 w = splat4(0.0f);
-      for (std::int64_t blk = b0; blk < b1; ++blk)
-        for (int o = 0; o < kLanes; o += 4) w = max4(overlap_lanes(s, s.pblocks[blk], o), w);
-      alignas(16) float lanes[4];
-      store4(lanes, w);
-      worst[static_cast<size_t>(k)] = std::max(std::max(lanes[0], lanes[1]), std::max(lanes[2], lanes[3]));
-      return;
-    }
-    float w = 0.0f;
-    for (std::int64_t blk = b0; blk < b1; ++blk) {
-      const PositionBlock& P = s.pblocks[blk];
-      for (int l = 0; l < kLanes; ++l) {
-        const Vec3 xa = s.pos[P.a[l]].x;
-        const float C = P.pair[l] > 0.0f ? length(minimum_image(sim, xa - s.pos[P.b[l]].x)) - P.plane[l]
-                                         : dot(Vec3{P.nx[l], P.ny[l], P.nz[l]}, xa) - P.plane[l];  // padding: +inf
-        w = std::max(w, -C);
-      }
-    }
-    worst[static_cast<size_t>(k)] = w;
+    F4 w = splat4(0.0f);
+    for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk)
+      for (int o = 0; o < kLanes; o += 4) w = max4(overlap_lanes(s, s.pblocks[blk], o, sim, periodic), w);
+    alignas(16) float lanes[4];
+    store4(lanes, w);
+    worst[static_cast<size_t>(k)] = std::max(std::max(lanes[0], lanes[1]), std::max(lanes[2], lanes[3]));
   });
   return *std::max_element(worst.begin(), worst.end());
 }

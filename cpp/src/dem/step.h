@@ -8,6 +8,7 @@
 #include <initializer_list>
 #include <vector>
 
+#include "peclet/core/simd.h"
 #include "peclet/dem/simulation.h"
 
 namespace peclet::dem {
@@ -108,7 +109,34 @@ void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stam
 inline std::int64_t lowest_user_index(const Simulation& sim, std::int64_t i, std::int64_t j) {
   return j >= 0 && (i < 0 || sim.ids[j] < sim.ids[i]) ? j : i;
 }
-Vec3 minimum_image(const Simulation& sim, Vec3 d);       // contacts.cpp
+// The minimum image of a separation on the periodic axes: x - L nearbyint(x / L) on an
+// axis of period L. Within a quarter period the quotient rounds to zero and the result is
+// x + 0 (the sum turns -0 into +0, as the formula does), so neighbours, nearly every
+// call, skip the division and the rounding (a library call on SSE2).
+inline float wrap_axis(float x, float L) {
+  return std::fabs(x) < 0.25f * L ? x + 0.0f : x - L * std::nearbyint(x / L);
+}
+// The same on four lanes, bit for bit. Below 2^23, adding and subtracting 2^23 rounds a
+// magnitude to an integer, ties to even, as nearbyint does; from 2^23 on every float is
+// an integer already.
+inline F4 wrap_axis(F4 x, float L) {
+  const F4 zero = splat4(0.0f);
+  const M4 near = abs4(x) < splat4(0.25f * L);
+  if (all4(near)) return x + zero;
+  const F4 l = splat4(L), two23 = splat4(8388608.0f);
+  const F4 q = x / l, mag = abs4(q);
+  const F4 r = select4(mag < two23, (mag + two23) - two23, mag);
+  return select4(near, x + zero, x - l * select4(q < zero, -r, r));
+}
+// d: a Vec3, or a V4 of four separations
+template <class V>
+inline V minimum_image(const Simulation& sim, V d) {
+  const Vec3 ext = sim.domain_hi - sim.domain_lo;
+  if (sim.periodic[0]) d.x = wrap_axis(d.x, ext.x);
+  if (sim.periodic[1]) d.y = wrap_axis(d.y, ext.y);
+  if (sim.periodic[2]) d.z = wrap_axis(d.z, ext.z);
+  return d;
+}
 
 // Replaces dst[offset:] with the chunks' contents in chunk order, copying the chunks in
 // parallel (each lands at a fixed offset, so the result is the same for any thread count).

@@ -50,6 +50,7 @@ inline M4 operator|(M4 a, M4 b) { return {_mm_or_ps(a.m, b.m)}; }
 inline M4 andnot4(M4 a, M4 b) { return {_mm_andnot_ps(a.m, b.m)}; }  // b and not a
 inline F4 select4(M4 m, F4 a, F4 b) { return {_mm_or_ps(_mm_and_ps(m.m, a.v), _mm_andnot_ps(m.m, b.v))}; }
 inline bool any4(M4 m) { return _mm_movemask_ps(m.m) != 0; }
+inline bool all4(M4 m) { return _mm_movemask_ps(m.m) == 15; }
 // Rows p[0..3] of four floats each become columns: out[j] holds p[0][j], ..., p[3][j].
 inline void transpose4(const float* const p[4], F4 out[4]) {
   __m128 r0 = _mm_load_ps(p[0]), r1 = _mm_load_ps(p[1]), r2 = _mm_load_ps(p[2]), r3 = _mm_load_ps(p[3]);
@@ -101,6 +102,7 @@ inline M4 operator|(M4 a, M4 b) { PECLET_M4_MAP(a.m[i] || b.m[i]); }
 inline M4 andnot4(M4 a, M4 b) { PECLET_M4_MAP(!a.m[i] && b.m[i]); }
 inline F4 select4(M4 m, F4 a, F4 b) { PECLET_F4_MAP(m.m[i] ? a.v[i] : b.v[i]); }
 inline bool any4(M4 m) { return m.m[0] || m.m[1] || m.m[2] || m.m[3]; }
+inline bool all4(M4 m) { return m.m[0] && m.m[1] && m.m[2] && m.m[3]; }
 inline void transpose4(const float* const p[4], F4 out[4]) {
   for (int j = 0; j < 4; ++j)
     for (int i = 0; i < 4; ++i) out[j].v[i] = p[i][j];
