@@ -171,24 +171,49 @@ def test_periodic_axis_wraps_grains():
     assert np.array_equal(sim.get_velocities()[:, 0], np.array([10.0, -10.0], np.float32))
 
 
+@pytest.mark.parametrize("box", [10.0, 2.4])
 @pytest.mark.parametrize("axis", [0, 1, 2])
-def test_contact_across_a_periodic_face(axis):
+def test_contact_across_a_periodic_face(axis, box):
     """Two grains overlapping through a periodic face are pushed apart, equal and
-    opposite, exactly as the same pair in the middle of the box."""
+    opposite, exactly as the same pair in the middle of the box. In the 2.4 box the
+    pair's separation (0.9) is more than a quarter period, where the minimum image takes
+    its full formula, also in the middle."""
     def relaxed(offset):
-        sim = new_sim(2, (0.0, 0.0, 0.0), (10.0, 10.0, 10.0), R, gravity=(0.0, 0.0, 0.0))
+        sim = new_sim(2, (0.0, 0.0, 0.0), (box, box, box), R, gravity=(0.0, 0.0, 0.0))
         sim.enable_periodicity(True, True, True)
-        p = np.full((2, 3), 5.0)
+        p = np.full((2, 3), box / 2)
         p[0, axis], p[1, axis] = offset - 0.45, offset + 0.45  # 0.1 overlap
-        p %= 10.0
+        p %= box
         sim.set_positions(p.astype(np.float32))
         for _ in range(5):
             sim.step()
         return sim.get_positions().astype(np.float64) - p
 
-    across, middle = relaxed(0.0), relaxed(5.0)
+    across, middle = relaxed(0.0), relaxed(box / 2)
     assert across[0, axis] == pytest.approx(-0.05, abs=1e-5) and across[1, axis] == pytest.approx(0.05, abs=1e-5)
     assert np.abs(across - middle).max() < 1e-5
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_every_contact_of_a_still_periodic_lattice_is_warm_started(threads):
+    """A cubic lattice of touching grains at rest in a fully periodic box keeps all its
+    contacts from step to step, so from the second step on every contact must find the
+    impulse of the step before, the ones across the periodic faces included (the z face
+    joins the last slab of contacts to the first)."""
+    n_side, d = 12, 2 * R
+    sim = new_sim(n_side ** 3, (0.0, 0.0, 0.0), (n_side * d,) * 3, R, gravity=(0.0, 0.0, 0.0), threads=threads)
+    sim.enable_periodicity(True, True, True)
+    g = (np.arange(n_side) + 0.5) * d
+    p = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    sim.set_positions(np.ascontiguousarray(p, np.float32))
+    sim.step(1e-3)
+    assert sim.stats()["warm_starts"] == 0
+    for _ in range(3):
+        sim.step(1e-3)
+        st = sim.stats()
+        assert st["slabs"] > 2
+        assert st["particle_contacts"] == 3 * n_side ** 3  # six touching neighbours each
+        assert st["warm_starts"] == st["particle_contacts"]
 
 
 # -- leaving the domain ------------------------------------------------------------------------

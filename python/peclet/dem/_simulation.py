@@ -302,7 +302,8 @@ class Simulation:
         self._sim.reset_stage_times()
 
     def stats(self) -> dict:
-        """Contact counts, colours and grid settings of the last step."""
+        """Of the last step: contact counts, slabs, solver rows, sweeps run, warm-started
+        contacts, the speculative margin and the cell size."""
         return dict(self._sim.stats())
 
     # -- walls ----------------------------------------------------------------------------

@@ -179,6 +179,7 @@ struct StepStats {
   std::int32_t slabs = 0;
   std::int64_t rows = 0;  // solver rows of the last step: contacts plus padding lanes
   std::int32_t relax_sweeps = 0, restitution_sweeps = 0;  // run in the last step (early exit)
+  std::int64_t warm_starts = 0;  // contacts of the last step that found the step before's impulses
 };
 
 class Simulation {
