@@ -302,7 +302,7 @@ void bind_dem(py::module_& m) {
         d["rows"] = s.stats.rows;
         d["relax_sweeps"] = s.stats.relax_sweeps;
         d["restitution_sweeps"] = s.stats.restitution_sweeps;
-        d["warm_starts"] = s.stats.warm_starts;
+        d["warm_starts"] = s.warm_started_contacts();
         d["margin"] = s.s.margin;
         d["cell_size"] = s.s.cell;
         return d;

@@ -83,7 +83,7 @@ class ChunkSearch {
     for (;;) {
       const std::int32_t hi = j1 - j0 > kSpan ? j0 + kSpan : j1;
       if (n_hits_ + (hi - j0) + 3 > kHits) flush();
-      n_hits_ = filter(j0, hi, n_hits_);
+      n_hits_ = c_.any_periodic ? filter<true>(j0, hi, n_hits_) : filter<false>(j0, hi, n_hits_);
       if (hi == j1) return;
       j0 = hi;
     }
@@ -119,15 +119,15 @@ class ChunkSearch {
 
   // Appends the slots of [j0, j1) within reach to the buffer, which holds n; returns the
   // new count.
+  template <bool Periodic>
   int filter(std::int32_t j0, std::int32_t j1, int n) {
     const float* reach = c_.reach;
-    const bool periodic = c_.any_periodic;
 #ifdef PECLET_SIMD_SSE2
     for (std::int32_t j = j0; j < j1; j += 4) {
       const __m128 x = _mm_loadu_ps(c_.x + j), y = _mm_loadu_ps(c_.y + j), z = _mm_loadu_ps(c_.z + j);
       const __m128 r = _mm_loadu_ps(c_.radius + j);
       __m128 dx = _mm_sub_ps(ax_, x), dy = _mm_sub_ps(ay_, y), dz = _mm_sub_ps(az_, z);
-      if (periodic) {
+      if (Periodic) {
         const Vec3 ext = c_.sim.domain_hi - c_.sim.domain_lo;
         if (c_.sim.periodic[0]) dx = wrap_axis(F4{dx}, ext.x).v;
         if (c_.sim.periodic[1]) dy = wrap_axis(F4{dy}, ext.y).v;
@@ -147,7 +147,7 @@ class ChunkSearch {
 #else
     for (std::int32_t j = j0; j < j1; ++j) {
       Vec3 d = xa_ - c_.at(j);
-      if (periodic) d = minimum_image(c_.sim, d);
+      if (Periodic) d = minimum_image(c_.sim, d);
       const float reach_ab = ra_ + c_.radius[j] + ma_ + reach[j];
       if (!(dot(d, d) >= reach_ab * reach_ab)) {
         hits_a_[n] = slot_;

@@ -37,7 +37,8 @@ inline void row_points(Points& pos, const PositionBlock& P, int o, Float* pa[4],
 
 // Four rows (lanes o..o+3) at once; rows whose constraint holds are left alone. Grain
 // pairs in a periodic domain use the minimum image of their separation.
-inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o, const Simulation& sim, bool periodic) {
+template <bool Periodic>
+inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o, const Simulation& sim) {
   float *pa[4], *pb[4];
   row_points(s.pos, P, o, pa, pb);
   F4 ta[4], tb[4];
@@ -47,7 +48,7 @@ inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o,
   const F4 plane = load4(P.plane + o), wa = load4(P.wa + o), wb = load4(P.wb + o), zero = splat4(0.0f);
   const M4 pair = load4(P.pair + o) > zero;
   const F4 wsum = wa + wb;
-  const V4 d = periodic ? minimum_image(sim, xa - xb) : xa - xb;
+  const V4 d = Periodic ? minimum_image(sim, xa - xb) : xa - xb;
   const F4 d2 = dot(d, d);
   const M4 push = pair & (wsum > zero) & (d2 < plane * plane);
   const F4 C = dot(n, xa) - plane;
@@ -66,32 +67,54 @@ inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o,
 // The overlap -C of four rows (lanes o..o+3) at the current positions: a pair's
 // r_a + r_b - |x_a - x_b| (the minimum image in a periodic domain), a wall contact's depth
 // below its plane, -infinity for padding.
-inline F4 overlap_lanes(const Simulation::Scratch& s, const PositionBlock& P, int o, const Simulation& sim,
-                        bool periodic) {
+template <bool Periodic>
+inline F4 overlap_lanes(const Simulation::Scratch& s, const PositionBlock& P, int o, const Simulation& sim) {
   const float *pa[4], *pb[4];
   row_points(s.pos, P, o, pa, pb);
   F4 ta[4], tb[4];
   transpose4(pa, ta), transpose4(pb, tb);
   const V4 xa{ta[0], ta[1], ta[2]}, xb{tb[0], tb[1], tb[2]};
-  const V4 d = periodic ? minimum_image(sim, xa - xb) : xa - xb;
+  const V4 d = Periodic ? minimum_image(sim, xa - xb) : xa - xb;
   const V4 n{load4(P.nx + o), load4(P.ny + o), load4(P.nz + o)};
   const F4 plane = load4(P.plane + o);
   return -select4(load4(P.pair + o) > splat4(0.0f), sqrt4(dot(d, d)) - plane, dot(n, xa) - plane);
 }
 
-}  // namespace
-
-void solve_positions(Simulation& sim, const StepContext& ctx) {
-  const bool periodic = sim.periodic[0] || sim.periodic[1] || sim.periodic[2];
+template <bool Periodic>
+void project_sweeps(Simulation& sim) {
   auto& s = sim.s;
   const auto& rows = s.slab_rows;
   sweep_slabs(sim, sim.position_iterations, [&](int k) {
     for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk) {
-      const PositionBlock& P = s.pblocks[blk];
-      project_lanes(s, P, 0, sim, periodic);
-      project_lanes(s, P, 4, sim, periodic);
+      project_lanes<Periodic>(s, s.pblocks[blk], 0, sim);
+      project_lanes<Periodic>(s, s.pblocks[blk], 4, sim);
     }
   });
+}
+
+template <bool Periodic>
+float largest_overlap(const Simulation& sim) {
+  const auto& s = sim.s;
+  const auto& rows = s.slab_rows;
+  std::vector<float> worst(std::max<size_t>(rows.size(), 1), 0.0f);
+  sweep_slabs(sim, 1, [&](int k) {
+    F4 w = splat4(0.0f);
+    for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk)
+      for (int o = 0; o < kLanes; o += 4) w = max4(overlap_lanes<Periodic>(s, s.pblocks[blk], o, sim), w);
+    alignas(16) float lanes[4];
+    store4(lanes, w);
+    worst[static_cast<size_t>(k)] = std::max(std::max(lanes[0], lanes[1]), std::max(lanes[2], lanes[3]));
+  });
+  return *std::max_element(worst.begin(), worst.end());
+}
+
+inline bool any_periodic(const Simulation& sim) { return sim.periodic[0] || sim.periodic[1] || sim.periodic[2]; }
+
+}  // namespace
+
+void solve_positions(Simulation& sim, const StepContext& ctx) {
+  if (any_periodic(sim)) project_sweeps<true>(sim);
+  else project_sweeps<false>(sim);
   (void)ctx;
 }
 
@@ -99,19 +122,7 @@ void solve_positions(Simulation& sim, const StepContext& ctx) {
 // the threads that own the slabs, four rows at a time. A maximum is exact in any order, so
 // the slabs need no fixed combination order.
 float measure_overlap(const Simulation& sim) {
-  const auto& s = sim.s;
-  const bool periodic = sim.periodic[0] || sim.periodic[1] || sim.periodic[2];
-  const auto& rows = s.slab_rows;
-  std::vector<float> worst(std::max<size_t>(rows.size(), 1), 0.0f);
-  sweep_slabs(sim, 1, [&](int k) {
-    F4 w = splat4(0.0f);
-    for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk)
-      for (int o = 0; o < kLanes; o += 4) w = max4(overlap_lanes(s, s.pblocks[blk], o, sim, periodic), w);
-    alignas(16) float lanes[4];
-    store4(lanes, w);
-    worst[static_cast<size_t>(k)] = std::max(std::max(lanes[0], lanes[1]), std::max(lanes[2], lanes[3]));
-  });
-  return *std::max_element(worst.begin(), worst.end());
+  return any_periodic(sim) ? largest_overlap<true>(sim) : largest_overlap<false>(sim);
 }
 
 }  // namespace peclet::dem

@@ -2,6 +2,7 @@
 // Simulation lifetime, state resizing and wall bookkeeping.
 #include "peclet/dem/simulation.h"
 
+#include <algorithm>
 #include <cstdlib>
 #include <string>
 
@@ -34,6 +35,10 @@ const char* stage_name(int stage) {
 Simulation::Simulation(std::int64_t cap) : capacity(cap) {
   if (cap <= 0) throw InputError("capacity must be a positive number of grains, got " + std::to_string(cap));
   threads.num_threads = default_threads();
+}
+
+std::int64_t Simulation::warm_started_contacts() const {
+  return std::count_if(s.warm.begin(), s.warm.end(), [](const WarmStart& w) { return w.entry >= 0; });
 }
 
 void Simulation::resize(std::int64_t n) {

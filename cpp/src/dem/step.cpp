@@ -109,9 +109,9 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   // grains: each slab counts and fills its own part of the CSR, slabs in parallel, and
   // the entries are the ones a serial pass over all rows writes, in the same order. A
   // periodic z axis wraps the stencil from the last layer into the first, and those rows
-  // key grains of the first slab: they are set aside per slab and added after the slabs,
-  // serially and in row order, at the end of their grains' runs (a grain's keys are
-  // distinct, so the order inside its run does not matter to the look-up).
+  // of the last slab key grains of the first: they are set aside and added after the
+  // slabs, serially and in row order, at the end of their grains' runs (a grain's keys
+  // are distinct, so the order inside its run does not matter to the look-up).
   const auto& extra = s.extra;
   const auto key = [&](const RowExtra& x, float& orient) {
     if (x.second < 0) return std::pair{rank[x.first], x.second};
@@ -123,55 +123,52 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   const auto& slab_rows = s.slab_rows;
   const int n_slabs = static_cast<int>(slab_rows.size()) - 1;
   const std::int64_t per_layer = static_cast<std::int64_t>(s.dims[0]) * s.dims[1];
-  std::vector<std::vector<std::int32_t>> wrapped(static_cast<size_t>(std::max(n_slabs, 1)));
-  // the slab at sweep position p: its rows and its grains (new numbering), for a row-visiting f
+  const bool wraps = sim.periodic[2] && n_slabs > 1;  // then the slab count is even
+  const std::int32_t last_slab_first = wraps ? s.cell_start[s.slab_layer[n_slabs - 1] * per_layer] : 0;
+  std::vector<std::int32_t> wrapped;  // rows of the last slab keyed by a grain of the first
+  const auto any_grain = [](std::int32_t) { return true; };
+  const auto last_slab_grain = [&](std::int32_t g) { return g >= last_slab_first; };
+  // f(lo, hi, own) for each slab's rows [lo, hi); own(g): is grain g the slab's
   const auto over_slabs = [&](auto&& f) {
-    if (n_slabs <= 1) {
-      f(0, std::int64_t{0}, static_cast<std::int64_t>(extra.size()), std::int32_t{0}, static_cast<std::int32_t>(n));
-      return;
-    }
+    if (n_slabs <= 1) return f(std::int64_t{0}, static_cast<std::int64_t>(extra.size()), any_grain);
     sweep_slabs(sim, 1, [&](int p) {
-      const int k = p < s.n_even_slabs ? 2 * p : 2 * (p - s.n_even_slabs) + 1;
-      f(p, std::int64_t{slab_rows[p]}, std::int64_t{slab_rows[p + 1]}, s.cell_start[s.slab_layer[k] * per_layer],
-        s.cell_start[s.slab_layer[k + 1] * per_layer]);
+      const std::int64_t lo = slab_rows[p], hi = slab_rows[p + 1];
+      if (wraps && p == n_slabs - 1) f(lo, hi, last_slab_grain);  // the last in sweep order too
+      else f(lo, hi, any_grain);
     });
   };
   sim.cache_start.assign(static_cast<size_t>(n) + 1, 0);
-  over_slabs([&](int p, std::int64_t lo, std::int64_t hi, std::int32_t g0, std::int32_t g1) {
-    auto& aside = wrapped[p];
-    aside.clear();
+  over_slabs([&](std::int64_t lo, std::int64_t hi, auto own) {
     for (std::int64_t k = lo; k < hi; ++k) {
       float orient = 1.0f;
       if (extra[k].first < 0) continue;
       const std::int32_t first = key(extra[k], orient).first;
-      if (first >= g0 && first < g1) ++sim.cache_start[first + 1];
-      else aside.push_back(static_cast<std::int32_t>(k));
+      if (own(first)) ++sim.cache_start[first + 1];
+      else wrapped.push_back(static_cast<std::int32_t>(k));
     }
   });
-  for (const auto& aside : wrapped)
-    for (const std::int32_t k : aside) {
-      float orient = 1.0f;
-      ++sim.cache_start[key(extra[k], orient).first + 1];
-    }
+  for (const std::int32_t k : wrapped) {
+    float orient = 1.0f;
+    ++sim.cache_start[key(extra[k], orient).first + 1];
+  }
   for (std::int64_t i = 0; i < n; ++i) sim.cache_start[i + 1] += sim.cache_start[i];
   sim.cache.resize(static_cast<size_t>(sim.cache_start[n]));
   std::vector<std::int32_t> fill(sim.cache_start.begin(), sim.cache_start.end() - 1);
-  const auto write_entry = [&](std::int64_t k, std::int32_t g0, std::int32_t g1) {
+  const auto write_entry = [&](std::int64_t k, auto own) {
     const RowExtra& x = extra[k];
     if (x.first < 0) return;
     const RowBlock& B = s.blocks[k / kLanes];
     const std::int64_t l = k % kLanes;
     float orient = B.a[l] == x.first ? 1.0f : -1.0f;
     const auto [first, second] = key(x, orient);
-    if (first < g0 || first >= g1) return;
+    if (!own(first)) return;
     const Vec3 lt{B.ltx[l], B.lty[l], B.ltz[l]};
     sim.cache[fill[first]++] = {second, B.lambda_n[l], orient * lt, orient * rolling_impulse(s, k)};
   };
-  over_slabs([&](int, std::int64_t lo, std::int64_t hi, std::int32_t g0, std::int32_t g1) {
-    for (std::int64_t k = lo; k < hi; ++k) write_entry(k, g0, g1);
+  over_slabs([&](std::int64_t lo, std::int64_t hi, auto own) {
+    for (std::int64_t k = lo; k < hi; ++k) write_entry(k, own);
   });
-  for (const auto& aside : wrapped)
-    for (const std::int32_t k : aside) write_entry(k, 0, static_cast<std::int32_t>(n));
+  for (const std::int32_t k : wrapped) write_entry(k, any_grain);
   sim.q.swap(g.q);
   sim.inv_mass.swap(g.inv_mass), sim.scale.swap(g.scale), sim.inv_inertia.swap(g.inv_inertia);
   sim.ids.swap(g.ids);

@@ -89,12 +89,11 @@ inline RowExtra warm_key(const ContactPoint& c) {
 // stored; the rows come in sweep order, which jumps through the cache, and reading the
 // cache from there cost a third of the row build (1.1 of 18.6 ms per stirring step at 1
 // thread, most of it waiting on memory). Only rolling resistance goes back to the entry.
-// Returns how many contacts found one.
-std::int64_t match_warm_starts(Simulation& sim) {
+void match_warm_starts(Simulation& sim) {
   auto& s = sim.s;
   const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
   s.warm.resize(static_cast<size_t>(n_contacts));
-  return static_cast<std::int64_t>(parallel_sum(sim.threads, n_contacts, [&](std::int64_t k) {
+  parallel_for(sim.threads, n_contacts, [&](std::int64_t k) {
     const auto [first, second] = warm_key(s.contacts[k]);
     WarmStart w{-1, 0.0f, Vec3{}};
     for (std::int32_t e = sim.cache_start[first]; e < sim.cache_start[first + 1]; ++e)
@@ -103,8 +102,7 @@ std::int64_t match_warm_starts(Simulation& sim) {
         break;
       }
     s.warm[k] = w;
-    return w.entry >= 0 ? 1.0 : 0.0;
-  }));
+  });
 }
 
 // The grains of a block's eight rows, gathered into lanes: velocity v, inverse mass m,
@@ -193,7 +191,8 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
   std::fill(s.pos.begin() + n, s.pos.end(), PointRadius{});
   const bool warm = ctx.dynamics && sim.cache_dt > 0.0f && sim.cache_start.size() == static_cast<size_t>(n) + 1;
   const float warm_scale = warm ? ctx.dt / sim.cache_dt : 0.0f;
-  sim.stats.warm_starts = warm ? match_warm_starts(sim) : 0;
+  if (warm) match_warm_starts(sim);
+  else s.warm.clear();
   const Material& mat = sim.material;
   const F8 zero = splat8(0.0f), slop = splat8(kRestingSlop), fast = splat8(-ctx.rest_threshold);
   const F8 step = splat8(ctx.dt);

@@ -179,7 +179,6 @@ struct StepStats {
   std::int32_t slabs = 0;
   std::int64_t rows = 0;  // solver rows of the last step: contacts plus padding lanes
   std::int32_t relax_sweeps = 0, restitution_sweeps = 0;  // run in the last step (early exit)
-  std::int64_t warm_starts = 0;  // contacts of the last step that found the step before's impulses
 };
 
 class Simulation {
@@ -266,6 +265,8 @@ class Simulation {
 
   std::int64_t size() const { return static_cast<std::int64_t>(x.size()); }
   float radius_of(std::int64_t i) const { return base_radius * global_scale * scale[i]; }
+  // contacts of the last step that found the impulses of the step before
+  std::int64_t warm_started_contacts() const;
 
   void step(float step_dt);
   void resize(std::int64_t n);
