@@ -111,14 +111,14 @@ inline std::int64_t lowest_user_index(const Simulation& sim, std::int64_t i, std
 }
 // The minimum image of a separation on the periodic axes: x - L nearbyint(x / L) on an
 // axis of period L. Within a quarter period the quotient rounds to zero and the result is
-// x + 0 (the sum turns -0 into +0, as the formula does), so neighbours, nearly every
-// call, skip the division and the rounding (a library call on SSE2).
+// x + 0 (the sum turns -0 into +0, as the formula does), so neighbours skip the division
+// and the rounding (a library call on SSE2).
 inline float wrap_axis(float x, float L) {
   return std::fabs(x) < 0.25f * L ? x + 0.0f : x - L * std::nearbyint(x / L);
 }
-// The same on four lanes, bit for bit. Below 2^23, adding and subtracting 2^23 rounds a
-// magnitude to an integer, ties to even, as nearbyint does; from 2^23 on every float is
-// an integer already.
+// The same on four lanes, bit for bit; the full formula runs when any lane needs it.
+// Below 2^23, adding and subtracting 2^23 rounds a magnitude to an integer, ties to even,
+// as nearbyint does; from 2^23 on every float is an integer already.
 inline F4 wrap_axis(F4 x, float L) {
   const F4 zero = splat4(0.0f);
   const M4 near = abs4(x) < splat4(0.25f * L);

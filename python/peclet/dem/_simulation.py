@@ -302,8 +302,8 @@ class Simulation:
         self._sim.reset_stage_times()
 
     def stats(self) -> dict:
-        """Of the last step: contact counts, slabs, solver rows, sweeps run, warm-started
-        contacts, the speculative margin and the cell size."""
+        """Steps taken so far (`steps`), and of the last step: contact counts, slabs, solver
+        rows, sweeps run, warm-started contacts, the speculative margin and the cell size."""
         return dict(self._sim.stats())
 
     # -- walls ----------------------------------------------------------------------------
