@@ -69,7 +69,7 @@ void check_state(Simulation& sim, const StepContext& ctx) {
     throw StepError("the step would move " + std::to_string(n_outside) + " grain(s) outside the domain, first " +
                     describe(sim, outside) + "; the state is unchanged (enlarge set_domain, or make the axis periodic)");
   // wrap periodic axes
-  if (sim.periodic[0] || sim.periodic[1] || sim.periodic[2])
+  if (any_periodic(sim))
     parallel_for(sim.threads, n, [&](std::int64_t i) {
       Vec3& p = s.pos[i].x;
       float* c[3] = {&p.x, &p.y, &p.z};

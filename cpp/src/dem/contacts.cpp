@@ -189,7 +189,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
     v->resize(static_cast<size_t>(n) + 3);
   const Candidates cand{sim, s.sorted.data(), s.sorted_x.data(), s.sorted_y.data(), s.sorted_z.data(),
                         s.sorted_radius.data(), s.sorted_reach.data(),
-                        sim.periodic[0] || sim.periodic[1] || sim.periodic[2]};
+                        any_periodic(sim)};
   const int* dims = s.dims;
   bool half = true;
   for (int d = 0; d < 3; ++d) half = half && !(sim.periodic[d] && dims[d] < 3);

@@ -108,8 +108,6 @@ float largest_overlap(const Simulation& sim) {
   return *std::max_element(worst.begin(), worst.end());
 }
 
-inline bool any_periodic(const Simulation& sim) { return sim.periodic[0] || sim.periodic[1] || sim.periodic[2]; }
-
 }  // namespace
 
 void solve_positions(Simulation& sim, const StepContext& ctx) {

@@ -109,6 +109,9 @@ void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stam
 inline std::int64_t lowest_user_index(const Simulation& sim, std::int64_t i, std::int64_t j) {
   return j >= 0 && (i < 0 || sim.ids[j] < sim.ids[i]) ? j : i;
 }
+
+inline bool any_periodic(const Simulation& sim) { return sim.periodic[0] || sim.periodic[1] || sim.periodic[2]; }
+
 // The minimum image of a separation on the periodic axes: x - L nearbyint(x / L) on an
 // axis of period L. Within a quarter period the quotient rounds to zero and the result is
 // x + 0 (the sum turns -0 into +0, as the formula does), so neighbours skip the division
