@@ -316,7 +316,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
 // inside the Coulomb disc of radius `limit`, and applies the change. Returns the lanes
 // whose relative velocity changed by more than tol (|change| = |impulse change| / mass,
 // compared without the square root and the division).
-inline M8 relax_tangential(RowBlock& B, LaneBodies& L, V8 n, F8 ra, F8 rb, V8 vr, V8 target, F8 limit, M8 on, F8 tol) {
+PECLET_FORCE_INLINE M8 relax_tangential(RowBlock& B, LaneBodies& L, V8 n, F8 ra, F8 rb, V8 vr, V8 target, F8 limit, M8 on, F8 tol) {
   const F8 mass_t = load8(B.mass_t);
   const V8 vt = vr - dot(vr, n) * n;
   const V8 lt0 = load_v8(B.ltx, B.lty, B.ltz);

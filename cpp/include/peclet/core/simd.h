@@ -19,6 +19,13 @@
 #define PECLET_SIMD_SSE2 1
 #endif
 
+// For a kernel's helpers that take lanes by value: a call passes them through memory.
+#if defined(__GNUC__)
+#define PECLET_FORCE_INLINE inline __attribute__((always_inline))
+#else
+#define PECLET_FORCE_INLINE inline
+#endif
+
 namespace peclet {
 
 #ifdef PECLET_SIMD_SSE2
