@@ -8,6 +8,8 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 
 set(PECLET_OPENMP "AUTO" CACHE STRING "Use OpenMP: AUTO (if found), ON (required) or OFF")
 set_property(CACHE PECLET_OPENMP PROPERTY STRINGS AUTO ON OFF)
+set(PECLET_SIMD "AUTO" CACHE STRING "Solver lanes: AUTO (AVX2 if this machine runs it), AVX2 or SSE2")
+set_property(CACHE PECLET_SIMD PROPERTY STRINGS AUTO AVX2 SSE2)
 option(PECLET_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 
 find_package(Python REQUIRED COMPONENTS Interpreter Development.Module)
@@ -15,6 +17,7 @@ find_package(pybind11 CONFIG REQUIRED)
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cpp/cmake")
 include(PecletOpenMP)
+include(PecletSimd)
 
 add_subdirectory(cpp)
 

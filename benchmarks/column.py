@@ -81,6 +81,7 @@ class Peclet:
         import peclet
         self.dem, self.geom, self.col = dem, geom, col
         self.version = peclet.__version__
+        self.simd = peclet.simd
         self.module = str(Path(peclet.__file__).resolve().parent)
         self.max_threads = peclet.max_threads()
         sim, _, self.w_imp = self.new()
@@ -248,7 +249,7 @@ def main(argv=None):
     if max(args.threads) > pc.max_threads:
         print(f"note: {max(args.threads)} threads asked, {pc.max_threads} available", flush=True)
     info = {"machine": _machine.machine(), "git": _machine.git_state(), "peclet": pc.version,
-            "peclet_module": pc.module, "note": args.note,
+            "peclet_simd": pc.simd, "peclet_module": pc.module, "note": args.note,
             "grains": int(len(pc.fill)), "page_scene": page, "column": asdict(col),
             "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}}
     print(f"stirred column: {len(pc.fill)} grains, threads {args.threads}, phases {args.phases}, "

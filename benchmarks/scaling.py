@@ -168,7 +168,7 @@ def main(argv=None):
         ap.error("--scenes takes bed, column or both")
     import peclet
     info = {"machine": _machine.machine(), "git": _machine.git_state(), "note": args.note,
-            "peclet_module": str(Path(peclet.__file__).resolve().parent), "args": {
+            "peclet_simd": peclet.simd, "peclet_module": str(Path(peclet.__file__).resolve().parent), "args": {
         k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items() if k not in ("child", "note")}}
     _machine.wait_for_load(args.wait_load, quiet=args.wait_quiet)
     info["load_start"] = _machine.load()

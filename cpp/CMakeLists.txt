@@ -23,6 +23,9 @@ elseif(MSVC)
   target_compile_options(peclet_core PUBLIC /fp:precise)
 endif()
 
+# Every translation unit sees the same lanes (simd.h's F8 differs between the two).
+target_compile_options(peclet_core PUBLIC ${PECLET_SIMD_FLAGS})
+
 if(PECLET_HAS_OPENMP)
   target_link_libraries(peclet_core PUBLIC OpenMP::OpenMP_CXX)
   target_compile_definitions(peclet_core PUBLIC PECLET_HAS_OPENMP=1)

@@ -17,6 +17,6 @@ import os
 # one. It must be set before the OpenMP runtime loads; a value the user set is left alone.
 os.environ.setdefault("GOMP_SPINCOUNT", "1000")
 
-from peclet._peclet import __version__, has_openmp, max_threads  # noqa: E402
+from peclet._peclet import __version__, has_openmp, max_threads, simd  # noqa: E402
 
-__all__ = ["__version__", "has_openmp", "max_threads"]
+__all__ = ["__version__", "has_openmp", "max_threads", "simd"]

@@ -3,8 +3,9 @@
 //
 // F4 (four lanes) and F8 (eight, a whole row block) are the smallest SIMD vocabulary the
 // solver needs: lane-wise + - * /, sqrt, max, comparisons into masks, and a select. On
-// x86-64, F4 is SSE2, which every x86-64 CPU has, so wheels need no CPU dispatch;
-// elsewhere it is a plain array of four floats that the compiler may vectorise. Every
+// x86-64, F4 is SSE2, which every x86-64 CPU has; F8 is one AVX register when the library
+// is compiled for AVX2 (PECLET_SIMD, cpp/cmake/PecletSimd.cmake), else two SSE2 halves.
+// Elsewhere F4 is a plain array of four floats that the compiler may vectorise. Every
 // operation is a correctly rounded IEEE single-precision operation on each lane (no fused
 // multiply-add, no approximate reciprocal), so a lane computes bit for bit what the same
 // expression computes on scalars, and results do not depend on which backend was compiled.
@@ -151,11 +152,77 @@ inline Lanes3<F> cross(Lanes3<F> a, Lanes3<F> b) {
 using V4 = Lanes3<F4>;
 inline V4 select4(M4 m, V4 a, V4 b) { return {select4(m, a.x, b.x), select4(m, a.y, b.y), select4(m, a.z, b.z)}; }
 
-// Eight float lanes: a whole row block (dem/simulation.h, kLanes = 8) in one value, as
-// two F4 halves (the low one lanes 0-3), so a kernel solves a block in one pass instead
-// of two four-lane calls (the velocity sweeps got 7-9 % faster). An AVX build with one
-// 256-bit register per F8 gave the same bits and no measurable speed-up: the sweeps wait
-// on memory and on their dependency chains, not on arithmetic.
+// Eight float lanes: a whole row block (dem/simulation.h, kLanes = 8) in one value, so a
+// kernel solves a block in one pass instead of two four-lane calls (the velocity sweeps
+// got 7-9 % faster). With AVX it is one 256-bit register; with SSE2, two F4 halves (the
+// low one lanes 0-3), which need twice the registers: a block's gathered grains alone are
+// 32 of SSE2's 16, and the spills are most of what AVX saves (velocity pass -13 %).
+//
+// Both forms: load8/store8 take 16-byte aligned pointers; andnot8(a, b) is b and not a;
+// comparisons are false on NaN; transpose8 makes rows p[0..7] of eight floats (16-byte
+// aligned) into columns, out[j] holding p[0][j], ..., p[7][j], and untranspose8 writes
+// column j of `in` back to p[0][j], ..., p[7][j]. kLaneInstructions names the form built.
+#if defined(__AVX2__)
+#include <immintrin.h>
+inline constexpr const char* kLaneInstructions = "avx2";
+struct F8 {
+  __m256 v;
+};
+struct M8 {
+  __m256 m;
+};
+inline F8 load8(const float* p) { return {_mm256_loadu_ps(p)}; }
+inline void store8(float* p, F8 a) { _mm256_storeu_ps(p, a.v); }
+inline F8 splat8(float x) { return {_mm256_set1_ps(x)}; }
+inline F8 operator+(F8 a, F8 b) { return {_mm256_add_ps(a.v, b.v)}; }
+inline F8 operator-(F8 a, F8 b) { return {_mm256_sub_ps(a.v, b.v)}; }
+inline F8 operator*(F8 a, F8 b) { return {_mm256_mul_ps(a.v, b.v)}; }
+inline F8 operator/(F8 a, F8 b) { return {_mm256_div_ps(a.v, b.v)}; }
+inline F8 sqrt8(F8 a) { return {_mm256_sqrt_ps(a.v)}; }
+inline F8 max8(F8 a, F8 b) { return {_mm256_max_ps(a.v, b.v)}; }
+inline F8 abs8(F8 a) { return {_mm256_andnot_ps(_mm256_set1_ps(-0.0f), a.v)}; }
+inline M8 operator>(F8 a, F8 b) { return {_mm256_cmp_ps(a.v, b.v, _CMP_GT_OS)}; }
+inline M8 operator<(F8 a, F8 b) { return {_mm256_cmp_ps(a.v, b.v, _CMP_LT_OS)}; }
+inline M8 operator>=(F8 a, F8 b) { return {_mm256_cmp_ps(a.v, b.v, _CMP_GE_OS)}; }
+inline M8 operator<=(F8 a, F8 b) { return {_mm256_cmp_ps(a.v, b.v, _CMP_LE_OS)}; }
+inline F8 operator-(F8 a) { return {_mm256_xor_ps(a.v, _mm256_set1_ps(-0.0f))}; }
+inline M8 andnot8(M8 a, M8 b) { return {_mm256_andnot_ps(a.m, b.m)}; }
+inline M8 operator&(M8 a, M8 b) { return {_mm256_and_ps(a.m, b.m)}; }
+inline M8 operator|(M8 a, M8 b) { return {_mm256_or_ps(a.m, b.m)}; }
+inline F8 select8(M8 m, F8 a, F8 b) { return {_mm256_blendv_ps(b.v, a.v, m.m)}; }
+inline bool any8(M8 m) { return _mm256_movemask_ps(m.m) != 0; }
+// Within each 128-bit half, a 4x4 transpose.
+inline void transpose_halves(__m256& r0, __m256& r1, __m256& r2, __m256& r3) {
+  const __m256 t0 = _mm256_unpacklo_ps(r0, r1), t1 = _mm256_unpackhi_ps(r0, r1);
+  const __m256 t2 = _mm256_unpacklo_ps(r2, r3), t3 = _mm256_unpackhi_ps(r2, r3);
+  r0 = _mm256_shuffle_ps(t0, t2, 0x44), r1 = _mm256_shuffle_ps(t0, t2, 0xEE);
+  r2 = _mm256_shuffle_ps(t1, t3, 0x44), r3 = _mm256_shuffle_ps(t1, t3, 0xEE);
+}
+inline void transpose8(const float* const p[8], F8 out[8]) {
+  for (int c = 0; c < 8; c += 4) {
+    __m256 r[4];
+    for (int k = 0; k < 4; ++k) r[k] = _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_load_ps(p[k] + c)), _mm_load_ps(p[k + 4] + c), 1);
+    transpose_halves(r[0], r[1], r[2], r[3]);
+    for (int k = 0; k < 4; ++k) out[c + k].v = r[k];
+  }
+}
+inline void untranspose8(const F8 in[8], float* const p[8]) {
+  for (int c = 0; c < 8; c += 4) {
+    __m256 r[4] = {in[c].v, in[c + 1].v, in[c + 2].v, in[c + 3].v};
+    transpose_halves(r[0], r[1], r[2], r[3]);
+    for (int k = 0; k < 4; ++k) {
+      _mm_store_ps(p[k] + c, _mm256_castps256_ps128(r[k]));
+      _mm_store_ps(p[k + 4] + c, _mm256_extractf128_ps(r[k], 1));
+    }
+  }
+}
+
+#else
+#ifdef PECLET_SIMD_SSE2
+inline constexpr const char* kLaneInstructions = "sse2";
+#else
+inline constexpr const char* kLaneInstructions = "portable";
+#endif
 struct F8 {
   F4 lo, hi;
 };
@@ -163,7 +230,7 @@ struct M8 {
   M4 lo, hi;
 };
 
-inline F8 load8(const float* p) { return {load4(p), load4(p + 4)}; }  // 16-byte aligned
+inline F8 load8(const float* p) { return {load4(p), load4(p + 4)}; }
 inline void store8(float* p, F8 a) { store4(p, a.lo), store4(p + 4, a.hi); }
 inline F8 splat8(float x) { return {splat4(x), splat4(x)}; }
 inline F8 operator+(F8 a, F8 b) { return {a.lo + b.lo, a.hi + b.hi}; }
@@ -178,13 +245,11 @@ inline M8 operator<(F8 a, F8 b) { return {a.lo < b.lo, a.hi < b.hi}; }
 inline M8 operator>=(F8 a, F8 b) { return {a.lo >= b.lo, a.hi >= b.hi}; }
 inline M8 operator<=(F8 a, F8 b) { return {a.lo <= b.lo, a.hi <= b.hi}; }
 inline F8 operator-(F8 a) { return {-a.lo, -a.hi}; }
-inline M8 andnot8(M8 a, M8 b) { return {andnot4(a.lo, b.lo), andnot4(a.hi, b.hi)}; }  // b and not a
+inline M8 andnot8(M8 a, M8 b) { return {andnot4(a.lo, b.lo), andnot4(a.hi, b.hi)}; }
 inline M8 operator&(M8 a, M8 b) { return {a.lo & b.lo, a.hi & b.hi}; }
 inline M8 operator|(M8 a, M8 b) { return {a.lo | b.lo, a.hi | b.hi}; }
 inline F8 select8(M8 m, F8 a, F8 b) { return {select4(m.lo, a.lo, b.lo), select4(m.hi, a.hi, b.hi)}; }
 inline bool any8(M8 m) { return any4(m.lo) || any4(m.hi); }
-// Rows p[0..7] of eight floats (16-byte aligned) become columns: out[j] holds p[0][j],
-// ..., p[7][j].
 inline void transpose8(const float* const p[8], F8 out[8]) {
   F4 t[4];
   for (int half = 0; half < 2; ++half)
@@ -194,7 +259,6 @@ inline void transpose8(const float* const p[8], F8 out[8]) {
       for (int j = 0; j < 4; ++j) (half == 0 ? out[c + j].lo : out[c + j].hi) = t[j];
     }
 }
-// The inverse: column j of `in` is written to p[0][j], ..., p[7][j].
 inline void untranspose8(const F8 in[8], float* const p[8]) {
   F4 t[4];
   for (int half = 0; half < 2; ++half)
@@ -204,6 +268,8 @@ inline void untranspose8(const F8 in[8], float* const p[8]) {
       untranspose4(t, q);
     }
 }
+
+#endif
 
 inline F8& operator+=(F8& a, F8 b) { return a = a + b; }
 inline F8& operator-=(F8& a, F8 b) { return a = a - b; }
