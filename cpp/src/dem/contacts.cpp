@@ -123,25 +123,32 @@ class ChunkSearch {
   int filter(std::int32_t j0, std::int32_t j1, int n) {
     const float* reach = c_.reach;
 #ifdef PECLET_SIMD_SSE2
+    // locals, not members: the integer vector stores below may alias anything, and the
+    // loop would reload every member after each of them
+    const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
+    const __m128 ax = ax_, ay = ay_, az = az_, ra = ra4_, ma = ma4_;
+    const __m128i slot = slot4_;
+    std::int32_t *hits = hits_, *hits_a = hits_a_;
+    const Vec3 ext = c_.sim.domain_hi - c_.sim.domain_lo;
+    const bool wrap_x = c_.sim.periodic[0], wrap_y = c_.sim.periodic[1], wrap_z = c_.sim.periodic[2];
     for (std::int32_t j = j0; j < j1; j += 4) {
-      const __m128 x = _mm_loadu_ps(c_.x + j), y = _mm_loadu_ps(c_.y + j), z = _mm_loadu_ps(c_.z + j);
-      const __m128 r = _mm_loadu_ps(c_.radius + j);
-      __m128 dx = _mm_sub_ps(ax_, x), dy = _mm_sub_ps(ay_, y), dz = _mm_sub_ps(az_, z);
+      const __m128 x = _mm_loadu_ps(xs + j), y = _mm_loadu_ps(ys + j), z = _mm_loadu_ps(zs + j);
+      const __m128 r = _mm_loadu_ps(radius + j);
+      __m128 dx = _mm_sub_ps(ax, x), dy = _mm_sub_ps(ay, y), dz = _mm_sub_ps(az, z);
       if (Periodic) {
-        const Vec3 ext = c_.sim.domain_hi - c_.sim.domain_lo;
-        if (c_.sim.periodic[0]) dx = wrap_axis(F4{dx}, ext.x).v;
-        if (c_.sim.periodic[1]) dy = wrap_axis(F4{dy}, ext.y).v;
-        if (c_.sim.periodic[2]) dz = wrap_axis(F4{dz}, ext.z).v;
+        if (wrap_x) dx = wrap_axis(F4{dx}, ext.x).v;
+        if (wrap_y) dy = wrap_axis(F4{dy}, ext.y).v;
+        if (wrap_z) dz = wrap_axis(F4{dz}, ext.z).v;
       }
-      const __m128 reach_ab = _mm_add_ps(_mm_add_ps(_mm_add_ps(ra4_, r), ma4_), _mm_loadu_ps(reach + j));
+      const __m128 reach_ab = _mm_add_ps(_mm_add_ps(_mm_add_ps(ra, r), ma), _mm_loadu_ps(reach + j));
       const __m128 d2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
       // !(d2 >= reach^2), as the scalar test reads; lanes past j1 are dropped
       const int mask = _mm_movemask_ps(_mm_cmpnge_ps(d2, _mm_mul_ps(reach_ab, reach_ab))) &
                        kFirstLanes[std::min(j1 - j, 4)];
       // append the passing slots without a branch: their lane numbers, packed by a table
       const __m128i lanes = _mm_load_si128(reinterpret_cast<const __m128i*>(kPacked[mask]));
-      _mm_storeu_si128(reinterpret_cast<__m128i*>(hits_ + n), _mm_add_epi32(_mm_set1_epi32(j), lanes));
-      _mm_storeu_si128(reinterpret_cast<__m128i*>(hits_a_ + n), slot4_);
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(hits + n), _mm_add_epi32(_mm_set1_epi32(j), lanes));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(hits_a + n), slot);
       n += kPopCount[mask];
     }
 #else
