@@ -81,7 +81,7 @@ class Peclet:
         import peclet
         self.dem, self.geom, self.col = dem, geom, col
         self.version = peclet.__version__
-        self.simd = peclet.simd
+        self.simd = getattr(peclet, "simd", "not reported")  # builds before abc71e4
         self.module = str(Path(peclet.__file__).resolve().parent)
         self.max_threads = peclet.max_threads()
         sim, _, self.w_imp = self.new()
