@@ -14,7 +14,7 @@ void bind_dem(py::module_& m);
 void bind_checkpoint(py::module_& m);
 
 PYBIND11_MODULE(_peclet, m) {
-#ifdef __AVX2__
+#if defined(__AVX2__) && defined(__GNUC__)
   // built for AVX2 (PECLET_SIMD): say so rather than die on the first AVX instruction
   if (!__builtin_cpu_supports("avx2"))
     throw py::import_error(
