@@ -19,11 +19,13 @@
 //
 // The search is split in two passes per grain: a filter that only decides which slots
 // are within reach, and the contact arithmetic for those (about one candidate in ten).
-// With SSE2 the filter tests four consecutive slots at once, read straight from the
-// sorted copies, which are structure-of-arrays for that (x, y, z, radius, reach; three
-// slots of padding), lane by lane with the scalar test's float operations in the scalar
-// order, so it passes exactly the candidates the scalar test passes.
+// With SSE2 the filter tests four consecutive slots at once (eight with AVX2, away from
+// periodic axes), read straight from the sorted copies, which are structure-of-arrays for
+// that (x, y, z, radius, reach; a group's worth of padding), lane by lane with the scalar
+// test's float operations in the scalar order, so it passes exactly the candidates the
+// scalar test passes.
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 #include "peclet/core/simd.h"
@@ -34,6 +36,12 @@ namespace peclet::dem {
 namespace {
 
 constexpr std::int64_t kPairChunk = 256;
+// slots the filter tests at once
+#if defined(__AVX2__)
+constexpr int kGroup = 8;
+#else
+constexpr int kGroup = 4;
+#endif
 
 // Cell coordinate c + o on an axis: wrapped if periodic, -1 if off a bounded grid.
 inline int offset_cell(int c, int o, int dim, bool periodic) {
@@ -82,7 +90,7 @@ class ChunkSearch {
   void scan(std::int32_t j0, std::int32_t j1) {
     for (;;) {
       const std::int32_t hi = j1 - j0 > kSpan ? j0 + kSpan : j1;
-      if (n_hits_ + (hi - j0) + 3 > kHits) flush();
+      if (n_hits_ + (hi - j0) + (kGroup - 1) > kHits) flush();
       n_hits_ = c_.any_periodic ? filter<true>(j0, hi, n_hits_) : filter<false>(j0, hi, n_hits_);
       if (hi == j1) return;
       j0 = hi;
@@ -106,8 +114,8 @@ class ChunkSearch {
 
  private:
   static constexpr int kHits = 256;
-  // candidates filtered per call; a span of n slots may store n + 3 entries, and scan()
-  // flushes first when they would not fit
+  // candidates filtered per call; a span of n slots may store n + kGroup - 1 entries, and
+  // scan() flushes first when they would not fit
   static constexpr std::int32_t kSpan = 61;
   const Candidates& c_;
   const bool only_greater_;
@@ -122,6 +130,31 @@ class ChunkSearch {
   template <bool Periodic>
   int filter(std::int32_t j0, std::int32_t j1, int n) {
     const float* reach = c_.reach;
+#if defined(__AVX2__)
+    if constexpr (!Periodic) {  // eight slots at once; the same float operations per lane
+      const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
+      const __m256 ax = _mm256_set1_ps(xa_.x), ay = _mm256_set1_ps(xa_.y), az = _mm256_set1_ps(xa_.z);
+      const __m256 ra = _mm256_set1_ps(ra_), ma = _mm256_set1_ps(ma_);
+      const __m256i slot = _mm256_set1_epi32(slot_), nibble = _mm256_set1_epi32(15);
+      const __m256i shifts = _mm256_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28);
+      std::int32_t *hits = hits_, *hits_a = hits_a_;
+      for (std::int32_t j = j0; j < j1; j += 8) {
+        const __m256 dx = _mm256_sub_ps(ax, _mm256_loadu_ps(xs + j));
+        const __m256 dy = _mm256_sub_ps(ay, _mm256_loadu_ps(ys + j));
+        const __m256 dz = _mm256_sub_ps(az, _mm256_loadu_ps(zs + j));
+        const __m256 reach_ab = _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(ra, _mm256_loadu_ps(radius + j)), ma),
+                                              _mm256_loadu_ps(reach + j));
+        const __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)), _mm256_mul_ps(dz, dz));
+        const int mask = _mm256_movemask_ps(_mm256_cmp_ps(d2, _mm256_mul_ps(reach_ab, reach_ab), _CMP_NGE_US)) &
+                         ((1 << std::min(j1 - j, 8)) - 1);
+        const __m256i lanes = _mm256_and_si256(_mm256_srlv_epi32(_mm256_set1_epi32(kLanesOf8[mask]), shifts), nibble);
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(hits + n), _mm256_add_epi32(_mm256_set1_epi32(j), lanes));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(hits_a + n), slot);
+        n += kCountOf8[mask];
+      }
+      return n;
+    }
+#endif
 #ifdef PECLET_SIMD_SSE2
     // locals, not members: the integer vector stores below may alias anything, and the
     // loop would reload every member after each of them
@@ -166,7 +199,7 @@ class ChunkSearch {
   }
 
 #ifdef PECLET_SIMD_SSE2
-  alignas(16) std::int32_t hits_[kHits];  // a group stores four entries, passing or not
+  alignas(16) std::int32_t hits_[kHits];  // a group stores kGroup entries, passing or not
   alignas(16) std::int32_t hits_a_[kHits];
   __m128 ax_, ay_, az_, ra4_, ma4_;
   __m128i slot4_;
@@ -178,6 +211,22 @@ class ChunkSearch {
       {2, 3, 0, 0}, {0, 2, 3, 0}, {1, 2, 3, 0}, {0, 1, 2, 3}};
   static constexpr int kPopCount[16] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4};
   static constexpr int kFirstLanes[5] = {0, 1, 3, 7, 15};  // the lanes below a count
+#if defined(__AVX2__)
+  // for an 8-bit mask: its set lanes' numbers, one per nibble from the lowest, and their count
+  static constexpr auto kLanesOf8 = [] {
+    std::array<std::uint32_t, 256> t{};
+    for (int m = 0; m < 256; ++m)
+      for (int l = 0, k = 0; l < 8; ++l)
+        if (m >> l & 1) t[m] |= static_cast<std::uint32_t>(l) << (4 * k++);
+    return t;
+  }();
+  static constexpr auto kCountOf8 = [] {
+    std::array<std::uint8_t, 256> t{};
+    for (int m = 0; m < 256; ++m)
+      for (int l = 0; l < 8; ++l) t[m] += m >> l & 1;
+    return t;
+  }();
+#endif
 #else
   std::int32_t hits_[kHits], hits_a_[kHits];
 #endif
@@ -191,9 +240,9 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   const std::int64_t n_chunks = (n + kPairChunk - 1) / kPairChunk;
   auto& chunks = s.chunks;
   chunks.resize(static_cast<size_t>(std::max<std::int64_t>(n_chunks, 1)));
-  // three slots of padding: a group of four read from a range's last slot stays in bounds
+  // padding: a group read from a range's last slot stays in bounds
   for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach})
-    v->resize(static_cast<size_t>(n) + 3);
+    v->resize(static_cast<size_t>(n) + kGroup - 1);
   const Candidates cand{sim, s.sorted.data(), s.sorted_x.data(), s.sorted_y.data(), s.sorted_z.data(),
                         s.sorted_radius.data(), s.sorted_reach.data(),
                         any_periodic(sim)};
