@@ -71,8 +71,11 @@ void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stam
                  std::vector<std::int32_t>& last_stamp, std::vector<std::int32_t>& last_block,
                  std::vector<std::int32_t>& out) {
   constexpr int kOpenWindow = 64;  // bits of the open-block mask
-  std::vector<std::int32_t> fill;  // items placed in each block
-  std::uint64_t open = 0;          // bit i: block base + i is open
+  // items placed in each open block, at blk % kOpenWindow: a block is only touched while
+  // open, and a slot is reused only once the window has slid past its previous block
+  std::int32_t fill[kOpenWindow];
+  std::int32_t n_blocks = 0;
+  std::uint64_t open = 0;  // bit i: block base + i is open
   std::int32_t base = 0;
   out.clear();
   const auto last = [&](std::int32_t g) { return g >= 0 && last_stamp[g] == stamp ? last_block[g] : -1; };
@@ -84,8 +87,8 @@ void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stam
     if (allowed != 0) {
       blk = base + lowest_set_bit(allowed);
     } else {
-      blk = static_cast<std::int32_t>(fill.size());
-      fill.push_back(0);
+      blk = n_blocks++;
+      fill[blk % kOpenWindow] = 0;
       out.resize(out.size() + kLanes, -1);
       if (blk - base >= kOpenWindow) {  // slide the window, closing the blocks left behind
         const int drop = blk - base - (kOpenWindow - 1);
@@ -94,13 +97,14 @@ void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stam
       }
       open |= std::uint64_t{1} << (blk - base);
     }
-    out[static_cast<size_t>(blk) * kLanes + fill[blk]] = id(i);
+    std::int32_t& placed = fill[blk % kOpenWindow];
+    out[static_cast<size_t>(blk) * kLanes + placed] = id(i);
     for (const std::int32_t g : {a, b})
       if (g >= 0) {
         last_stamp[g] = stamp;
         last_block[g] = blk;
       }
-    if (++fill[blk] == kLanes) open &= ~(std::uint64_t{1} << (blk - base));
+    if (++placed == kLanes) open &= ~(std::uint64_t{1} << (blk - base));
   }
 }
 
