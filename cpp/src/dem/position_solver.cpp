@@ -12,9 +12,10 @@
 // wall point found by the narrow phase, exact for flat walls and within a curvature term
 // of (step displacement)^2 / radius of curvature for curved ones.
 //
-// Rows come in the velocity pass's grain-disjoint blocks, so four rows are tested at once
-// on SIMD lanes and most blocks, with no overlap left, cost one test; in a periodic domain
-// the lanes take the minimum image of each pair's separation (step.h).
+// Rows come in the velocity pass's grain-disjoint blocks, so a whole block (AVX2) or half
+// of one (SSE2, and in periodic domains) is tested at once on SIMD lanes, and most blocks,
+// with no overlap left, cost one test; in a periodic domain the lanes take the minimum
+// image of each pair's separation (step.h).
 #include <algorithm>
 #include <cmath>
 
@@ -25,70 +26,125 @@ namespace peclet::dem {
 
 namespace {
 
-// Lanes o..o+3 of a block: the (x, radius) records of the rows' grains a and b, as the
+// The lane vocabulary by width, so one kernel serves four lanes (SSE2) and eight (AVX2).
+template <int W>
+struct Lanes;
+template <>
+struct Lanes<4> {
+  using F = F4;
+  using M = M4;
+  static F load(const float* p) { return load4(p); }
+  static F splat(float x) { return splat4(x); }
+  static F root(F a) { return sqrt4(a); }
+  static F max(F a, F b) { return max4(a, b); }
+  static void store(float* p, F a) { store4(p, a); }
+  static F select(M m, F a, F b) { return select4(m, a, b); }
+  static V4 select(M m, V4 a, V4 b) { return select4(m, a, b); }
+  static M andnot(M a, M b) { return andnot4(a, b); }
+  static bool any(M m) { return any4(m); }
+  static void gather(const float* const p[4], F out[4]) { transpose4(p, out); }
+  static void scatter(const F in[4], float* const p[4]) { untranspose4(in, p); }
+};
+template <>
+struct Lanes<8> {
+  using F = F8;
+  using M = M8;
+  static F load(const float* p) { return load8(p); }
+  static F splat(float x) { return splat8(x); }
+  static F root(F a) { return sqrt8(a); }
+  static F max(F a, F b) { return max8(a, b); }
+  static void store(float* p, F a) { store8(p, a); }
+  static F select(M m, F a, F b) { return select8(m, a, b); }
+  static V8 select(M m, V8 a, V8 b) { return select8(m, a, b); }
+  static M andnot(M a, M b) { return andnot8(a, b); }
+  static bool any(M m) { return any8(m); }
+  static void gather(const float* const p[8], F out[4]) { transpose8x4(p, out); }
+  static void scatter(const F in[4], float* const p[8]) { untranspose8x4(in, p); }
+};
+
+// Lanes per kernel call: a whole block with AVX2, half a block otherwise and in periodic
+// domains (whose minimum image has a four-lane form only).
+template <bool Periodic>
+constexpr int kWidth =
+#if defined(__AVX2__)
+    Periodic ? 4 : 8;
+#else
+    4;
+#endif
+
+// Lanes o..o+W-1 of a block: the (x, radius) records of the rows' grains a and b, as the
 // transposes take them (Float is float, or const float to only read).
-template <class Float, class Points>
-inline void row_points(Points& pos, const PositionBlock& P, int o, Float* pa[4], Float* pb[4]) {
-  for (int l = 0; l < 4; ++l) {
+template <int W, class Float, class Points>
+inline void row_points(Points& pos, const PositionBlock& P, int o, Float* pa[W], Float* pb[W]) {
+  for (int l = 0; l < W; ++l) {
     pa[l] = &pos[P.a[o + l]].x.x;
     pb[l] = &pos[P.b[o + l]].x.x;
   }
 }
 
-// Four rows (lanes o..o+3) at once; rows whose constraint holds are left alone. Grain
+// W rows (lanes o..o+W-1) at once; rows whose constraint holds are left alone. Grain
 // pairs in a periodic domain use the minimum image of their separation.
-template <bool Periodic>
+template <int W, bool Periodic>
 inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o, const Simulation& sim) {
-  float *pa[4], *pb[4];
-  row_points(s.pos, P, o, pa, pb);
-  F4 ta[4], tb[4];
-  transpose4(pa, ta), transpose4(pb, tb);
-  const V4 xa{ta[0], ta[1], ta[2]}, xb{tb[0], tb[1], tb[2]};
-  const V4 n{load4(P.nx + o), load4(P.ny + o), load4(P.nz + o)};
-  const F4 plane = load4(P.plane + o), wa = load4(P.wa + o), wb = load4(P.wb + o), zero = splat4(0.0f);
-  const M4 pair = load4(P.pair + o) > zero;
-  const F4 wsum = wa + wb;
-  const V4 d = Periodic ? minimum_image(sim, xa - xb) : xa - xb;
-  const F4 d2 = dot(d, d);
-  const M4 push = pair & (wsum > zero) & (d2 < plane * plane);
-  const F4 C = dot(n, xa) - plane;
-  const M4 lift = andnot4(pair, (wa > zero) & (C < zero));
-  if (!any4(push | lift)) return;
-  const F4 dist = sqrt4(d2);
-  const V4 u = select4(dist > zero, (splat4(1.0f) / dist) * d, n);
-  const F4 lambda = (plane - dist) / wsum;
-  const V4 na = select4(push, xa + (wa * lambda) * u, select4(lift, xa - C * n, xa));
-  const V4 nb = select4(push, xb - (wb * lambda) * u, xb);
-  const F4 oa[4] = {na.x, na.y, na.z, ta[3]}, ob[4] = {nb.x, nb.y, nb.z, tb[3]};
-  untranspose4(ob, pb);  // b first: a wall row's b is the slab's dummy, never a grain
-  untranspose4(oa, pa);
+  using L = Lanes<W>;
+  using F = typename L::F;
+  using M = typename L::M;
+  using V = Lanes3<F>;
+  float *pa[W], *pb[W];
+  row_points<W>(s.pos, P, o, pa, pb);
+  F ta[4], tb[4];
+  L::gather(pa, ta), L::gather(pb, tb);
+  const V xa{ta[0], ta[1], ta[2]}, xb{tb[0], tb[1], tb[2]};
+  const V n{L::load(P.nx + o), L::load(P.ny + o), L::load(P.nz + o)};
+  const F plane = L::load(P.plane + o), wa = L::load(P.wa + o), wb = L::load(P.wb + o), zero = L::splat(0.0f);
+  const M pair = L::load(P.pair + o) > zero;
+  const F wsum = wa + wb;
+  V d = xa - xb;
+  if constexpr (Periodic) d = minimum_image(sim, d);
+  const F d2 = dot(d, d);
+  const M push = pair & (wsum > zero) & (d2 < plane * plane);
+  const F C = dot(n, xa) - plane;
+  const M lift = L::andnot(pair, (wa > zero) & (C < zero));
+  if (!L::any(push | lift)) return;
+  const F dist = L::root(d2);
+  const V u = L::select(dist > zero, (L::splat(1.0f) / dist) * d, n);
+  const F lambda = (plane - dist) / wsum;
+  const V na = L::select(push, xa + (wa * lambda) * u, L::select(lift, xa - C * n, xa));
+  const V nb = L::select(push, xb - (wb * lambda) * u, xb);
+  const F oa[4] = {na.x, na.y, na.z, ta[3]}, ob[4] = {nb.x, nb.y, nb.z, tb[3]};
+  L::scatter(ob, pb);  // b first: a wall row's b is the slab's dummy, never a grain
+  L::scatter(oa, pa);
 }
 
-// The overlap -C of four rows (lanes o..o+3) at the current positions: a pair's
+// The overlap -C of W rows (lanes o..o+W-1) at the current positions: a pair's
 // r_a + r_b - |x_a - x_b| (the minimum image in a periodic domain), a wall contact's depth
 // below its plane, -infinity for padding.
-template <bool Periodic>
-inline F4 overlap_lanes(const Simulation::Scratch& s, const PositionBlock& P, int o, const Simulation& sim) {
-  const float *pa[4], *pb[4];
-  row_points(s.pos, P, o, pa, pb);
-  F4 ta[4], tb[4];
-  transpose4(pa, ta), transpose4(pb, tb);
-  const V4 xa{ta[0], ta[1], ta[2]}, xb{tb[0], tb[1], tb[2]};
-  const V4 d = Periodic ? minimum_image(sim, xa - xb) : xa - xb;
-  const V4 n{load4(P.nx + o), load4(P.ny + o), load4(P.nz + o)};
-  const F4 plane = load4(P.plane + o);
-  return -select4(load4(P.pair + o) > splat4(0.0f), sqrt4(dot(d, d)) - plane, dot(n, xa) - plane);
+template <int W, bool Periodic>
+inline typename Lanes<W>::F overlap_lanes(const Simulation::Scratch& s, const PositionBlock& P, int o,
+                                          const Simulation& sim) {
+  using L = Lanes<W>;
+  using F = typename L::F;
+  using V = Lanes3<F>;
+  const float *pa[W], *pb[W];
+  row_points<W>(s.pos, P, o, pa, pb);
+  F ta[4], tb[4];
+  L::gather(pa, ta), L::gather(pb, tb);
+  const V xa{ta[0], ta[1], ta[2]}, xb{tb[0], tb[1], tb[2]};
+  V d = xa - xb;
+  if constexpr (Periodic) d = minimum_image(sim, d);
+  const V n{L::load(P.nx + o), L::load(P.ny + o), L::load(P.nz + o)};
+  const F plane = L::load(P.plane + o);
+  return -L::select(L::load(P.pair + o) > L::splat(0.0f), L::root(dot(d, d)) - plane, dot(n, xa) - plane);
 }
 
 template <bool Periodic>
 void project_sweeps(Simulation& sim) {
   auto& s = sim.s;
   const auto& rows = s.slab_rows;
+  constexpr int W = kWidth<Periodic>;
   sweep_slabs(sim, sim.position_iterations, [&](int k) {
-    for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk) {
-      project_lanes<Periodic>(s, s.pblocks[blk], 0, sim);
-      project_lanes<Periodic>(s, s.pblocks[blk], 4, sim);
-    }
+    for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk)
+      for (int o = 0; o < kLanes; o += W) project_lanes<W, Periodic>(s, s.pblocks[blk], o, sim);
   });
 }
 
@@ -97,13 +153,15 @@ float largest_overlap(const Simulation& sim) {
   const auto& s = sim.s;
   const auto& rows = s.slab_rows;
   std::vector<float> worst(std::max<size_t>(rows.size(), 1), 0.0f);
+  constexpr int W = kWidth<Periodic>;
+  using L = Lanes<W>;
   sweep_slabs(sim, 1, [&](int k) {
-    F4 w = splat4(0.0f);
+    auto w = L::splat(0.0f);
     for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk)
-      for (int o = 0; o < kLanes; o += 4) w = max4(overlap_lanes<Periodic>(s, s.pblocks[blk], o, sim), w);
-    alignas(16) float lanes[4];
-    store4(lanes, w);
-    worst[static_cast<size_t>(k)] = std::max(std::max(lanes[0], lanes[1]), std::max(lanes[2], lanes[3]));
+      for (int o = 0; o < kLanes; o += W) w = L::max(overlap_lanes<W, Periodic>(s, s.pblocks[blk], o, sim), w);
+    alignas(32) float lanes[W];
+    L::store(lanes, w);
+    worst[static_cast<size_t>(k)] = *std::max_element(lanes, lanes + W);
   });
   return *std::max_element(worst.begin(), worst.end());
 }

@@ -161,7 +161,8 @@ inline V4 select4(M4 m, V4 a, V4 b) { return {select4(m, a.x, b.x), select4(m, a
 // Both forms: load8/store8 take 16-byte aligned pointers; andnot8(a, b) is b and not a;
 // comparisons are false on NaN; transpose8 makes rows p[0..7] of eight floats (16-byte
 // aligned) into columns, out[j] holding p[0][j], ..., p[7][j], and untranspose8 writes
-// column j of `in` back to p[0][j], ..., p[7][j]. kLaneInstructions names the form built.
+// column j of `in` back to p[0][j], ..., p[7][j]; transpose8x4 and untranspose8x4 do the
+// same for rows of four floats. kLaneInstructions names the form built.
 #if defined(__AVX2__)
 #include <immintrin.h>
 inline constexpr const char* kLaneInstructions = "avx2";
@@ -216,6 +217,20 @@ inline void untranspose8(const F8 in[8], float* const p[8]) {
     }
   }
 }
+inline void transpose8x4(const float* const p[8], F8 out[4]) {
+  __m256 r[4];
+  for (int k = 0; k < 4; ++k) r[k] = _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_load_ps(p[k])), _mm_load_ps(p[k + 4]), 1);
+  transpose_halves(r[0], r[1], r[2], r[3]);
+  for (int k = 0; k < 4; ++k) out[k].v = r[k];
+}
+inline void untranspose8x4(const F8 in[4], float* const p[8]) {
+  __m256 r[4] = {in[0].v, in[1].v, in[2].v, in[3].v};
+  transpose_halves(r[0], r[1], r[2], r[3]);
+  for (int k = 0; k < 4; ++k) {
+    _mm_store_ps(p[k], _mm256_castps256_ps128(r[k]));
+    _mm_store_ps(p[k + 4], _mm256_extractf128_ps(r[k], 1));
+  }
+}
 
 #else
 #ifdef PECLET_SIMD_SSE2
@@ -267,6 +282,15 @@ inline void untranspose8(const F8 in[8], float* const p[8]) {
       for (int j = 0; j < 4; ++j) t[j] = half == 0 ? in[c + j].lo : in[c + j].hi;
       untranspose4(t, q);
     }
+}
+inline void transpose8x4(const float* const p[8], F8 out[4]) {
+  F4 lo[4], hi[4];
+  transpose4(p, lo), transpose4(p + 4, hi);
+  for (int k = 0; k < 4; ++k) out[k] = {lo[k], hi[k]};
+}
+inline void untranspose8x4(const F8 in[4], float* const p[8]) {
+  const F4 lo[4] = {in[0].lo, in[1].lo, in[2].lo, in[3].lo}, hi[4] = {in[0].hi, in[1].hi, in[2].hi, in[3].hi};
+  untranspose4(lo, p), untranspose4(hi, p + 4);
 }
 
 #endif
