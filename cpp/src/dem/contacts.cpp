@@ -19,11 +19,11 @@
 //
 // The search is split in two passes per grain: a filter that only decides which slots
 // are within reach, and the contact arithmetic for those (about one candidate in ten).
-// With SSE2 the filter tests four consecutive slots at once (eight with AVX2, away from
-// periodic axes), read straight from the sorted copies, which are structure-of-arrays for
-// that (x, y, z, radius, reach; a group's worth of padding), lane by lane with the scalar
-// test's float operations in the scalar order, so it passes exactly the candidates the
-// scalar test passes.
+// With SSE2 the filter tests four consecutive slots at once (eight with AVX2), read
+// straight from the sorted copies, which are structure-of-arrays for that (x, y, z,
+// radius, reach; a group's worth of padding), lane by lane with the scalar test's float
+// operations in the scalar order, so it passes exactly the candidates the scalar test
+// passes.
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -76,7 +76,7 @@ class ChunkSearch {
     xa_ = c_.at(slot_);
     ra_ = c_.radius[slot];
     ma_ = c_.reach[slot];
-#ifdef PECLET_SIMD_SSE2
+#if defined(PECLET_SIMD_SSE2) && !defined(__AVX2__)
     ax_ = _mm_set1_ps(xa_.x);
     ay_ = _mm_set1_ps(xa_.y);
     az_ = _mm_set1_ps(xa_.z);
@@ -131,31 +131,35 @@ class ChunkSearch {
   int filter(std::int32_t j0, std::int32_t j1, int n) {
     const float* reach = c_.reach;
 #if defined(__AVX2__)
-    if constexpr (!Periodic) {  // eight slots at once; the same float operations per lane
-      const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
-      const __m256 ax = _mm256_set1_ps(xa_.x), ay = _mm256_set1_ps(xa_.y), az = _mm256_set1_ps(xa_.z);
-      const __m256 ra = _mm256_set1_ps(ra_), ma = _mm256_set1_ps(ma_);
-      const __m256i slot = _mm256_set1_epi32(slot_), nibble = _mm256_set1_epi32(15);
-      const __m256i shifts = _mm256_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28);
-      std::int32_t *hits = hits_, *hits_a = hits_a_;
-      for (std::int32_t j = j0; j < j1; j += 8) {
-        const __m256 dx = _mm256_sub_ps(ax, _mm256_loadu_ps(xs + j));
-        const __m256 dy = _mm256_sub_ps(ay, _mm256_loadu_ps(ys + j));
-        const __m256 dz = _mm256_sub_ps(az, _mm256_loadu_ps(zs + j));
-        const __m256 reach_ab = _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(ra, _mm256_loadu_ps(radius + j)), ma),
-                                              _mm256_loadu_ps(reach + j));
-        const __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)), _mm256_mul_ps(dz, dz));
-        const int mask = _mm256_movemask_ps(_mm256_cmp_ps(d2, _mm256_mul_ps(reach_ab, reach_ab), _CMP_NGE_US)) &
-                         ((1 << std::min(j1 - j, 8)) - 1);
-        const __m256i lanes = _mm256_and_si256(_mm256_srlv_epi32(_mm256_set1_epi32(kLanesOf8[mask]), shifts), nibble);
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(hits + n), _mm256_add_epi32(_mm256_set1_epi32(j), lanes));
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(hits_a + n), slot);
-        n += kCountOf8[mask];
+    // eight slots at once; the same float operations per lane
+    const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
+    const Vec3 ext = c_.sim.domain_hi - c_.sim.domain_lo;
+    const bool wrap_x = c_.sim.periodic[0], wrap_y = c_.sim.periodic[1], wrap_z = c_.sim.periodic[2];
+    const __m256 ax = _mm256_set1_ps(xa_.x), ay = _mm256_set1_ps(xa_.y), az = _mm256_set1_ps(xa_.z);
+    const __m256 ra = _mm256_set1_ps(ra_), ma = _mm256_set1_ps(ma_);
+    const __m256i slot = _mm256_set1_epi32(slot_), nibble = _mm256_set1_epi32(15);
+    const __m256i shifts = _mm256_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28);
+    std::int32_t *hits = hits_, *hits_a = hits_a_;
+    for (std::int32_t j = j0; j < j1; j += 8) {
+      __m256 dx = _mm256_sub_ps(ax, _mm256_loadu_ps(xs + j));
+      __m256 dy = _mm256_sub_ps(ay, _mm256_loadu_ps(ys + j));
+      __m256 dz = _mm256_sub_ps(az, _mm256_loadu_ps(zs + j));
+      if (Periodic) {
+        if (wrap_x) dx = wrap_axis(F8{dx}, ext.x).v;
+        if (wrap_y) dy = wrap_axis(F8{dy}, ext.y).v;
+        if (wrap_z) dz = wrap_axis(F8{dz}, ext.z).v;
       }
-      return n;
+      const __m256 reach_ab = _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(ra, _mm256_loadu_ps(radius + j)), ma),
+                                            _mm256_loadu_ps(reach + j));
+      const __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)), _mm256_mul_ps(dz, dz));
+      const int mask = _mm256_movemask_ps(_mm256_cmp_ps(d2, _mm256_mul_ps(reach_ab, reach_ab), _CMP_NGE_US)) &
+                       ((1 << std::min(j1 - j, 8)) - 1);
+      const __m256i lanes = _mm256_and_si256(_mm256_srlv_epi32(_mm256_set1_epi32(kLanesOf8[mask]), shifts), nibble);
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(hits + n), _mm256_add_epi32(_mm256_set1_epi32(j), lanes));
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(hits_a + n), slot);
+      n += kCountOf8[mask];
     }
-#endif
-#ifdef PECLET_SIMD_SSE2
+#elif defined(PECLET_SIMD_SSE2)
     // locals, not members: the integer vector stores below may alias anything, and the
     // loop would reload every member after each of them
     const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
@@ -198,19 +202,8 @@ class ChunkSearch {
     return n;
   }
 
-#ifdef PECLET_SIMD_SSE2
-  alignas(16) std::int32_t hits_[kHits];  // a group stores kGroup entries, passing or not
-  alignas(16) std::int32_t hits_a_[kHits];
-  __m128 ax_, ay_, az_, ra4_, ma4_;
-  __m128i slot4_;
-
-  // for a 4-bit mask: the numbers of its set lanes, in order, and how many there are
-  alignas(16) static constexpr std::int32_t kPacked[16][4] = {
-      {0, 0, 0, 0}, {0, 0, 0, 0}, {1, 0, 0, 0}, {0, 1, 0, 0}, {2, 0, 0, 0}, {0, 2, 0, 0},
-      {1, 2, 0, 0}, {0, 1, 2, 0}, {3, 0, 0, 0}, {0, 3, 0, 0}, {1, 3, 0, 0}, {0, 1, 3, 0},
-      {2, 3, 0, 0}, {0, 2, 3, 0}, {1, 2, 3, 0}, {0, 1, 2, 3}};
-  static constexpr int kPopCount[16] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4};
-  static constexpr int kFirstLanes[5] = {0, 1, 3, 7, 15};  // the lanes below a count
+  alignas(32) std::int32_t hits_[kHits];  // a group stores kGroup entries, passing or not
+  alignas(32) std::int32_t hits_a_[kHits];
 #if defined(__AVX2__)
   // for an 8-bit mask: its set lanes' numbers, one per nibble from the lowest, and their count
   static constexpr auto kLanesOf8 = [] {
@@ -226,9 +219,17 @@ class ChunkSearch {
       for (int l = 0; l < 8; ++l) t[m] += m >> l & 1;
     return t;
   }();
-#endif
-#else
-  std::int32_t hits_[kHits], hits_a_[kHits];
+#elif defined(PECLET_SIMD_SSE2)
+  __m128 ax_, ay_, az_, ra4_, ma4_;
+  __m128i slot4_;
+
+  // for a 4-bit mask: the numbers of its set lanes, in order, and how many there are
+  alignas(16) static constexpr std::int32_t kPacked[16][4] = {
+      {0, 0, 0, 0}, {0, 0, 0, 0}, {1, 0, 0, 0}, {0, 1, 0, 0}, {2, 0, 0, 0}, {0, 2, 0, 0},
+      {1, 2, 0, 0}, {0, 1, 2, 0}, {3, 0, 0, 0}, {0, 3, 0, 0}, {1, 3, 0, 0}, {0, 1, 3, 0},
+      {2, 3, 0, 0}, {0, 2, 3, 0}, {1, 2, 3, 0}, {0, 1, 2, 3}};
+  static constexpr int kPopCount[16] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4};
+  static constexpr int kFirstLanes[5] = {0, 1, 3, 7, 15};  // the lanes below a count
 #endif
 };
 

@@ -13,7 +13,7 @@
 // of (step displacement)^2 / radius of curvature for curved ones.
 //
 // Rows come in the velocity pass's grain-disjoint blocks, so a whole block (AVX2) or half
-// of one (SSE2, and in periodic domains) is tested at once on SIMD lanes, and most blocks,
+// of one (SSE2) is tested at once on SIMD lanes, and most blocks,
 // with no overlap left, cost one test; in a periodic domain the lanes take the minimum
 // image of each pair's separation (step.h).
 #include <algorithm>
@@ -62,14 +62,12 @@ struct Lanes<8> {
   static void scatter(const F in[4], float* const p[8]) { untranspose8x4(in, p); }
 };
 
-// Lanes per kernel call: a whole block with AVX2, half a block otherwise and in periodic
-// domains (whose minimum image has a four-lane form only).
-template <bool Periodic>
-constexpr int kWidth =
+// Lanes per kernel call: a whole block with AVX2, half a block with SSE2 (where eight
+// lanes cost twice four and fewer blocks exit early).
 #if defined(__AVX2__)
-    Periodic ? 4 : 8;
+constexpr int kWidth = 8;
 #else
-    4;
+constexpr int kWidth = 4;
 #endif
 
 // Lanes o..o+W-1 of a block: the (x, radius) records of the rows' grains a and b, as the
@@ -141,7 +139,7 @@ template <bool Periodic>
 void project_sweeps(Simulation& sim) {
   auto& s = sim.s;
   const auto& rows = s.slab_rows;
-  constexpr int W = kWidth<Periodic>;
+  constexpr int W = kWidth;
   sweep_slabs(sim, sim.position_iterations, [&](int k) {
     for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk)
       for (int o = 0; o < kLanes; o += W) project_lanes<W, Periodic>(s, s.pblocks[blk], o, sim);
@@ -153,7 +151,7 @@ float largest_overlap(const Simulation& sim) {
   const auto& s = sim.s;
   const auto& rows = s.slab_rows;
   std::vector<float> worst(std::max<size_t>(rows.size(), 1), 0.0f);
-  constexpr int W = kWidth<Periodic>;
+  constexpr int W = kWidth;
   using L = Lanes<W>;
   sweep_slabs(sim, 1, [&](int k) {
     auto w = L::splat(0.0f);

@@ -123,9 +123,9 @@ inline bool any_periodic(const Simulation& sim) { return sim.periodic[0] || sim.
 inline float wrap_axis(float x, float L) {
   return std::fabs(x) < 0.25f * L ? x + 0.0f : x - L * std::nearbyint(x / L);
 }
-// The same on four lanes, bit for bit; the full formula runs when any lane needs it.
-// Below 2^23, adding and subtracting 2^23 rounds a magnitude to an integer, ties to even,
-// as nearbyint does; from 2^23 on every float is an integer already.
+// The same on four or eight lanes, bit for bit; the full formula runs when any lane
+// needs it. Below 2^23, adding and subtracting 2^23 rounds a magnitude to an integer, ties
+// to even, as nearbyint does; from 2^23 on every float is an integer already.
 inline F4 wrap_axis(F4 x, float L) {
   const F4 zero = splat4(0.0f);
   const M4 near = abs4(x) < splat4(0.25f * L);
@@ -135,7 +135,16 @@ inline F4 wrap_axis(F4 x, float L) {
   const F4 r = select4(mag < two23, (mag + two23) - two23, mag);
   return select4(near, x + zero, x - l * select4(q < zero, -r, r));
 }
-// d: a Vec3, or a V4 of four separations
+inline F8 wrap_axis(F8 x, float L) {
+  const F8 zero = splat8(0.0f);
+  const M8 near = abs8(x) < splat8(0.25f * L);
+  if (all8(near)) return x + zero;
+  const F8 l = splat8(L), two23 = splat8(8388608.0f);
+  const F8 q = x / l, mag = abs8(q);
+  const F8 r = select8(mag < two23, (mag + two23) - two23, mag);
+  return select8(near, x + zero, x - l * select8(q < zero, -r, r));
+}
+// d: a Vec3, or a V4 or V8 of separations
 template <class V>
 inline V minimum_image(const Simulation& sim, V d) {
   const Vec3 ext = sim.domain_hi - sim.domain_lo;

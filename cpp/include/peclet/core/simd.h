@@ -192,6 +192,7 @@ inline M8 operator&(M8 a, M8 b) { return {_mm256_and_ps(a.m, b.m)}; }
 inline M8 operator|(M8 a, M8 b) { return {_mm256_or_ps(a.m, b.m)}; }
 inline F8 select8(M8 m, F8 a, F8 b) { return {_mm256_blendv_ps(b.v, a.v, m.m)}; }
 inline bool any8(M8 m) { return _mm256_movemask_ps(m.m) != 0; }
+inline bool all8(M8 m) { return _mm256_movemask_ps(m.m) == 255; }
 // Within each 128-bit half, a 4x4 transpose.
 inline void transpose_halves(__m256& r0, __m256& r1, __m256& r2, __m256& r3) {
   const __m256 t0 = _mm256_unpacklo_ps(r0, r1), t1 = _mm256_unpackhi_ps(r0, r1);
@@ -265,6 +266,7 @@ inline M8 operator&(M8 a, M8 b) { return {a.lo & b.lo, a.hi & b.hi}; }
 inline M8 operator|(M8 a, M8 b) { return {a.lo | b.lo, a.hi | b.hi}; }
 inline F8 select8(M8 m, F8 a, F8 b) { return {select4(m.lo, a.lo, b.lo), select4(m.hi, a.hi, b.hi)}; }
 inline bool any8(M8 m) { return any4(m.lo) || any4(m.hi); }
+inline bool all8(M8 m) { return all4(m.lo) && all4(m.hi); }
 inline void transpose8(const float* const p[8], F8 out[8]) {
   F4 t[4];
   for (int half = 0; half < 2; ++half)
