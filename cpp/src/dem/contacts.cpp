@@ -76,14 +76,6 @@ class ChunkSearch {
     xa_ = c_.at(slot_);
     ra_ = c_.radius[slot];
     ma_ = c_.reach[slot];
-#if defined(PECLET_SIMD_SSE2) && !defined(__AVX2__)
-    ax_ = _mm_set1_ps(xa_.x);
-    ay_ = _mm_set1_ps(xa_.y);
-    az_ = _mm_set1_ps(xa_.z);
-    ra4_ = _mm_set1_ps(ra_);
-    ma4_ = _mm_set1_ps(ma_);
-    slot4_ = _mm_set1_epi32(slot_);
-#endif
   }
 
   // Candidates j0 <= j < j1 of the current grain, in spans that fit the buffer.
@@ -130,6 +122,8 @@ class ChunkSearch {
   template <bool Periodic>
   int filter(std::int32_t j0, std::int32_t j1, int n) {
     const float* reach = c_.reach;
+    // locals, not members: the integer vector stores below may alias anything, and the
+    // loop would reload every member after each of them
 #if defined(__AVX2__)
     // eight slots at once; the same float operations per lane
     const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
@@ -160,11 +154,10 @@ class ChunkSearch {
       n += kCountOf8[mask];
     }
 #elif defined(PECLET_SIMD_SSE2)
-    // locals, not members: the integer vector stores below may alias anything, and the
-    // loop would reload every member after each of them
     const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
-    const __m128 ax = ax_, ay = ay_, az = az_, ra = ra4_, ma = ma4_;
-    const __m128i slot = slot4_;
+    const __m128 ax = _mm_set1_ps(xa_.x), ay = _mm_set1_ps(xa_.y), az = _mm_set1_ps(xa_.z);
+    const __m128 ra = _mm_set1_ps(ra_), ma = _mm_set1_ps(ma_);
+    const __m128i slot = _mm_set1_epi32(slot_);
     std::int32_t *hits = hits_, *hits_a = hits_a_;
     const Vec3 ext = c_.sim.domain_hi - c_.sim.domain_lo;
     const bool wrap_x = c_.sim.periodic[0], wrap_y = c_.sim.periodic[1], wrap_z = c_.sim.periodic[2];
@@ -220,9 +213,6 @@ class ChunkSearch {
     return t;
   }();
 #elif defined(PECLET_SIMD_SSE2)
-  __m128 ax_, ay_, az_, ra4_, ma4_;
-  __m128i slot4_;
-
   // for a 4-bit mask: the numbers of its set lanes, in order, and how many there are
   alignas(16) static constexpr std::int32_t kPacked[16][4] = {
       {0, 0, 0, 0}, {0, 0, 0, 0}, {1, 0, 0, 0}, {0, 1, 0, 0}, {2, 0, 0, 0}, {0, 2, 0, 0},

@@ -13,9 +13,9 @@
 // of (step displacement)^2 / radius of curvature for curved ones.
 //
 // Rows come in the velocity pass's grain-disjoint blocks, so a whole block (AVX2) or half
-// of one (SSE2) is tested at once on SIMD lanes, and most blocks,
-// with no overlap left, cost one test; in a periodic domain the lanes take the minimum
-// image of each pair's separation (step.h).
+// of one (SSE2) is tested at once on SIMD lanes, and most blocks, with no overlap left,
+// cost one test; in a periodic domain the lanes take the minimum image of each pair's
+// separation (step.h).
 #include <algorithm>
 #include <cmath>
 
@@ -26,48 +26,12 @@ namespace peclet::dem {
 
 namespace {
 
-// The lane vocabulary by width, so one kernel serves four lanes (SSE2) and eight (AVX2).
-template <int W>
-struct Lanes;
-template <>
-struct Lanes<4> {
-  using F = F4;
-  using M = M4;
-  static F load(const float* p) { return load4(p); }
-  static F splat(float x) { return splat4(x); }
-  static F root(F a) { return sqrt4(a); }
-  static F max(F a, F b) { return max4(a, b); }
-  static void store(float* p, F a) { store4(p, a); }
-  static F select(M m, F a, F b) { return select4(m, a, b); }
-  static V4 select(M m, V4 a, V4 b) { return select4(m, a, b); }
-  static M andnot(M a, M b) { return andnot4(a, b); }
-  static bool any(M m) { return any4(m); }
-  static void gather(const float* const p[4], F out[4]) { transpose4(p, out); }
-  static void scatter(const F in[4], float* const p[4]) { untranspose4(in, p); }
-};
-template <>
-struct Lanes<8> {
-  using F = F8;
-  using M = M8;
-  static F load(const float* p) { return load8(p); }
-  static F splat(float x) { return splat8(x); }
-  static F root(F a) { return sqrt8(a); }
-  static F max(F a, F b) { return max8(a, b); }
-  static void store(float* p, F a) { store8(p, a); }
-  static F select(M m, F a, F b) { return select8(m, a, b); }
-  static V8 select(M m, V8 a, V8 b) { return select8(m, a, b); }
-  static M andnot(M a, M b) { return andnot8(a, b); }
-  static bool any(M m) { return any8(m); }
-  static void gather(const float* const p[8], F out[4]) { transpose8x4(p, out); }
-  static void scatter(const F in[4], float* const p[8]) { untranspose8x4(in, p); }
-};
-
-// Lanes per kernel call: a whole block with AVX2, half a block with SSE2 (where eight
+// The lanes of a kernel call: a whole block with AVX2, half a block with SSE2 (where eight
 // lanes cost twice four and fewer blocks exit early).
 #if defined(__AVX2__)
-constexpr int kWidth = 8;
+using CallLanes = F8;
 #else
-constexpr int kWidth = 4;
+using CallLanes = F4;
 #endif
 
 // Lanes o..o+W-1 of a block: the (x, radius) records of the rows' grains a and b, as the
@@ -82,12 +46,12 @@ inline void row_points(Points& pos, const PositionBlock& P, int o, Float* pa[W],
 
 // W rows (lanes o..o+W-1) at once; rows whose constraint holds are left alone. Grain
 // pairs in a periodic domain use the minimum image of their separation.
-template <int W, bool Periodic>
+template <class F, bool Periodic>
 inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o, const Simulation& sim) {
-  using L = Lanes<W>;
-  using F = typename L::F;
+  using L = Lanes<F>;
   using M = typename L::M;
   using V = Lanes3<F>;
+  constexpr int W = L::kWidth;
   float *pa[W], *pb[W];
   row_points<W>(s.pos, P, o, pa, pb);
   F ta[4], tb[4];
@@ -117,12 +81,11 @@ inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o,
 // The overlap -C of W rows (lanes o..o+W-1) at the current positions: a pair's
 // r_a + r_b - |x_a - x_b| (the minimum image in a periodic domain), a wall contact's depth
 // below its plane, -infinity for padding.
-template <int W, bool Periodic>
-inline typename Lanes<W>::F overlap_lanes(const Simulation::Scratch& s, const PositionBlock& P, int o,
-                                          const Simulation& sim) {
-  using L = Lanes<W>;
-  using F = typename L::F;
+template <class F, bool Periodic>
+inline F overlap_lanes(const Simulation::Scratch& s, const PositionBlock& P, int o, const Simulation& sim) {
+  using L = Lanes<F>;
   using V = Lanes3<F>;
+  constexpr int W = L::kWidth;
   const float *pa[W], *pb[W];
   row_points<W>(s.pos, P, o, pa, pb);
   F ta[4], tb[4];
@@ -139,10 +102,10 @@ template <bool Periodic>
 void project_sweeps(Simulation& sim) {
   auto& s = sim.s;
   const auto& rows = s.slab_rows;
-  constexpr int W = kWidth;
+  constexpr int W = Lanes<CallLanes>::kWidth;
   sweep_slabs(sim, sim.position_iterations, [&](int k) {
     for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk)
-      for (int o = 0; o < kLanes; o += W) project_lanes<W, Periodic>(s, s.pblocks[blk], o, sim);
+      for (int o = 0; o < kLanes; o += W) project_lanes<CallLanes, Periodic>(s, s.pblocks[blk], o, sim);
   });
 }
 
@@ -151,12 +114,12 @@ float largest_overlap(const Simulation& sim) {
   const auto& s = sim.s;
   const auto& rows = s.slab_rows;
   std::vector<float> worst(std::max<size_t>(rows.size(), 1), 0.0f);
-  constexpr int W = kWidth;
-  using L = Lanes<W>;
+  using L = Lanes<CallLanes>;
+  constexpr int W = L::kWidth;
   sweep_slabs(sim, 1, [&](int k) {
-    auto w = L::splat(0.0f);
+    CallLanes w = L::splat(0.0f);
     for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk)
-      for (int o = 0; o < kLanes; o += W) w = L::max(overlap_lanes<W, Periodic>(s, s.pblocks[blk], o, sim), w);
+      for (int o = 0; o < kLanes; o += W) w = L::max(overlap_lanes<CallLanes, Periodic>(s, s.pblocks[blk], o, sim), w);
     alignas(32) float lanes[W];
     L::store(lanes, w);
     worst[static_cast<size_t>(k)] = *std::max_element(lanes, lanes + W);
@@ -173,8 +136,8 @@ void solve_positions(Simulation& sim, const StepContext& ctx) {
 }
 
 // Largest overlap among the contact rows at the positions in sim.s.pos, slab by slab on
-// the threads that own the slabs, four rows at a time. A maximum is exact in any order, so
-// the slabs need no fixed combination order.
+// the threads that own the slabs, a kernel call's rows at a time. A maximum is exact in
+// any order, so the slabs need no fixed combination order.
 float measure_overlap(const Simulation& sim) {
   return any_periodic(sim) ? largest_overlap<true>(sim) : largest_overlap<false>(sim);
 }

@@ -123,26 +123,19 @@ inline bool any_periodic(const Simulation& sim) { return sim.periodic[0] || sim.
 inline float wrap_axis(float x, float L) {
   return std::fabs(x) < 0.25f * L ? x + 0.0f : x - L * std::nearbyint(x / L);
 }
-// The same on four or eight lanes, bit for bit; the full formula runs when any lane
-// needs it. Below 2^23, adding and subtracting 2^23 rounds a magnitude to an integer, ties
-// to even, as nearbyint does; from 2^23 on every float is an integer already.
-inline F4 wrap_axis(F4 x, float L) {
-  const F4 zero = splat4(0.0f);
-  const M4 near = abs4(x) < splat4(0.25f * L);
-  if (all4(near)) return x + zero;
-  const F4 l = splat4(L), two23 = splat4(8388608.0f);
-  const F4 q = x / l, mag = abs4(q);
-  const F4 r = select4(mag < two23, (mag + two23) - two23, mag);
-  return select4(near, x + zero, x - l * select4(q < zero, -r, r));
-}
-inline F8 wrap_axis(F8 x, float L) {
-  const F8 zero = splat8(0.0f);
-  const M8 near = abs8(x) < splat8(0.25f * L);
-  if (all8(near)) return x + zero;
-  const F8 l = splat8(L), two23 = splat8(8388608.0f);
-  const F8 q = x / l, mag = abs8(q);
-  const F8 r = select8(mag < two23, (mag + two23) - two23, mag);
-  return select8(near, x + zero, x - l * select8(q < zero, -r, r));
+// The same on four or eight lanes (F: F4 or F8), bit for bit; the full formula runs when
+// any lane needs it. Below 2^23, adding and subtracting 2^23 rounds a magnitude to an
+// integer, ties to even, as nearbyint does; from 2^23 on every float is an integer already.
+template <class F>
+inline F wrap_axis(F x, float L) {
+  using Ops = Lanes<F>;
+  const F zero = Ops::splat(0.0f);
+  const typename Ops::M near = Ops::abs(x) < Ops::splat(0.25f * L);
+  if (Ops::all(near)) return x + zero;
+  const F l = Ops::splat(L), two23 = Ops::splat(8388608.0f);
+  const F q = x / l, mag = Ops::abs(q);
+  const F r = Ops::select(mag < two23, (mag + two23) - two23, mag);
+  return Ops::select(near, x + zero, x - l * Ops::select(q < zero, -r, r));
 }
 // d: a Vec3, or a V4 or V8 of separations
 template <class V>

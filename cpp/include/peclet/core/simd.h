@@ -19,6 +19,9 @@
 #include <emmintrin.h>
 #define PECLET_SIMD_SSE2 1
 #endif
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
 
 // For a kernel's helpers that take lanes by value: a call passes them through memory.
 #if defined(__GNUC__)
@@ -164,7 +167,6 @@ inline V4 select4(M4 m, V4 a, V4 b) { return {select4(m, a.x, b.x), select4(m, a
 // column j of `in` back to p[0][j], ..., p[7][j]; transpose8x4 and untranspose8x4 do the
 // same for rows of four floats. kLaneInstructions names the form built.
 #if defined(__AVX2__)
-#include <immintrin.h>
 inline constexpr const char* kLaneInstructions = "avx2";
 struct F8 {
   __m256 v;
@@ -302,5 +304,46 @@ inline F8& operator-=(F8& a, F8 b) { return a = a - b; }
 
 using V8 = Lanes3<F8>;
 inline V8 select8(M8 m, V8 a, V8 b) { return {select8(m, a.x, b.x), select8(m, a.y, b.y), select8(m, a.z, b.z)}; }
+
+// The vocabulary by lane type, for kernels written once for four lanes and eight:
+// Lanes<F4> and Lanes<F8> name the same operations (gather/scatter: rows of four floats).
+template <class F>
+struct Lanes;
+template <>
+struct Lanes<F4> {
+  using M = M4;
+  static constexpr int kWidth = 4;
+  static F4 load(const float* p) { return load4(p); }
+  static void store(float* p, F4 a) { store4(p, a); }
+  static F4 splat(float x) { return splat4(x); }
+  static F4 abs(F4 a) { return abs4(a); }
+  static F4 root(F4 a) { return sqrt4(a); }
+  static F4 max(F4 a, F4 b) { return max4(a, b); }
+  static F4 select(M m, F4 a, F4 b) { return select4(m, a, b); }
+  static V4 select(M m, V4 a, V4 b) { return select4(m, a, b); }
+  static M andnot(M a, M b) { return andnot4(a, b); }
+  static bool any(M m) { return any4(m); }
+  static bool all(M m) { return all4(m); }
+  static void gather(const float* const p[4], F4 out[4]) { transpose4(p, out); }
+  static void scatter(const F4 in[4], float* const p[4]) { untranspose4(in, p); }
+};
+template <>
+struct Lanes<F8> {
+  using M = M8;
+  static constexpr int kWidth = 8;
+  static F8 load(const float* p) { return load8(p); }
+  static void store(float* p, F8 a) { store8(p, a); }
+  static F8 splat(float x) { return splat8(x); }
+  static F8 abs(F8 a) { return abs8(a); }
+  static F8 root(F8 a) { return sqrt8(a); }
+  static F8 max(F8 a, F8 b) { return max8(a, b); }
+  static F8 select(M m, F8 a, F8 b) { return select8(m, a, b); }
+  static V8 select(M m, V8 a, V8 b) { return select8(m, a, b); }
+  static M andnot(M a, M b) { return andnot8(a, b); }
+  static bool any(M m) { return any8(m); }
+  static bool all(M m) { return all8(m); }
+  static void gather(const float* const p[8], F8 out[4]) { transpose8x4(p, out); }
+  static void scatter(const F8 in[4], float* const p[8]) { untranspose8x4(in, p); }
+};
 
 }  // namespace peclet
