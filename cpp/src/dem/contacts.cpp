@@ -9,6 +9,8 @@
 // order fixed by the grid. Grains are split into fixed chunks of sorted slots whose
 // outputs are concatenated in chunk order, so the list is identical for any number of
 // threads. Colouring, warm starting and the solvers see the same rows in the same order.
+// The list is also CSR by slot: the pairs of the grain in slot i, which is its a, are
+// [pair_first[i], pair_first[i + 1]); commit_step files warm starts by it.
 //
 // A periodic axis with fewer than three cells would make the half stencil meet a cell
 // twice; such grids use the full stencil with a b > a filter instead.
@@ -27,6 +29,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <utility>
 
 #include "peclet/core/simd.h"
 #include "step.h"
@@ -67,8 +70,8 @@ struct Candidates {
 // buffer that spans grains keeps the contact loop's exit from mispredicting once a grain.
 class ChunkSearch {
  public:
-  ChunkSearch(const Candidates& c, std::vector<ContactPoint>& out, bool only_greater)
-      : c_(c), only_greater_(only_greater), out_(out) {}
+  ChunkSearch(const Candidates& c, std::vector<ContactPoint>& out, std::int32_t* per_slot, bool only_greater)
+      : c_(c), only_greater_(only_greater), out_(out), per_slot_(per_slot) {}
 
   // Makes the grain in `slot` the one whose candidates scan() filters.
   void begin_grain(std::int64_t slot) {
@@ -100,6 +103,7 @@ class ChunkSearch {
       const float ra = c_.radius[i], rb = c_.radius[j];
       const float dist = std::sqrt(dot(d, d));
       out_.push_back({a, b, dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f}, dist - ra - rb, ra, rb});
+      ++per_slot_[i];
     }
     n_hits_ = 0;
   }
@@ -112,6 +116,7 @@ class ChunkSearch {
   const Candidates& c_;
   const bool only_greater_;
   std::vector<ContactPoint>& out_;
+  std::int32_t* per_slot_;  // contacts found per slot
   std::int32_t slot_ = 0;
   Vec3 xa_;
   float ra_ = 0.0f, ma_ = 0.0f;
@@ -246,14 +251,16 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
     return x + static_cast<std::int64_t>(dims[0]) * (y + static_cast<std::int64_t>(dims[1]) * z);
   };
 
+  s.pair_first.resize(static_cast<size_t>(n) + 1);
   parallel_blocks(sim.threads, n, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
     auto& out = chunks[static_cast<size_t>(chunk)];
     out.clear();
+    std::fill(s.pair_first.begin() + lo, s.pair_first.begin() + hi, 0);
     // slot ranges of the current cell's neighbour cells, recomputed when the cell changes
     std::int32_t range_lo[27], range_hi[27];
     int n_ranges = 0;
     std::int32_t current = -1;
-    ChunkSearch search(cand, out, !half);
+    ChunkSearch search(cand, out, s.pair_first.data(), !half);
     for (std::int64_t slot = lo; slot < hi; ++slot) {
       const std::int32_t cell = s.cell_of[s.sorted[slot]];
       if (cell != current) {
@@ -336,6 +343,14 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   (void)ctx;
   gather_chunks(sim.threads, s.contacts, 0, chunks, n_chunks);
   s.n_particle_contacts = static_cast<std::int64_t>(s.contacts.size());
+  // the counts per slot become the first contact of each slot, chunk by chunk
+  std::vector<std::int32_t> chunk_first(static_cast<size_t>(n_chunks) + 1, 0);
+  for (std::int64_t c = 0; c < n_chunks; ++c) chunk_first[c + 1] = chunk_first[c] + static_cast<std::int32_t>(chunks[c].size());
+  parallel_blocks(sim.threads, n, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
+    std::int32_t first = chunk_first[chunk];
+    for (std::int64_t i = lo; i < hi; ++i) first += std::exchange(s.pair_first[i], first);
+  });
+  s.pair_first[n] = static_cast<std::int32_t>(s.n_particle_contacts);
   sim.stats.particle_contacts = s.n_particle_contacts;
 }
 

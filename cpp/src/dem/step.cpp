@@ -89,7 +89,8 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   g.scale.resize(static_cast<size_t>(n));
   g.inv_inertia.resize(user_inertia ? static_cast<size_t>(n) : 0);
   g.ids.resize(static_cast<size_t>(n));
-  std::vector<std::int32_t> rank(static_cast<size_t>(n));
+  auto& rank = s.rank;  // rank[old] = new
+  rank.resize(static_cast<size_t>(n));
   parallel_for(sim.threads, n, [&](std::int64_t j) {
     const std::int32_t i = s.sorted[j];
     rank[i] = static_cast<std::int32_t>(j);
@@ -102,73 +103,45 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
     if (user_inertia) g.inv_inertia[j] = sim.inv_inertia[i];
     g.ids[j] = sim.ids[i];
   });
-  // warm-start memory in the new numbering, CSR by the key's first grain, impulses
-  // oriented for that grain; pair keys are (min, max), which renumbering can swap. A
-  // pair's second grain comes after its first in cell order (the half stencil of
-  // contacts.cpp), so nearly every row of a slab has its first grain among the slab's own
-  // grains: each slab counts and fills its own part of the CSR, slabs in parallel, and
-  // the entries are the ones a serial pass over all rows writes, in the same order. A
-  // periodic z axis wraps the stencil from the last layer into the first, and those rows
-  // of the last slab key grains of the first: they are set aside and added after the
-  // slabs, serially and in row order, at the end of their grains' runs (a grain's keys
-  // are distinct, so the order inside its run does not matter to the look-up).
-  const auto& extra = s.extra;
-  const auto key = [&](const RowExtra& x, float& orient) {
-    if (x.second < 0) return std::pair{rank[x.first], x.second};
-    const std::int32_t f = rank[x.first], g = rank[x.second];
-    if (f < g) return std::pair{f, g};
-    orient = -orient;
-    return std::pair{g, f};
-  };
-  const auto& slab_rows = s.slab_rows;
-  const int n_slabs = static_cast<int>(slab_rows.size()) - 1;
-  const std::int64_t per_layer = static_cast<std::int64_t>(s.dims[0]) * s.dims[1];
-  const bool wraps = sim.periodic[2] && n_slabs > 1;  // then the slab count is even
-  const std::int32_t last_slab_first = wraps ? s.cell_start[s.slab_layer[n_slabs - 1] * per_layer] : 0;
-  std::vector<std::int32_t> wrapped;  // rows of the last slab keyed by a grain of the first
-  const auto any_grain = [](std::int32_t) { return true; };
-  const auto last_slab_grain = [&](std::int32_t g) { return g >= last_slab_first; };
-  // f(lo, hi, own) for each slab's rows [lo, hi); own(g): is grain g the slab's
-  const auto over_slabs = [&](auto&& f) {
-    if (n_slabs <= 1) return f(std::int64_t{0}, static_cast<std::int64_t>(extra.size()), any_grain);
-    sweep_slabs(sim, 1, [&](int p) {
-      const std::int64_t lo = slab_rows[p], hi = slab_rows[p + 1];
-      if (wraps && p == n_slabs - 1) f(lo, hi, last_slab_grain);  // the last in sweep order too
-      else f(lo, hi, any_grain);
-    });
-  };
-  sim.cache_start.assign(static_cast<size_t>(n) + 1, 0);
-  over_slabs([&](std::int64_t lo, std::int64_t hi, auto own) {
-    for (std::int64_t k = lo; k < hi; ++k) {
-      float orient = 1.0f;
-      if (extra[k].first < 0) continue;
-      const std::int32_t first = key(extra[k], orient).first;
-      if (own(first)) ++sim.cache_start[first + 1];
-      else wrapped.push_back(static_cast<std::int32_t>(k));
-    }
-  });
-  for (const std::int32_t k : wrapped) {
-    float orient = 1.0f;
-    ++sim.cache_start[key(extra[k], orient).first + 1];
+  // Warm-start memory in the new numbering, CSR by grain: every contact is an entry of
+  // its grain a, with its partner renumbered and its impulses as the rows hold them,
+  // oriented for a. The pair list is CSR by the slot of a (contacts.cpp), which is the
+  // new numbering; a grain's entries are its pairs in list order, then its wall contacts,
+  // which are few and placed by a serial count. Every entry's place is known before any
+  // is written, so the rows write them in parallel and in any order: each slab's on the
+  // thread that swept them, which holds them in its cache.
+  const auto& contacts = s.contacts;
+  const std::int64_t n_pairs = s.n_particle_contacts;
+  const auto n_walls = static_cast<std::int64_t>(contacts.size()) - n_pairs;
+  const auto& pair_first = s.pair_first;  // by slot, which is the new index
+  auto& walls_before = s.walls_before;  // walls of grains < g, then a cursor for placing them
+  walls_before.assign(static_cast<size_t>(n) + 1, 0);
+  for (std::int64_t j = n_pairs; j < n_pairs + n_walls; ++j) ++walls_before[rank[contacts[j].a] + 1];
+  sim.cache_start.resize(static_cast<size_t>(n) + 1);
+  for (std::int64_t i = 0; i <= n; ++i) {
+    if (i > 0) walls_before[i] += walls_before[i - 1];
+    sim.cache_start[i] = pair_first[i] + walls_before[i];
   }
-  for (std::int64_t i = 0; i < n; ++i) sim.cache_start[i + 1] += sim.cache_start[i];
-  sim.cache.resize(static_cast<size_t>(sim.cache_start[n]));
-  std::vector<std::int32_t> fill(sim.cache_start.begin(), sim.cache_start.end() - 1);
-  const auto write_entry = [&](std::int64_t k, auto own) {
-    const RowExtra& x = extra[k];
-    if (x.first < 0) return;
-    const RowBlock& B = s.blocks[k / kLanes];
-    const std::int64_t l = k % kLanes;
-    float orient = B.a[l] == x.first ? 1.0f : -1.0f;
-    const auto [first, second] = key(x, orient);
-    if (!own(first)) return;
-    const Vec3 lt{B.ltx[l], B.lty[l], B.ltz[l]};
-    sim.cache[fill[first]++] = {second, B.lambda_n[l], orient * lt, orient * rolling_impulse(s, k)};
+  auto& wall_entry = s.wall_entry;
+  wall_entry.resize(static_cast<size_t>(n_walls));
+  for (std::int64_t j = 0; j < n_walls; ++j) {
+    const std::int32_t grain = rank[contacts[n_pairs + j].a];
+    wall_entry[j] = pair_first[grain + 1] + walls_before[grain]++;
+  }
+  sim.cache.resize(contacts.size());
+  const auto write_entry = [&](std::int64_t row) {
+    const std::int32_t k = s.row_contact[row];
+    if (k < 0) return;  // padding
+    const RowBlock& B = s.blocks[row / kLanes];
+    const std::int64_t l = row % kLanes;
+    const std::int32_t a = rank[s.extra[row].first], b = s.extra[row].second;
+    const std::int32_t entry = k < n_pairs ? sim.cache_start[a] + (k - pair_first[a]) : wall_entry[k - n_pairs];
+    sim.cache[entry] = {b >= 0 ? rank[b] : b, B.lambda_n[l], {B.ltx[l], B.lty[l], B.ltz[l]}, rolling_impulse(s, row)};
   };
-  over_slabs([&](std::int64_t lo, std::int64_t hi, auto own) {
-    for (std::int64_t k = lo; k < hi; ++k) write_entry(k, own);
+  const auto& slab_rows = s.slab_rows;  // every row lies in a slab
+  sweep_slabs(sim, 1, [&](int p) {
+    for (std::int64_t row = slab_rows[p]; row < slab_rows[p + 1]; ++row) write_entry(row);
   });
-  for (const std::int32_t k : wrapped) write_entry(k, any_grain);
   sim.q.swap(g.q);
   sim.inv_mass.swap(g.inv_mass), sim.scale.swap(g.scale), sim.inv_inertia.swap(g.inv_inertia);
   sim.ids.swap(g.ids);

@@ -78,30 +78,30 @@ inline Vec3 clamp_length(Vec3 v, float limit) {
 
 inline Vec3 tangential(Vec3 v, Vec3 n) { return v - dot(v, n) * n; }
 
-// A contact's warm-start key: (min, max) of a grain pair, (grain, -(1 + part)) for a wall.
-inline RowExtra warm_key(const ContactPoint& c) {
-  return c.b >= 0 ? RowExtra{std::min(c.a, c.b), std::max(c.a, c.b)} : RowExtra{c.a, c.b};
-}
-
-// Each contact's warm start: last step's impulses for its key, copied next to the
-// contact in canonical order (entry -1: none). The look-up runs over the contacts in
-// canonical order, which visits the cache's grains in ascending order, as the cache is
-// stored; the rows come in sweep order, which jumps through the cache, and reading the
-// cache from there cost a third of the row build (1.1 of 18.6 ms per stirring step at 1
-// thread, most of it waiting on memory). Only rolling resistance goes back to the entry.
+// Each contact's warm start: last step's impulses for it, copied next to the contact in
+// canonical order (entry -1: none), with the tangential impulse oriented for its a. The
+// memory keeps a contact under the grain the pair search met first (step.cpp), which is
+// this contact's a unless the two swapped places in cell order, so a pair is looked for
+// under a, then under b. The look-up runs over the contacts in canonical order, which
+// visits the memory's grains in ascending order, as it is stored; the rows come in sweep
+// order, which jumps through it, and reading it from there cost a third of the row build
+// (1.1 of 18.6 ms per stirring step at 1 thread, most of it waiting on memory). Only
+// rolling resistance goes back to the entry.
 void match_warm_starts(Simulation& sim) {
   auto& s = sim.s;
   const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
   s.warm.resize(static_cast<size_t>(n_contacts));
+  const auto find = [&](std::int32_t grain, std::int32_t partner) {
+    for (std::int32_t e = sim.cache_start[grain]; e < sim.cache_start[grain + 1]; ++e)
+      if (sim.cache[e].second == partner) return e;
+    return std::int32_t{-1};
+  };
   parallel_for(sim.threads, n_contacts, [&](std::int64_t k) {
-    const auto [first, second] = warm_key(s.contacts[k]);
-    WarmStart w{-1, 0.0f, Vec3{}};
-    for (std::int32_t e = sim.cache_start[first]; e < sim.cache_start[first + 1]; ++e)
-      if (sim.cache[e].second == second) {
-        w = {e, sim.cache[e].lambda_n, sim.cache[e].lambda_t};
-        break;
-      }
-    s.warm[k] = w;
+    const ContactPoint& c = s.contacts[k];
+    std::int32_t e = find(c.a, c.b);
+    float orient = 1.0f;
+    if (e < 0 && c.b >= 0) e = find(c.b, c.a), orient = -1.0f;
+    s.warm[k] = e < 0 ? WarmStart{-1, 0.0f, Vec3{}} : WarmStart{e, sim.cache[e].lambda_n, orient * sim.cache[e].lambda_t};
   });
 }
 
@@ -201,7 +201,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
     RowBlock& B = s.blocks[blk];
     ImpactBlock& I = s.impacts[blk];
     PositionBlock& P = s.pblocks[blk];
-    alignas(16) float gap[kLanes], warm_factor[kLanes];  // warm_factor: orientation x dt ratio
+    alignas(16) float gap[kLanes], warm_factor[kLanes];  // warm_factor: the dt ratio, 0 if cold
     for (int l = 0; l < kLanes; ++l) {
       const std::int64_t row = blk * kLanes + l;
       const std::int32_t k = s.row_contact[row];
@@ -222,15 +222,13 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         continue;
       }
       const ContactPoint& c = s.contacts[k];
-      x = warm_key(c);
+      x = {c.a, c.b};
       std::int32_t b;
       float mu, e;
-      float orient = 1.0f;  // +1 if the cached impulse is stored for this step's a
       if (c.b >= 0) {
         b = c.b;
         mu = mat.friction;
         e = mat.restitution;
-        orient = c.a < c.b ? 1.0f : -1.0f;
         P.b[l] = c.b;
         P.plane[l] = c.ra + c.rb;
         P.pair[l] = 1.0f;
@@ -253,9 +251,11 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         const WarmStart& w = s.warm[k];
         ln = warm_scale * w.lambda_n;
         lt = w.lambda_t;
-        factor = orient * warm_scale;
+        factor = warm_scale;
         if (rolling) {
           const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
+          // kept for a when the entry's partner is b, else for b
+          const float orient = sim.cache[w.entry].second == c.b ? 1.0f : -1.0f;
           const Vec3 cached_r = sim.cache[w.entry].lambda_r;
           lr = clamp_length((orient * warm_scale) * tangential(cached_r, c.n), mat.rolling_friction * r_eff * ln);
         }

@@ -121,9 +121,9 @@ struct alignas(32) ImpactBlock {
   float vtx[kLanes], vty[kLanes], vtz[kLanes];  // tangential relative velocity before the solve
 };
 
-// Per row, in sweep order: the warm-start key. first < 0 marks a padding row.
+// Per row, in sweep order: its contact's grains. first < 0 marks a padding row.
 struct RowExtra {
-  std::int32_t first, second;  // (min, max) grains, or (grain, -(1 + part))
+  std::int32_t first, second;  // (a, b) of a grain pair, or (grain, -(1 + part))
 };
 
 // Per row, in sweep order, only with rolling resistance (mu_r > 0): 16 bytes a row that a
@@ -145,7 +145,7 @@ struct alignas(32) PositionBlock {
 };
 
 struct CacheEntry {  // warm-start memory of one contact
-  std::int32_t second;
+  std::int32_t second;  // the other grain, or -(1 + part)
   float lambda_n;
   Vec3 lambda_t, lambda_r;
 };
@@ -206,7 +206,8 @@ class Simulation {
   std::vector<std::int32_t> ids;
   double time = 0.0;
 
-  // warm-start memory, CSR by the key's first grain (storage indices)
+  // warm-start memory, CSR by grain (storage indices): an entry per contact of the last
+  // step, under one of its grains, oriented for that grain (step.cpp)
   std::vector<std::int32_t> cache_start;
   std::vector<CacheEntry> cache;
   float cache_dt = 0.0f;
@@ -230,6 +231,7 @@ class Simulation {
     // contacts in canonical order and the solver rows, in sweep order
     std::vector<ContactPoint> contacts;
     std::int64_t n_particle_contacts = 0;
+    std::vector<std::int32_t> pair_first;  // per slot, its grain's first pair contact
     std::vector<std::int32_t> slab_layer;  // first cell layer (z) of each slab, and the end
     std::vector<std::int32_t> slab_rows;   // row range of each slab, in sweep order (kLanes multiples)
     std::int32_t n_even_slabs = 0;         // sweep order: even slabs, then odd slabs
@@ -238,6 +240,9 @@ class Simulation {
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
     std::vector<RowExtra> extra;
+    // commit_step's: each grain's new index, the wall contacts before it, and each wall
+    // contact's warm-start entry
+    std::vector<std::int32_t> rank, walls_before, wall_entry;
     std::vector<RowRolling> rolling;       // empty without rolling resistance
     std::vector<PositionBlock> pblocks;
     // the restitution sweeps' rows (velocity_solver.cpp): each lane's row, copies of those
