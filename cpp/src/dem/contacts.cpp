@@ -234,8 +234,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const std::int64_t n = sim.size();
   const std::int64_t n_chunks = (n + kPairChunk - 1) / kPairChunk;
-  auto& chunks = s.chunks;
-  chunks.resize(static_cast<size_t>(std::max<std::int64_t>(n_chunks, 1)));
+  auto& chunks = chunk_lists(s, n_chunks);
   // padding: a group read from a range's last slot stays in bounds
   for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach})
     v->resize(static_cast<size_t>(n) + kGroup - 1);

@@ -147,6 +147,14 @@ inline V minimum_image(const Simulation& sim, V d) {
   return d;
 }
 
+// The per-chunk contact lists for n_chunks chunks. Never shrunk: the pair and wall
+// searches cut the grains into chunks of different sizes, and a list dropped by one would
+// be grown again, reallocation by reallocation, by the other every step.
+inline std::vector<std::vector<ContactPoint>>& chunk_lists(Simulation::Scratch& s, std::int64_t n_chunks) {
+  if (s.chunks.size() < static_cast<size_t>(n_chunks)) s.chunks.resize(static_cast<size_t>(n_chunks));
+  return s.chunks;
+}
+
 // Replaces dst[offset:] with the chunks' contents in chunk order, copying the chunks in
 // parallel (each lands at a fixed offset, so the result is the same for any thread count).
 inline void gather_chunks(const ThreadPolicy& threads, std::vector<ContactPoint>& dst, size_t offset,

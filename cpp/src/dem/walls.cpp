@@ -193,8 +193,7 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const std::int64_t n = sim.size();
   const std::int64_t n_chunks = (n + kWallChunk - 1) / kWallChunk;
-  auto& chunks = s.chunks;
-  chunks.resize(static_cast<size_t>(std::max<std::int64_t>(n_chunks, 1)));
+  auto& chunks = chunk_lists(s, n_chunks);
   std::vector<std::int64_t> bad_grain(static_cast<size_t>(std::max<std::int64_t>(n_chunks, 1)), -1);
   std::vector<std::int32_t> bad_part(bad_grain.size(), -1);
   if (!sim.parts.empty()) {
