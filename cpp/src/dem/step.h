@@ -89,7 +89,8 @@ void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stam
     } else {
       blk = n_blocks++;
       fill[blk % kOpenWindow] = 0;
-      out.resize(out.size() + kLanes, -1);
+      const size_t end = static_cast<size_t>(n_blocks) * kLanes;  // grown in doubling steps, trimmed below
+      if (end > out.size()) out.resize(std::max(end, 2 * out.size()), -1);
       if (blk - base >= kOpenWindow) {  // slide the window, closing the blocks left behind
         const int drop = blk - base - (kOpenWindow - 1);
         open = drop >= kOpenWindow ? 0 : open >> drop;
@@ -106,6 +107,7 @@ void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stam
       }
     if (++placed == kLanes) open &= ~(std::uint64_t{1} << (blk - base));
   }
+  out.resize(static_cast<size_t>(n_blocks) * kLanes);
 }
 
 // Of two stored grains (-1: none), the one with the lower user index (i on a tie): errors
