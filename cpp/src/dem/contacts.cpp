@@ -242,8 +242,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
                         s.sorted_radius.data(), s.sorted_reach.data(),
                         any_periodic(sim)};
   const int* dims = s.dims;
-  bool half = true;
-  for (int d = 0; d < 3; ++d) half = half && !(sim.periodic[d] && dims[d] < 3);
+  const bool half = uses_half_stencil(sim);
   const std::int64_t row_stride = dims[0];
   const std::int64_t layer_stride = static_cast<std::int64_t>(dims[0]) * dims[1];
   auto cell_index = [&](int x, int y, int z) {

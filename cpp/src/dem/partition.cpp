@@ -52,8 +52,7 @@ void partition_slabs(Simulation& sim) {
   const int layers = s.dims[2];
   const std::int64_t per_layer = static_cast<std::int64_t>(s.dims[0]) * s.dims[1];
   const bool periodic_z = sim.periodic[2];
-  bool half = true;  // contacts.cpp uses the half stencil
-  for (int d = 0; d < 3; ++d) half = half && !(sim.periodic[d] && s.dims[d] < 3);
+  const bool half = uses_half_stencil(sim);
   int n_slabs = std::min(kMaxSlabs, layers);
   if (periodic_z) n_slabs -= n_slabs % 2;
   if (!half || n_slabs < 2 || (periodic_z && layers < 4)) n_slabs = 1;

@@ -118,6 +118,14 @@ inline std::int64_t lowest_user_index(const Simulation& sim, std::int64_t i, std
 
 inline bool any_periodic(const Simulation& sim) { return sim.periodic[0] || sim.periodic[1] || sim.periodic[2]; }
 
+// Whether the pair search uses the half stencil on this step's grid (contacts.cpp): not
+// when a periodic axis has fewer than three cells, which would meet a cell twice.
+inline bool uses_half_stencil(const Simulation& sim) {
+  for (int d = 0; d < 3; ++d)
+    if (sim.periodic[d] && sim.s.dims[d] < 3) return false;
+  return true;
+}
+
 // The minimum image of a separation on the periodic axes: x - L nearbyint(x / L) on an
 // axis of period L. Within a quarter period the quotient rounds to zero and the result is
 // x + 0 (the sum turns -0 into +0, as the formula does), so neighbours skip the division
