@@ -16,8 +16,10 @@ add_library(peclet_core STATIC
 target_include_directories(peclet_core PUBLIC include PRIVATE src)
 
 # Determinism: no fast-math, no FMA contraction (it differs between compilers and flags).
+# -fno-math-errno only drops errno, which nothing reads: a square root stays the
+# correctly rounded instruction, without the check and library call around it.
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-  target_compile_options(peclet_core PUBLIC -ffp-contract=off -fno-fast-math)
+  target_compile_options(peclet_core PUBLIC -ffp-contract=off -fno-fast-math -fno-math-errno)
   target_compile_options(peclet_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
 elseif(MSVC)
   target_compile_options(peclet_core PUBLIC /fp:precise)
