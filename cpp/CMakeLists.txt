@@ -17,7 +17,8 @@ target_include_directories(peclet_core PUBLIC include PRIVATE src)
 
 # Determinism: no fast-math, no FMA contraction (it differs between compilers and flags).
 # -fno-math-errno only drops errno, which nothing reads: a square root stays the
-# correctly rounded instruction, without the check and library call around it.
+# correctly rounded instruction, without the check and library call around it. It must
+# come after -fno-fast-math, which turns errno back on.
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(peclet_core PUBLIC -ffp-contract=off -fno-fast-math -fno-math-errno)
   target_compile_options(peclet_core PRIVATE -Wall -Wextra -Wno-unused-parameter)

@@ -114,19 +114,21 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   const std::int64_t n_pairs = s.n_particle_contacts;
   const auto n_walls = static_cast<std::int64_t>(contacts.size()) - n_pairs;
   const auto& pair_first = s.pair_first;  // by slot, which is the new index
-  auto& walls_before = s.walls_before;  // walls of grains < g, then a cursor for placing them
-  walls_before.assign(static_cast<size_t>(n) + 1, 0);
-  for (std::int64_t j = n_pairs; j < n_pairs + n_walls; ++j) ++walls_before[rank[contacts[j].a] + 1];
+  // wall_fill[g]: the wall contacts of grains before g, then, while they are placed, the
+  // next of g's wall entries (counted from the first wall entry of any grain)
+  auto& wall_fill = s.wall_fill;
+  wall_fill.assign(static_cast<size_t>(n) + 1, 0);
+  for (std::int64_t j = n_pairs; j < n_pairs + n_walls; ++j) ++wall_fill[rank[contacts[j].a] + 1];
   sim.cache_start.resize(static_cast<size_t>(n) + 1);
   for (std::int64_t i = 0; i <= n; ++i) {
-    if (i > 0) walls_before[i] += walls_before[i - 1];
-    sim.cache_start[i] = pair_first[i] + walls_before[i];
+    if (i > 0) wall_fill[i] += wall_fill[i - 1];
+    sim.cache_start[i] = pair_first[i] + wall_fill[i];
   }
   auto& wall_entry = s.wall_entry;
   wall_entry.resize(static_cast<size_t>(n_walls));
   for (std::int64_t j = 0; j < n_walls; ++j) {
     const std::int32_t grain = rank[contacts[n_pairs + j].a];
-    wall_entry[j] = pair_first[grain + 1] + walls_before[grain]++;
+    wall_entry[j] = pair_first[grain + 1] + wall_fill[grain]++;  // after the grain's pairs
   }
   sim.cache.resize(contacts.size());
   const auto write_entry = [&](std::int64_t row) {

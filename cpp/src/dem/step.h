@@ -159,7 +159,8 @@ inline V minimum_image(const Simulation& sim, V d) {
 
 // The per-chunk contact lists for n_chunks chunks. Never shrunk: the pair and wall
 // searches cut the grains into chunks of different sizes, and a list dropped by one would
-// be grown again, reallocation by reallocation, by the other every step.
+// be grown again, reallocation by reallocation, by the other every step. (Lists past the
+// count, left by a simulation that had more grains, keep their memory.)
 inline std::vector<std::vector<ContactPoint>>& chunk_lists(Simulation::Scratch& s, std::int64_t n_chunks) {
   if (s.chunks.size() < static_cast<size_t>(n_chunks)) s.chunks.resize(static_cast<size_t>(n_chunks));
   return s.chunks;

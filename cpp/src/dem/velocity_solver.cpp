@@ -80,13 +80,13 @@ inline Vec3 tangential(Vec3 v, Vec3 n) { return v - dot(v, n) * n; }
 
 // Each contact's warm start: last step's impulses for it, copied next to the contact in
 // canonical order (entry -1: none), with the tangential impulse oriented for its a. The
-// memory keeps a contact under the grain the pair search met first (step.cpp), which is
-// this contact's a unless the two swapped places in cell order, so a pair is looked for
-// under a, then under b. The look-up runs over the contacts in canonical order, which
-// visits the memory's grains in ascending order, as it is stored; the rows come in sweep
-// order, which jumps through it, and reading it from there cost a third of the row build
-// (1.1 of 18.6 ms per stirring step at 1 thread, most of it waiting on memory). Only
-// rolling resistance goes back to the entry.
+// memory keeps a pair under last step's a (step.cpp), which is this step's a unless the
+// two changed order (they swapped cells, or a periodic wrap made the later grain the
+// first), so a pair is looked for under a, then, rarely, under b. The look-up runs over
+// the contacts in canonical order, which visits the memory's grains in ascending order, as
+// it is stored; the rows come in sweep order, which jumps through it, and reading it from
+// there cost a third of the row build (1.1 of 18.6 ms per stirring step at 1 thread, most
+// of it waiting on memory). Only rolling resistance goes back to the entry.
 void match_warm_starts(Simulation& sim) {
   auto& s = sim.s;
   const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
@@ -100,7 +100,10 @@ void match_warm_starts(Simulation& sim) {
     const ContactPoint& c = s.contacts[k];
     std::int32_t e = find(c.a, c.b);
     float orient = 1.0f;
-    if (e < 0 && c.b >= 0) e = find(c.b, c.a), orient = -1.0f;
+    if (e < 0 && c.b >= 0) {  // kept under b, oriented for b
+      e = find(c.b, c.a);
+      orient = -1.0f;
+    }
     s.warm[k] = e < 0 ? WarmStart{-1, 0.0f, Vec3{}} : WarmStart{e, sim.cache[e].lambda_n, orient * sim.cache[e].lambda_t};
   });
 }

@@ -231,7 +231,9 @@ class Simulation {
     // contacts in canonical order and the solver rows, in sweep order
     std::vector<ContactPoint> contacts;
     std::int64_t n_particle_contacts = 0;
-    std::vector<std::int32_t> pair_first;  // per slot, its grain's first pair contact
+    // n + 1 entries, the pair list as CSR by slot: slot i's pairs are [pair_first[i],
+    // pair_first[i + 1]); set by the pair search, read by commit_step of the same step
+    std::vector<std::int32_t> pair_first;
     std::vector<std::int32_t> slab_layer;  // first cell layer (z) of each slab, and the end
     std::vector<std::int32_t> slab_rows;   // row range of each slab, in sweep order (kLanes multiples)
     std::int32_t n_even_slabs = 0;         // sweep order: even slabs, then odd slabs
@@ -240,9 +242,9 @@ class Simulation {
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
     std::vector<RowExtra> extra;
-    // commit_step's: each grain's new index, the wall contacts before it, and each wall
-    // contact's warm-start entry
-    std::vector<std::int32_t> rank, walls_before, wall_entry;
+    // commit_step's: each grain's new index, the wall contacts before it (then a cursor),
+    // and each wall contact's warm-start entry
+    std::vector<std::int32_t> rank, wall_fill, wall_entry;
     std::vector<RowRolling> rolling;       // empty without rolling resistance
     std::vector<PositionBlock> pblocks;
     // the restitution sweeps' rows (velocity_solver.cpp): each lane's row, copies of those
