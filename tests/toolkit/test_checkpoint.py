@@ -207,11 +207,12 @@ def _fresh_three():
 
 def test_version_1_files_load_with_grains_in_user_order(tmp_path):
     # version 1 had no storage order (grains were stored in user order): written by hand
-    # from a version 2 file of a simulation that has not stepped, whose storage order is
-    # the user's, by dropping the trailing user-index array of the grain section
+    # from a current file (version 3, whose grain section is version 2's) of a simulation
+    # that has not stepped, whose storage order is the user's, by dropping the trailing
+    # user-index array of the grain section
     sim = _fresh_three()
     blob = _peclet.dem.checkpoint_dumps(sim._sim)
-    assert struct.unpack("<I", blob[8:12]) == (2,)
+    assert struct.unpack("<I", blob[8:12]) == (3,)
     sections = _sections(blob[HEADER:])
     tags = [tag for tag, _ in sections]
     grains = sections[tags.index(b"GRNS")][1]
@@ -231,3 +232,60 @@ def test_user_indices_that_are_not_a_permutation_are_refused(tmp_path):
     sections[tags.index(b"GRNS")] = (b"GRNS", grains[:-12] + struct.pack("<3i", 0, 2, 2))
     with pytest.raises(ValueError, match="not a permutation"):
         dem.Simulation.load_checkpoint(_write(tmp_path / "p.ckpt", _checkpoint(2, sections)))
+
+
+def _periodic_box(n_side=9, spacing=1.05, seed=5):
+    """A fully periodic box of colliding grains: pairs cross the z faces every step."""
+    ext = n_side * spacing
+    sim = dem.Simulation(n_side ** 3)
+    sim.set_domain((0.0, 0.0, 0.0), (ext, ext, ext))
+    sim.enable_periodicity(True, True, True)
+    sim.set_gravity(0.0, 0.0, 0.0)
+    sim.set_sphere_shape(0.5)
+    sim.set_global_scale(1.0)
+    sim.set_material_params(0.5, 0.0, 0.3)
+    sim.set_rolling_friction(0.05)
+    g = (np.arange(n_side) + 0.5) * spacing
+    p = np.column_stack([a.ravel() for a in np.meshgrid(g, g, g, indexing="ij")])
+    rng = np.random.default_rng(seed)
+    sim.set_positions(np.ascontiguousarray((p + rng.uniform(-0.02, 0.02, p.shape)) % ext, np.float32))
+    sim.set_velocities(np.ascontiguousarray(rng.normal(0.0, 3.0, p.shape), np.float32))
+    return sim
+
+
+def test_version_2_warm_start_memory_continues_bit_for_bit(tmp_path):
+    # Version 2 kept each pair's warm start under its smaller grain; version 3 keeps it
+    # under the grain the pair search met first, which a periodic wrap makes the larger
+    # one. The same memory rewritten in version 2's layout (entries moved under the other
+    # grain, impulses reversed to be oriented for it) must continue bit for bit.
+    sim = _periodic_box()
+    sim.run(20, 2e-3)
+    blob = _peclet.dem.checkpoint_dumps(sim._sim)
+    sections = _sections(blob[HEADER:])
+    tags = [tag for tag, _ in sections]
+    warm = sections[tags.index(b"WARM")][1]
+    (cache_dt,), (rows,) = struct.unpack_from("<f", warm, 0), struct.unpack_from("<Q", warm, 4)
+    start = struct.unpack_from(f"<{rows}i", warm, 12)
+    (count,) = struct.unpack_from("<Q", warm, 12 + 4 * rows)
+    entries = [struct.unpack_from("<i7f", warm, 20 + 4 * rows + 32 * k) for k in range(count)]
+    assert len(warm) == 20 + 4 * rows + 32 * count
+    groups = [[] for _ in range(rows - 1)]
+    moved = 0
+    for grain in range(rows - 1):
+        for key, *impulses in entries[start[grain]:start[grain + 1]]:
+            if 0 <= key < grain:
+                groups[key].append((grain, impulses[0], *(-x for x in impulses[1:])))
+                moved += 1
+            else:
+                groups[grain].append((key, *impulses))
+    assert moved > 0, "no pair kept under its larger grain: the scene does not test the layout"
+    body = [e for group in groups for e in group]
+    starts = np.cumsum([0] + [len(group) for group in groups]).tolist()
+    sections[tags.index(b"WARM")] = (b"WARM", struct.pack("<fQ", cache_dt, rows) + struct.pack(f"<{rows}i", *starts)
+                                     + struct.pack("<Q", len(body)) + b"".join(struct.pack("<i7f", *e) for e in body))
+    old = dem.Simulation.load_checkpoint(_write(tmp_path / "v2.ckpt", _checkpoint(2, sections)))
+    new = dem.Simulation.load_checkpoint(_write(tmp_path / "v3.ckpt", blob))
+    for resumed in (old, new):
+        resumed.run(10, 2e-3)
+    _assert_bitwise(_state(old), _state(new))
+    assert old.stats()["warm_starts"] == new.stats()["warm_starts"] > 0

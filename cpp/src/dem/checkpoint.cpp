@@ -5,8 +5,8 @@
 // What "everything" means. A step reads the model (domain, periodicity, gravity, radii,
 // material, iterations), the walls (their trees, pose and surface velocity), the grains
 // (x, v, w, q, inverse mass, scale, inverse inertia), the time and the warm-start memory
-// (last step's impulses per contact key, and the dt they were accumulated over, which
-// scales them). All of it is written. Derived data is not: compiled wall programs and
+// (last step's impulses per contact, and the dt they were accumulated over, which scales
+// them). All of it is written. Derived data is not: compiled wall programs and
 // wall parts are rebuilt by add_wall() from the stored trees and placed with the stored
 // pose, which reproduces them exactly (compilation is deterministic and placement is
 // absolute). Per-step scratch is rebuilt by the next step. The thread count is not state
@@ -17,7 +17,7 @@
 // per-step statistics (contact counts, partition sizes) are not: they describe the next
 // step once it has run, and leaving them out keeps this file independent of them.
 //
-// Format (version 2), little-endian, no padding:
+// Format (version 3), little-endian, no padding:
 //
 //   header  magic "\x89PECLCK\n" (8 bytes; the high byte and newline catch text-mode
 //           mangling), u32 version, u32 byte-order mark 0x0A0B0C0D, u64 payload size,
@@ -27,7 +27,10 @@
 //           their user indices; WARM warm-start memory; DIAG diagnostics
 //
 // Version 1 files (before spatial storage, so without user indices) load with every grain
-// stored at its user index.
+// stored at its user index. Version 2 files kept each pair's warm start under its smaller
+// grain; version 3 keeps it under either grain, oriented for that one (step.cpp), and
+// the look-up searches both, so version 2 memory reads the same. A version 2 reader would
+// miss the entries kept under the larger grain, hence the new number.
 //
 // Arrays are a u64 element count followed by the elements, written field by field (never
 // a struct memcpy, so compiler padding never reaches the file). Loading checks the
