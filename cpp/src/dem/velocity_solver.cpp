@@ -430,14 +430,16 @@ void gather_impacts(Simulation& sim, const StepContext& ctx) {
   // slabs of one parity share no grain, so they may pack at once (stamps: step.h)
   sweep_slabs(sim, 1, [&](int p) {
     auto& colliding = s.impact_colliding[p];
-    colliding.resize(static_cast<size_t>(rows[p + 1] - rows[p]));
-    size_t count = 0;  // written without a branch: about one row in fourteen collides, in no pattern
-    for (std::int32_t row = rows[p]; row < rows[p + 1]; ++row) {
-      const auto [B, l] = lane(row);
-      colliding[count] = row;
-      count += (B->mass_n[l] > 0.0f) & (B->lambda_n[l] > 0.0f) & (B->vn0[l] < 0.0f - threshold);
+    colliding.clear();
+    // a block's colliding lanes as a bit mask, without a branch per row: about one row in
+    // fourteen collides, in no pattern a predictor learns
+    for (std::int32_t blk = rows[p] / kLanes; blk < rows[p + 1] / kLanes; ++blk) {
+      const RowBlock& B = s.blocks[blk];
+      unsigned mask = 0;
+      for (int l = 0; l < kLanes; ++l)
+        mask |= static_cast<unsigned>((B.mass_n[l] > 0.0f) & (B.lambda_n[l] > 0.0f) & (B.vn0[l] < 0.0f - threshold)) << l;
+      for (; mask != 0; mask &= mask - 1) colliding.push_back(blk * kLanes + lowest_set_bit(mask));
     }
-    colliding.resize(count);
     pack_blocks(
         static_cast<std::int64_t>(colliding.size()),
         [&](std::int64_t i) {
