@@ -114,8 +114,8 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   const std::int64_t n_pairs = s.n_particle_contacts;
   const auto n_walls = static_cast<std::int64_t>(contacts.size()) - n_pairs;
   const auto& pair_first = s.pair_first;  // by slot, which is the new index
-  // wall_fill[g]: the wall contacts of grains before g, then, while they are placed, the
-  // next of g's wall entries (counted from the first wall entry of any grain)
+  // wall_fill[g]: the number of wall contacts of grains before g; while g's are placed,
+  // that plus the ones placed so far
   auto& wall_fill = s.wall_fill;
   wall_fill.assign(static_cast<size_t>(n) + 1, 0);
   for (std::int64_t j = n_pairs; j < n_pairs + n_walls; ++j) ++wall_fill[rank[contacts[j].a] + 1];
