@@ -7,8 +7,7 @@
 // the later grains of its own cell, the next cell of its row, and the nine cells of the
 // row layer above plus three of its own layer. Every pair is then met exactly once, in an
 // order fixed by the grid. Grains are split into fixed chunks of sorted slots whose
-// outputs are concatenated in chunk order, so the list is identical for any number of
-// threads. Colouring, warm starting and the solvers see the same rows in the same order.
+// contacts land in chunk order, so the list is identical for any number of threads. Colouring, warm starting and the solvers see the same rows in the same order.
 // The list is also CSR by slot: the pairs of the grain in slot i, which is its a, are
 // [pair_first[i], pair_first[i + 1]); commit_step files warm starts by it.
 //
@@ -19,13 +18,16 @@
 // band lets the velocity solver stop grains that would meet during the step instead of
 // discovering them overlapped on the next one.
 //
-// The search is split in two passes per grain: a filter that only decides which slots
-// are within reach, and the contact arithmetic for those (about one candidate in ten).
-// With SSE2 the filter tests four consecutive slots at once (eight with AVX2), read
-// straight from the sorted copies, which are structure-of-arrays for that (x, y, z,
-// radius, reach; a group's worth of padding), lane by lane with the scalar test's float
-// operations in the scalar order, so it passes exactly the candidates the scalar test
-// passes.
+// The search runs in two passes over fixed chunks of slots. A filter decides which slots
+// are within reach of each grain and records them, 4 bytes each, with a count per slot;
+// the counts give every contact its place in the list, and the contact arithmetic (for
+// about one candidate in ten) writes each there. Buffering whole contacts per chunk and
+// concatenating them had cost a 32-byte write and a copy per contact; without them the
+// pair search takes 0.83 of its time. With SSE2 the filter tests four consecutive slots
+// at once (eight with AVX2), read straight from the sorted copies, which are
+// structure-of-arrays for that (x, y, z, radius, reach; a group's worth of padding), lane
+// by lane with the scalar test's float operations in the scalar order, so it passes
+// exactly the candidates the scalar test passes.
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -63,72 +65,57 @@ struct Candidates {
   Vec3 at(std::int32_t j) const { return {x[j], y[j], z[j]}; }
 };
 
-// The search of a chunk's grains, one grain a at a time: a's candidate ranges are
-// filtered into a buffer of (a, slot) hits in order, and the buffer becomes contacts when
-// it is full and when the chunk is done. Keeping the contact arithmetic out of the
-// filter's loop keeps that loop free of calls and its constants in registers, and a
-// buffer that spans grains keeps the contact loop's exit from mispredicting once a grain.
+// The filter of a chunk's grains, one grain a at a time: a's candidate ranges are tested
+// and the slots within reach appended to the chunk's partner list, in order. Keeping the
+// contact arithmetic out of this loop keeps it free of calls and its constants in
+// registers; the arithmetic runs once every contact's place is known.
 class ChunkSearch {
  public:
-  ChunkSearch(const Candidates& c, std::vector<ContactPoint>& out, std::int32_t* per_slot, bool only_greater)
-      : c_(c), only_greater_(only_greater), out_(out), per_slot_(per_slot) {}
+  ChunkSearch(const Candidates& c, std::vector<std::int32_t>& partners) : c_(c), partners_(partners) {}
+
+  std::int32_t count() const { return n_; }
 
   // Makes the grain in `slot` the one whose candidates scan() filters.
   void begin_grain(std::int64_t slot) {
-    slot_ = static_cast<std::int32_t>(slot);
-    xa_ = c_.at(slot_);
+    xa_ = c_.at(static_cast<std::int32_t>(slot));
     ra_ = c_.radius[slot];
     ma_ = c_.reach[slot];
   }
 
-  // Candidates j0 <= j < j1 of the current grain, in spans that fit the buffer.
+  // Appends the candidates j0 <= j < j1 of the current grain that are within reach.
   void scan(std::int32_t j0, std::int32_t j1) {
-    for (;;) {
-      const std::int32_t hi = j1 - j0 > kSpan ? j0 + kSpan : j1;
-      if (n_hits_ + (hi - j0) + (kGroup - 1) > kHits) flush();
-      n_hits_ = c_.any_periodic ? filter<true>(j0, hi, n_hits_) : filter<false>(j0, hi, n_hits_);
-      if (hi == j1) return;
-      j0 = hi;
-    }
+    const size_t need = static_cast<size_t>(n_) + static_cast<size_t>(j1 - j0) + (kGroup - 1);
+    if (need > partners_.size()) partners_.resize(std::max(need, 2 * partners_.size()));
+    n_ = c_.any_periodic ? filter<true>(j0, j1, n_) : filter<false>(j0, j1, n_);
   }
 
-  // Turns the buffered hits into contacts.
-  void flush() {
-    for (int k = 0; k < n_hits_; ++k) {
-      const std::int32_t i = hits_a_[k], j = hits_[k];
-      const std::int32_t a = c_.sorted[i], b = c_.sorted[j];
-      if (only_greater_ && b <= a) continue;
-      Vec3 d = c_.at(i) - c_.at(j);
-      if (c_.any_periodic) d = minimum_image(c_.sim, d);
-      const float ra = c_.radius[i], rb = c_.radius[j];
-      const float dist = std::sqrt(dot(d, d));
-      out_.push_back({a, b, dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f}, dist - ra - rb, ra, rb});
-      ++per_slot_[i];
-    }
-    n_hits_ = 0;
+  // Keeps only the partners from `first` on whose grain index is above a's (the full
+  // stencil meets every pair twice).
+  void keep_greater(std::int64_t slot, std::int32_t first) {
+    const std::int32_t a = c_.sorted[slot];
+    std::int32_t kept = first;
+    for (std::int32_t k = first; k < n_; ++k)
+      if (c_.sorted[partners_[k]] > a) partners_[kept++] = partners_[k];
+    n_ = kept;
   }
 
  private:
-  static constexpr int kHits = 256;
-  // candidates filtered per call; a span of n slots may store n + kGroup - 1 entries, and
-  // scan() flushes first when they would not fit
-  static constexpr std::int32_t kSpan = 61;
   const Candidates& c_;
-  const bool only_greater_;
-  std::vector<ContactPoint>& out_;
-  std::int32_t* per_slot_;  // contacts found per slot
-  std::int32_t slot_ = 0;
+  // a group stores kGroup entries, passing or not, so the list is kept that much longer
+  // than its count; never shrunk
+  std::vector<std::int32_t>& partners_;
+  std::int32_t n_ = 0;
   Vec3 xa_;
   float ra_ = 0.0f, ma_ = 0.0f;
-  int n_hits_ = 0;
 
-  // Appends the slots of [j0, j1) within reach to the buffer, which holds n; returns the
+  // Appends the slots of [j0, j1) within reach to the list, which holds n; returns the
   // new count.
   template <bool Periodic>
-  int filter(std::int32_t j0, std::int32_t j1, int n) {
+  std::int32_t filter(std::int32_t j0, std::int32_t j1, std::int32_t n) {
     const float* reach = c_.reach;
     // locals, not members: the integer vector stores below may alias anything, and the
     // loop would reload every member after each of them
+    std::int32_t* hits = partners_.data();
 #if defined(__AVX2__)
     // eight slots at once; the same float operations per lane
     const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
@@ -136,9 +123,8 @@ class ChunkSearch {
     const bool wrap_x = c_.sim.periodic[0], wrap_y = c_.sim.periodic[1], wrap_z = c_.sim.periodic[2];
     const __m256 ax = _mm256_set1_ps(xa_.x), ay = _mm256_set1_ps(xa_.y), az = _mm256_set1_ps(xa_.z);
     const __m256 ra = _mm256_set1_ps(ra_), ma = _mm256_set1_ps(ma_);
-    const __m256i slot = _mm256_set1_epi32(slot_), nibble = _mm256_set1_epi32(15);
+    const __m256i nibble = _mm256_set1_epi32(15);
     const __m256i shifts = _mm256_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28);
-    std::int32_t *hits = hits_, *hits_a = hits_a_;
     for (std::int32_t j = j0; j < j1; j += 8) {
       __m256 dx = _mm256_sub_ps(ax, _mm256_loadu_ps(xs + j));
       __m256 dy = _mm256_sub_ps(ay, _mm256_loadu_ps(ys + j));
@@ -155,15 +141,12 @@ class ChunkSearch {
                        ((1 << std::min(j1 - j, 8)) - 1);
       const __m256i lanes = _mm256_and_si256(_mm256_srlv_epi32(_mm256_set1_epi32(kLanesOf8[mask]), shifts), nibble);
       _mm256_storeu_si256(reinterpret_cast<__m256i*>(hits + n), _mm256_add_epi32(_mm256_set1_epi32(j), lanes));
-      _mm256_storeu_si256(reinterpret_cast<__m256i*>(hits_a + n), slot);
       n += kCountOf8[mask];
     }
 #elif defined(PECLET_SIMD_SSE2)
     const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
     const __m128 ax = _mm_set1_ps(xa_.x), ay = _mm_set1_ps(xa_.y), az = _mm_set1_ps(xa_.z);
     const __m128 ra = _mm_set1_ps(ra_), ma = _mm_set1_ps(ma_);
-    const __m128i slot = _mm_set1_epi32(slot_);
-    std::int32_t *hits = hits_, *hits_a = hits_a_;
     const Vec3 ext = c_.sim.domain_hi - c_.sim.domain_lo;
     const bool wrap_x = c_.sim.periodic[0], wrap_y = c_.sim.periodic[1], wrap_z = c_.sim.periodic[2];
     for (std::int32_t j = j0; j < j1; j += 4) {
@@ -183,7 +166,6 @@ class ChunkSearch {
       // append the passing slots without a branch: their lane numbers, packed by a table
       const __m128i lanes = _mm_load_si128(reinterpret_cast<const __m128i*>(kPacked[mask]));
       _mm_storeu_si128(reinterpret_cast<__m128i*>(hits + n), _mm_add_epi32(_mm_set1_epi32(j), lanes));
-      _mm_storeu_si128(reinterpret_cast<__m128i*>(hits_a + n), slot);
       n += kPopCount[mask];
     }
 #else
@@ -191,17 +173,12 @@ class ChunkSearch {
       Vec3 d = xa_ - c_.at(j);
       if (Periodic) d = minimum_image(c_.sim, d);
       const float reach_ab = ra_ + c_.radius[j] + ma_ + reach[j];
-      if (!(dot(d, d) >= reach_ab * reach_ab)) {
-        hits_a_[n] = slot_;
-        hits_[n++] = j;
-      }
+      if (!(dot(d, d) >= reach_ab * reach_ab)) hits[n++] = j;
     }
 #endif
     return n;
   }
 
-  alignas(32) std::int32_t hits_[kHits];  // a group stores kGroup entries, passing or not
-  alignas(32) std::int32_t hits_a_[kHits];
 #if defined(__AVX2__)
   // for an 8-bit mask: its set lanes' numbers, one per nibble from the lowest, and their count
   static constexpr auto kLanesOf8 = [] {
@@ -234,7 +211,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const std::int64_t n = sim.size();
   const std::int64_t n_chunks = (n + kPairChunk - 1) / kPairChunk;
-  auto& chunks = chunk_lists(s, n_chunks);
+  if (s.pair_partners.size() < static_cast<size_t>(n_chunks)) s.pair_partners.resize(static_cast<size_t>(n_chunks));
   // padding: a group read from a range's last slot stays in bounds
   for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach})
     v->resize(static_cast<size_t>(n) + kGroup - 1);
@@ -250,15 +227,14 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   };
 
   s.pair_first.resize(static_cast<size_t>(n) + 1);
+  // the filter: each slot's partners, and in pair_first their count
+  std::vector<std::int32_t> chunk_first(static_cast<size_t>(n_chunks) + 1, 0);
   parallel_blocks(sim.threads, n, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
-    auto& out = chunks[static_cast<size_t>(chunk)];
-    out.clear();
-    std::fill(s.pair_first.begin() + lo, s.pair_first.begin() + hi, 0);
     // slot ranges of the current cell's neighbour cells, recomputed when the cell changes
     std::int32_t range_lo[27], range_hi[27];
     int n_ranges = 0;
     std::int32_t current = -1;
-    ChunkSearch search(cand, out, s.pair_first.data(), !half);
+    ChunkSearch search(cand, s.pair_partners[static_cast<size_t>(chunk)]);
     for (std::int64_t slot = lo; slot < hi; ++slot) {
       const std::int32_t cell = s.cell_of[s.sorted[slot]];
       if (cell != current) {
@@ -322,6 +298,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
       // the half stencil starts with the own cell's later grains, joined with the first
       // neighbour range when that continues them (usually the next cell)
       search.begin_grain(slot);
+      const std::int32_t first = search.count();
       std::int32_t j0 = 0, j1 = 0;
       int k = 0;
       if (half) {
@@ -335,18 +312,34 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
         j0 = range_lo[k];
         j1 = range_hi[k++];
       }
+      if (!half) search.keep_greater(slot, first);
+      s.pair_first[slot] = search.count() - first;
     }
-    search.flush();
+    chunk_first[chunk + 1] = search.count();
   });
   (void)ctx;
-  gather_chunks(sim.threads, s.contacts, 0, chunks, n_chunks);
-  s.n_particle_contacts = static_cast<std::int64_t>(s.contacts.size());
-  // the counts per slot become the first contact of each slot, chunk by chunk
-  std::vector<std::int32_t> chunk_first(static_cast<size_t>(n_chunks) + 1, 0);
-  for (std::int64_t c = 0; c < n_chunks; ++c) chunk_first[c + 1] = chunk_first[c] + static_cast<std::int32_t>(chunks[c].size());
+  for (std::int64_t c = 0; c < n_chunks; ++c) chunk_first[c + 1] += chunk_first[c];
+  s.n_particle_contacts = chunk_first[n_chunks];
+  s.contacts.resize(static_cast<size_t>(s.n_particle_contacts));
+  // the arithmetic: every contact in its place, and the counts per slot become the first
+  // contact of each slot
   parallel_blocks(sim.threads, n, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
-    std::int32_t first = chunk_first[chunk];
-    for (std::int64_t i = lo; i < hi; ++i) first += std::exchange(s.pair_first[i], first);
+    const std::int32_t* partner = s.pair_partners[static_cast<size_t>(chunk)].data();
+    std::int32_t at = chunk_first[chunk];
+    for (std::int64_t i = lo; i < hi; ++i) {
+      const std::int32_t count = std::exchange(s.pair_first[i], at), a = cand.sorted[i];
+      const Vec3 xa = cand.at(static_cast<std::int32_t>(i));
+      const float ra = cand.radius[i];
+      for (std::int32_t e = 0; e < count; ++e) {
+        const std::int32_t j = *partner++;
+        Vec3 d = xa - cand.at(j);
+        if (cand.any_periodic) d = minimum_image(sim, d);
+        const float rb = cand.radius[j];
+        const float dist = std::sqrt(dot(d, d));
+        s.contacts[at++] = {a, cand.sorted[j], dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f},
+                            dist - ra - rb, ra, rb};
+      }
+    }
   });
   s.pair_first[n] = static_cast<std::int32_t>(s.n_particle_contacts);
   sim.stats.particle_contacts = s.n_particle_contacts;

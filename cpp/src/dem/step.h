@@ -157,27 +157,6 @@ inline V minimum_image(const Simulation& sim, V d) {
   return d;
 }
 
-// The per-chunk contact lists for n_chunks chunks. Never shrunk: the pair and wall
-// searches cut the grains into chunks of different sizes, and a list dropped by one would
-// be grown again, reallocation by reallocation, by the other every step. (Lists past the
-// count, left by a simulation that had more grains, keep their memory.)
-inline std::vector<std::vector<ContactPoint>>& chunk_lists(Simulation::Scratch& s, std::int64_t n_chunks) {
-  if (s.chunks.size() < static_cast<size_t>(n_chunks)) s.chunks.resize(static_cast<size_t>(n_chunks));
-  return s.chunks;
-}
-
-// Replaces dst[offset:] with the chunks' contents in chunk order, copying the chunks in
-// parallel (each lands at a fixed offset, so the result is the same for any thread count).
-inline void gather_chunks(const ThreadPolicy& threads, std::vector<ContactPoint>& dst, size_t offset,
-                          const std::vector<std::vector<ContactPoint>>& chunks, std::int64_t n_chunks) {
-  std::vector<size_t> at(static_cast<size_t>(n_chunks) + 1, offset);
-  for (std::int64_t c = 0; c < n_chunks; ++c) at[c + 1] = at[c] + chunks[c].size();
-  dst.resize(at.back());
-  parallel_blocks(threads, n_chunks, 1, [&](std::int64_t c, std::int64_t, std::int64_t) {
-    std::copy(chunks[c].begin(), chunks[c].end(), dst.begin() + static_cast<std::ptrdiff_t>(at[c]));
-  });
-}
-
 // Slabs and threads. Slabs of one parity share no grain (partition.cpp), so any thread
 // may solve any of them and the answer is the same. Which thread does is still worth
 // choosing: each thread owns one contiguous run of the even slabs and one of the odd

@@ -187,13 +187,27 @@ void cull_blocks(Simulation& sim, const BlockGrid& grid) {
   });
 }
 
+// Replaces dst[offset:] with the chunks' contents in chunk order, copying the chunks in
+// parallel (each lands at a fixed offset, so the result is the same for any thread count).
+void gather_chunks(const ThreadPolicy& threads, std::vector<ContactPoint>& dst, size_t offset,
+                   const std::vector<std::vector<ContactPoint>>& chunks, std::int64_t n_chunks) {
+  std::vector<size_t> at(static_cast<size_t>(n_chunks) + 1, offset);
+  for (std::int64_t c = 0; c < n_chunks; ++c) at[c + 1] = at[c] + chunks[c].size();
+  dst.resize(at.back());
+  parallel_blocks(threads, n_chunks, 1, [&](std::int64_t c, std::int64_t, std::int64_t) {
+    std::copy(chunks[c].begin(), chunks[c].end(), dst.begin() + static_cast<std::ptrdiff_t>(at[c]));
+  });
+}
+
 }  // namespace
 
 void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const std::int64_t n = sim.size();
   const std::int64_t n_chunks = (n + kWallChunk - 1) / kWallChunk;
-  auto& chunks = chunk_lists(s, n_chunks);
+  // per chunk, kept between steps (lists past the count keep their memory)
+  if (s.chunks.size() < static_cast<size_t>(n_chunks)) s.chunks.resize(static_cast<size_t>(n_chunks));
+  auto& chunks = s.chunks;
   std::vector<std::int64_t> bad_grain(static_cast<size_t>(std::max<std::int64_t>(n_chunks, 1)), -1);
   std::vector<std::int32_t> bad_part(bad_grain.size(), -1);
   if (!sim.parts.empty()) {

@@ -257,7 +257,8 @@ class Simulation {
     // partition_contacts' working arrays
     std::vector<std::int32_t> by_slab, last_slab, last_block;
     std::vector<std::vector<std::int32_t>> packed;
-    std::vector<std::vector<ContactPoint>> chunks;  // per fixed chunk of grains, concatenated in order
+    std::vector<std::vector<ContactPoint>> chunks;  // the wall search's, per fixed chunk of grains
+    std::vector<std::vector<std::int32_t>> pair_partners;  // the pair search's, per chunk (contacts.cpp)
     // the next state's arrays that commit_step cannot write in place (new storage order)
     struct {
       std::vector<Quat> q;
