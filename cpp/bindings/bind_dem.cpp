@@ -133,8 +133,7 @@ void bind_dem(py::module_& m) {
              require_shape(a, "positions", -1, 3);
              const std::int64_t n = a.shape(0);
              if (n != s.size()) s.resize(n);
-             s.cache_start.assign(static_cast<size_t>(n) + 1, 0);
-             s.cache.clear();
+             s.forget_warm_starts();
              from_user(s, s.x, a.data());
            })
       .def("get_positions", [](const Simulation& s) { return rows3(s, s.x); })

@@ -226,11 +226,12 @@ std::string save_checkpoint(const Simulation& sim) {
   w.put(sim.cache_dt);
   w.put_array(sim.cache_start);
   w.put(static_cast<std::uint64_t>(sim.cache.size()));
-  // CacheEntry is read by position (key, lambda_n, lambda_t, lambda_r), not by member
-  // name, so a renamed field does not break this file; a changed layout does not compile.
-  for (const CacheEntry& e : sim.cache) {
-    const auto& [key, lambda_n, lambda_t, lambda_r] = e;
-    w.put(key), w.put(lambda_n), w.put(lambda_t), w.put(lambda_r);
+  // CacheEntry is read by position (key, lambda_n, lambda_t), not by member name, so a
+  // renamed field does not break this file; a changed layout does not compile. Each entry
+  // is followed by its rolling impulse, zero when the memory keeps none.
+  for (size_t i = 0; i < sim.cache.size(); ++i) {
+    const auto& [key, lambda_n, lambda_t] = sim.cache[i];
+    w.put(key), w.put(lambda_n), w.put(lambda_t), w.put(sim.cache_rolling.empty() ? Vec3{} : sim.cache_rolling[i]);
   }
   w.end();
 
@@ -364,13 +365,14 @@ std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) 
   sim->cache_start = c.array<std::int32_t>("warm-start rows");
   const auto n_cache = c.count(32, "warm-start entries");
   sim->cache.resize(static_cast<std::size_t>(n_cache));
+  sim->cache_rolling.resize(static_cast<std::size_t>(n_cache));
   const auto n_parts = static_cast<std::int64_t>(sim->parts.size());
-  for (CacheEntry& e : sim->cache) {
-    auto& [key, lambda_n, lambda_t, lambda_r] = e;
+  for (size_t i = 0; i < sim->cache.size(); ++i) {
+    auto& [key, lambda_n, lambda_t] = sim->cache[i];
     key = c.get<std::int32_t>();
     lambda_n = c.get<float>();
     lambda_t = c.vec();
-    lambda_r = c.vec();
+    sim->cache_rolling[i] = c.vec();
     const bool ok = key >= 0 ? key < n : -static_cast<std::int64_t>(key) - 1 < n_parts;
     if (!ok) c.fail("warm-start key " + std::to_string(key) + " names no grain or wall part");
   }

@@ -37,6 +37,12 @@ Simulation::Simulation(std::int64_t cap) : capacity(cap) {
   threads.num_threads = default_threads();
 }
 
+void Simulation::forget_warm_starts() {
+  cache_start.assign(x.size() + 1, 0);
+  cache.clear();
+  cache_rolling.clear();
+}
+
 std::int64_t Simulation::warm_started_contacts() const {
   return std::count_if(s.warm.begin(), s.warm.end(), [](const WarmStart& w) { return w.entry >= 0; });
 }
@@ -55,8 +61,7 @@ void Simulation::resize(std::int64_t n) {
   inv_inertia.clear();
   ids.resize(un);
   for (size_t i = 0; i < un; ++i) ids[i] = static_cast<std::int32_t>(i);
-  cache_start.assign(un + 1, 0);
-  cache.clear();
+  forget_warm_starts();
   max_overlap = 0.0f;
 }
 
@@ -75,8 +80,7 @@ std::int32_t Simulation::add_wall(const std::int32_t* ints, const float* reals, 
   for (auto& part : split_wall(wall, id)) parts.push_back(std::move(part));
   wall.num_parts = static_cast<std::int32_t>(parts.size()) - wall.first_part;
   walls.push_back(std::move(wall));
-  cache_start.assign(x.size() + 1, 0);  // wall part keys are renumbered: forget warm starts
-  cache.clear();
+  forget_warm_starts();  // wall part keys are renumbered
   return id;
 }
 

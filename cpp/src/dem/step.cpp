@@ -131,6 +131,8 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
     wall_entry[j] = pair_first[grain + 1] + wall_fill[grain]++;  // after the grain's pairs
   }
   sim.cache.resize(contacts.size());
+  const bool rolling = !s.rolling.empty();
+  sim.cache_rolling.resize(rolling ? contacts.size() : 0);
   const auto write_entry = [&](std::int64_t row) {
     const std::int32_t k = s.row_contact[row];
     if (k < 0) return;  // padding
@@ -138,7 +140,8 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
     const std::int64_t l = row % kLanes;
     const std::int32_t a = rank[s.extra[row].first], b = s.extra[row].second;
     const std::int32_t entry = k < n_pairs ? sim.cache_start[a] + (k - pair_first[a]) : wall_entry[k - n_pairs];
-    sim.cache[entry] = {b >= 0 ? rank[b] : b, B.lambda_n[l], {B.ltx[l], B.lty[l], B.ltz[l]}, rolling_impulse(s, row)};
+    sim.cache[entry] = {b >= 0 ? rank[b] : b, B.lambda_n[l], {B.ltx[l], B.lty[l], B.ltz[l]}};
+    if (rolling) sim.cache_rolling[entry] = s.rolling[row].lambda_r;
   };
   const auto& slab_rows = s.slab_rows;  // every row lies in a slab
   sweep_slabs(sim, 1, [&](int p) {

@@ -144,14 +144,14 @@ struct alignas(32) PositionBlock {
   float pair[kLanes];            // 1 for a grain pair, 0 for a wall contact or padding
 };
 
-struct CacheEntry {  // warm-start memory of one contact
+struct CacheEntry {  // warm-start memory of one contact (its rolling impulse: cache_rolling)
   std::int32_t second;  // the other grain, or -(1 + part)
   float lambda_n;
-  Vec3 lambda_t, lambda_r;
+  Vec3 lambda_t;
 };
 
 struct WarmStart {     // last step's impulses of one of this step's contacts
-  std::int32_t entry;  // its CacheEntry (for lambda_r), or -1: none
+  std::int32_t entry;  // its CacheEntry (and cache_rolling entry), or -1: none
   float lambda_n;
   Vec3 lambda_t;
 };
@@ -210,7 +210,11 @@ class Simulation {
   // step, under one of its grains, oriented for that grain (step.cpp)
   std::vector<std::int32_t> cache_start;
   std::vector<CacheEntry> cache;
+  // each entry's rolling impulse, or empty (all zero): a step without rolling rows leaves
+  // it empty, 12 bytes a contact that a simulation without rolling resistance does not write
+  std::vector<Vec3> cache_rolling;
   float cache_dt = 0.0f;
+  void forget_warm_starts();  // empties the memory: grains replaced, wall parts renumbered
 
   // committed-state diagnostics
   float max_overlap = 0.0f;
