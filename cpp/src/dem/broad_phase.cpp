@@ -110,16 +110,17 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
     v->resize(static_cast<size_t>(n));
   {
     std::vector<std::int32_t> fill(s.cell_start.begin(), s.cell_start.end() - 1);
-    for (std::int64_t i = 0; i < n; ++i) {
-      const std::int32_t slot = fill[s.cell_of[i]]++;
-      s.sorted[slot] = static_cast<std::int32_t>(i);
-      s.sorted_x[slot] = s.pos[i].x.x;
-      s.sorted_y[slot] = s.pos[i].x.y;
-      s.sorted_z[slot] = s.pos[i].x.z;
-      s.sorted_radius[slot] = s.pos[i].radius;
-      s.sorted_reach[slot] = s.reach[i];
-    }
+    for (std::int64_t i = 0; i < n; ++i) s.sorted[fill[s.cell_of[i]]++] = static_cast<std::int32_t>(i);
   }
+  // the copies are gathered in parallel: the serial pass above writes one index a grain
+  parallel_for(sim.threads, n, [&](std::int64_t slot) {
+    const std::int32_t i = s.sorted[slot];
+    s.sorted_x[slot] = s.pos[i].x.x;
+    s.sorted_y[slot] = s.pos[i].x.y;
+    s.sorted_z[slot] = s.pos[i].x.z;
+    s.sorted_radius[slot] = s.pos[i].radius;
+    s.sorted_reach[slot] = s.reach[i];
+  });
   partition_slabs(sim);
 }
 
