@@ -31,6 +31,8 @@ float measure_overlap(const Simulation& sim);  // position_solver.cpp
 
 namespace {
 
+constexpr std::int64_t kCommitChunk = 1024;  // grains per task of the warm-start write
+
 struct StageTimer {
   StepStats& stats;
   std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
@@ -104,12 +106,13 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
     g.ids[j] = sim.ids[i];
   });
   // Warm-start memory in the new numbering, CSR by grain: every contact is an entry of
-  // its grain a, with its partner renumbered and its impulses as the rows hold them,
+  // its grain a, with its partner renumbered and its impulses as its row holds them,
   // oriented for a. The pair list is CSR by the slot of a (contacts.cpp), which is the
   // new numbering; a grain's entries are its pairs in list order, then its wall contacts,
-  // which are few and placed by a serial count. Every entry's place is known before any
-  // is written, so the rows write them in parallel and in any order: each slab's on the
-  // thread that swept them, which holds them in its cache.
+  // which are few and placed by a serial count. So the pairs are written in list order,
+  // grain by grain, each entry after the one before, and each thread's grains are the
+  // lower or upper part of the domain, whose rows it swept; the rows are read through
+  // contact_row.
   const auto& contacts = s.contacts;
   const std::int64_t n_pairs = s.n_particle_contacts;
   const auto n_walls = static_cast<std::int64_t>(contacts.size()) - n_pairs;
@@ -133,19 +136,21 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   sim.cache.resize(contacts.size());
   const bool rolling = !s.rolling.empty();
   sim.cache_rolling.resize(rolling ? contacts.size() : 0);
-  const auto write_entry = [&](std::int64_t row) {
-    const std::int32_t k = s.row_contact[row];
-    if (k < 0) return;  // padding
+  const auto write_entry = [&](std::int64_t k, std::int32_t entry, std::int32_t partner) {
+    const std::int32_t row = s.contact_row[k];
     const RowBlock& B = s.blocks[row / kLanes];
-    const std::int64_t l = row % kLanes;
-    const std::int32_t a = rank[s.extra[row].first], b = s.extra[row].second;
-    const std::int32_t entry = k < n_pairs ? sim.cache_start[a] + (k - pair_first[a]) : wall_entry[k - n_pairs];
-    sim.cache[entry] = {b >= 0 ? rank[b] : b, B.lambda_n[l], {B.ltx[l], B.lty[l], B.ltz[l]}};
+    const std::int32_t l = row % kLanes;
+    sim.cache[entry] = {partner, B.lambda_n[l], {B.ltx[l], B.lty[l], B.ltz[l]}};
     if (rolling) sim.cache_rolling[entry] = s.rolling[row].lambda_r;
   };
-  const auto& slab_rows = s.slab_rows;  // every row lies in a slab
-  sweep_slabs(sim, 1, [&](int p) {
-    for (std::int64_t row = slab_rows[p]; row < slab_rows[p + 1]; ++row) write_entry(row);
+  parallel_blocks(sim.threads, n, kCommitChunk, [&](std::int64_t, std::int64_t lo, std::int64_t hi) {
+    for (std::int64_t j = lo; j < hi; ++j) {
+      std::int32_t entry = sim.cache_start[j];
+      for (std::int32_t k = pair_first[j]; k < pair_first[j + 1]; ++k) write_entry(k, entry++, rank[contacts[k].b]);
+    }
+  });
+  parallel_for(sim.threads, n_walls, [&](std::int64_t j) {
+    write_entry(n_pairs + j, wall_entry[j], contacts[n_pairs + j].b);
   });
   sim.q.swap(g.q);
   sim.inv_mass.swap(g.inv_mass), sim.scale.swap(g.scale), sim.inv_inertia.swap(g.inv_inertia);

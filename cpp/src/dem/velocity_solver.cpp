@@ -186,7 +186,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
   std::fill(s.body.begin() + first_dummy, s.body.end(), BodyState{});
   s.blocks.resize(static_cast<size_t>(n_rows / kLanes));
   s.impacts.resize(s.blocks.size());
-  s.extra.resize(static_cast<size_t>(n_rows));
+  s.contact_row.resize(s.contacts.size());
   const bool rolling = sim.material.rolling_friction > 0.0f;
   s.rolling.resize(rolling ? static_cast<size_t>(n_rows) : 0);
   s.pblocks.resize(s.blocks.size());
@@ -208,7 +208,6 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
     for (int l = 0; l < kLanes; ++l) {
       const std::int64_t row = blk * kLanes + l;
       const std::int32_t k = s.row_contact[row];
-      RowExtra& x = s.extra[row];
       if (k < 0) {  // padding: a dummy body against itself, no mass, no effect
         const auto dummy = static_cast<std::int32_t>(first_dummy + slab);
         B.a[l] = B.b[l] = dummy;
@@ -216,7 +215,6 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         B.ltx[l] = B.lty[l] = B.ltz[l] = 0.0f;
         B.lambda_n[l] = B.mu[l] = gap[l] = warm_factor[l] = 0.0f;
         I.e[l] = 0.0f;
-        x = {-1, 0};
         if (rolling) s.rolling[row] = {};
         P.a[l] = P.b[l] = static_cast<std::int32_t>(n + slab);
         P.nx[l] = P.ny[l] = P.nz[l] = 0.0f;
@@ -225,7 +223,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         continue;
       }
       const ContactPoint& c = s.contacts[k];
-      x = {c.a, c.b};
+      s.contact_row[k] = static_cast<std::int32_t>(row);
       std::int32_t b;
       float mu, e;
       if (c.b >= 0) {

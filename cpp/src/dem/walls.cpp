@@ -272,7 +272,7 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   sim.stats.wall_contacts = static_cast<std::int64_t>(s.contacts.size()) - s.n_particle_contacts;
 }
 
-// Blocks of rows whose per-wall partial sums are combined in block order.
+// Blocks of wall contacts whose per-wall partial sums are combined in block order.
 constexpr std::int64_t kLoadBlock = 1024;
 
 void accumulate_wall_loads(Simulation& sim, const StepContext& ctx) {
@@ -283,23 +283,24 @@ void accumulate_wall_loads(Simulation& sim, const StepContext& ctx) {
     wall.moment = {0.0, 0.0, 0.0};
   }
   if (n_walls == 0 || !ctx.dynamics) return;
-  const auto count = static_cast<std::int64_t>(s.extra.size());
+  // the wall contacts, in canonical order
+  const std::int64_t first = s.n_particle_contacts;
+  const auto count = static_cast<std::int64_t>(s.contacts.size()) - first;
   const std::int64_t n_blocks = (count + kLoadBlock - 1) / kLoadBlock;
   std::vector<double> partial(static_cast<size_t>(n_blocks) * n_walls * 6, 0.0);
   const float inv_dt = 1.0f / ctx.dt;
   parallel_blocks(sim.threads, count, kLoadBlock, [&](std::int64_t blk, std::int64_t lo, std::int64_t hi) {
     double* acc = &partial[static_cast<size_t>(blk) * n_walls * 6];
-    for (std::int64_t k = lo; k < hi; ++k) {
-      const RowExtra& x = s.extra[k];
-      if (x.second >= 0) continue;  // a grain pair or padding
-      const RowBlock& B = s.blocks[k / kLanes];
-      const std::int64_t l = k % kLanes;
-      const size_t wall = static_cast<size_t>(sim.parts[static_cast<size_t>(-1 - x.second)].wall);
-      const Vec3 n{B.nx[l], B.ny[l], B.nz[l]};
+    for (std::int64_t k = first + lo; k < first + hi; ++k) {
+      const ContactPoint& c = s.contacts[k];
+      const std::int32_t row = s.contact_row[k];
+      const RowBlock& B = s.blocks[row / kLanes];
+      const std::int32_t l = row % kLanes;
+      const size_t wall = static_cast<size_t>(sim.parts[static_cast<size_t>(-1 - c.b)].wall);
       // the impulse on the grain, reversed: what the grain exerts on the wall
-      const Vec3 f = -inv_dt * (B.lambda_n[l] * n + Vec3{B.ltx[l], B.lty[l], B.ltz[l]});
-      const Vec3 p = sim.x[B.a[l]] - B.ra[l] * n;
-      const Vec3 m = cross(p, f) - inv_dt * rolling_impulse(s, k);
+      const Vec3 f = -inv_dt * (B.lambda_n[l] * c.n + Vec3{B.ltx[l], B.lty[l], B.ltz[l]});
+      const Vec3 p = sim.x[c.a] - c.ra * c.n;
+      const Vec3 m = cross(p, f) - inv_dt * rolling_impulse(s, row);
       double* a = acc + wall * 6;
       a[0] += f.x; a[1] += f.y; a[2] += f.z;
       a[3] += m.x; a[4] += m.y; a[5] += m.z;

@@ -121,11 +121,6 @@ struct alignas(32) ImpactBlock {
   float vtx[kLanes], vty[kLanes], vtz[kLanes];  // tangential relative velocity before the solve
 };
 
-// Per row, in sweep order: its contact's grains. first < 0 marks a padding row.
-struct RowExtra {
-  std::int32_t first, second;  // (a, b) of a grain pair, or (grain, -(1 + part))
-};
-
 // Per row, in sweep order, only with rolling resistance (mu_r > 0): 16 bytes a row that a
 // simulation without it does not keep.
 struct RowRolling {
@@ -242,10 +237,10 @@ class Simulation {
     std::vector<std::int32_t> slab_rows;   // row range of each slab, in sweep order (kLanes multiples)
     std::int32_t n_even_slabs = 0;         // sweep order: even slabs, then odd slabs
     std::vector<std::int32_t> row_contact; // canonical contact of each row, or -1 for padding
+    std::vector<std::int32_t> contact_row; // the row of each contact (velocity_solver.cpp)
     std::vector<WarmStart> warm;           // each contact's warm start (velocity_solver.cpp)
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
-    std::vector<RowExtra> extra;
     // commit_step's: each grain's new index, the wall contacts before it (then a cursor),
     // and each wall contact's warm-start entry
     std::vector<std::int32_t> rank, wall_fill, wall_entry;
