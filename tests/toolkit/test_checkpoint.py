@@ -234,6 +234,18 @@ def test_user_indices_that_are_not_a_permutation_are_refused(tmp_path):
         dem.Simulation.load_checkpoint(_write(tmp_path / "p.ckpt", _checkpoint(2, sections)))
 
 
+def _warm_memory(sections):
+    """(cache_dt, start, entries) of the WARM section: CSR by stored grain (n + 1 starts),
+    each entry (key, lambda_n, lambda_t xyz, lambda_r xyz); a key >= 0 is a stored grain."""
+    warm = dict(sections)[b"WARM"]
+    (cache_dt,), (rows,) = struct.unpack_from("<f", warm, 0), struct.unpack_from("<Q", warm, 4)
+    start = struct.unpack_from(f"<{rows}i", warm, 12)
+    (count,) = struct.unpack_from("<Q", warm, 12 + 4 * rows)
+    entries = [struct.unpack_from("<i7f", warm, 20 + 4 * rows + 32 * k) for k in range(count)]
+    assert len(warm) == 20 + 4 * rows + 32 * count
+    return cache_dt, start, entries
+
+
 def _periodic_box(n_side=9, spacing=1.05, seed=5):
     """A fully periodic box of colliding grains: pairs cross the z faces every step."""
     ext = n_side * spacing
@@ -263,12 +275,8 @@ def test_version_2_warm_start_memory_continues_bit_for_bit(tmp_path):
     blob = _peclet.dem.checkpoint_dumps(sim._sim)
     sections = _sections(blob[HEADER:])
     tags = [tag for tag, _ in sections]
-    warm = sections[tags.index(b"WARM")][1]
-    (cache_dt,), (rows,) = struct.unpack_from("<f", warm, 0), struct.unpack_from("<Q", warm, 4)
-    start = struct.unpack_from(f"<{rows}i", warm, 12)
-    (count,) = struct.unpack_from("<Q", warm, 12 + 4 * rows)
-    entries = [struct.unpack_from("<i7f", warm, 20 + 4 * rows + 32 * k) for k in range(count)]
-    assert len(warm) == 20 + 4 * rows + 32 * count
+    cache_dt, start, entries = _warm_memory(sections)
+    rows = len(start)
     groups = [[] for _ in range(rows - 1)]
     moved = 0
     for grain in range(rows - 1):
@@ -289,3 +297,38 @@ def test_version_2_warm_start_memory_continues_bit_for_bit(tmp_path):
         resumed.run(10, 2e-3)
     _assert_bitwise(_state(old), _state(new))
     assert old.stats()["warm_starts"] == new.stats()["warm_starts"] > 0
+
+
+def test_warm_start_memory_holds_each_contact_of_the_step_once():
+    # After a step the memory has one entry per contact of that step, under one of its two
+    # grains. Checked against a brute-force search at the step's start: every pair closer
+    # than the smallest possible reach (2.5 % of each radius, broad_phase.cpp) is a contact
+    # and must be there once, and no pair is there that was out of reach (a reach is at
+    # most the radius). A commit that wrote one entry twice would leave another stale.
+    sim = _periodic_box()
+    sim.run(19, 2e-3)
+    x0, r = sim.get_positions().astype(np.float64), sim.get_radii().astype(np.float64)
+    ext = np.asarray(sim.get_domain()[1], np.float64) - np.asarray(sim.get_domain()[0], np.float64)
+    sim.run(1, 2e-3)
+    stats = sim.stats()
+    sections = _sections(_peclet.dem.checkpoint_dumps(sim._sim)[HEADER:])
+    _, start, entries = _warm_memory(sections)
+    n = sim.num_particles
+    ids = np.frombuffer(dict(sections)[b"GRNS"][-4 * n:], "<i4")  # stored grain -> user index
+    assert len(start) == n + 1 and start[0] == 0 and start[-1] == len(entries)
+    assert len(entries) == stats["particle_contacts"] + stats["wall_contacts"] > 0
+    pairs = set()
+    for grain in range(n):
+        keys = [entry[0] for entry in entries[start[grain]:start[grain + 1]]]
+        assert all(0 <= key < n and key != grain for key in keys)  # a box without walls
+        pair_set = {frozenset((int(ids[grain]), int(ids[key]))) for key in keys}
+        assert len(pair_set) == len(keys) and not pair_set & pairs, f"a pair of grain {ids[grain]} twice"
+        pairs |= pair_set
+    assert all(entry[1] >= 0.0 for entry in entries)
+    d = x0[:, None, :] - x0[None, :, :]
+    d -= ext * np.round(d / ext)
+    gap = np.linalg.norm(d, axis=2) - (r[:, None] + r[None, :])
+    must = np.triu(gap < 0.02 * np.minimum(r[:, None], r[None, :]), 1)
+    within_reach = {frozenset((int(a), int(b))) for a, b in zip(*np.nonzero(must))}
+    assert len(within_reach) > 100 and within_reach <= pairs
+    assert all(gap[a, b] < r[a] + r[b] for a, b in map(sorted, pairs))
