@@ -300,16 +300,23 @@ def test_version_2_warm_start_memory_continues_bit_for_bit(tmp_path):
 
 
 def test_warm_start_memory_holds_each_contact_of_the_step_once():
-    # After a step the memory has one entry per contact of that step, under one of its two
-    # grains. Checked against a brute-force search at the step's start: every pair closer
-    # than the smallest possible reach (2.5 % of each radius, broad_phase.cpp) is a contact
-    # and must be there once, and no pair is there that was out of reach (a reach is at
-    # most the radius). A commit that wrote one entry twice would leave another stale.
+    # After a step the memory holds one entry per contact of that step, under one of its
+    # two grains, with the impulses that contact applied. Checked against the step's start:
+    # (1) every pair whose gap is below the sum of the two grains' reaches (broad_phase.cpp:
+    # min(1.5 |v| dt + 0.025 r, r) each; no gravity here) is there once and no pair beyond
+    # it is (a 1e-4 band for float32 rounding); (2) momentum: without gravity or walls, a
+    # grain's velocity change is its inverse mass times the sum of its contacts' impulses,
+    # lambda_n along the start-of-step normal plus lambda_t, which adds up only with the
+    # right impulses in the right entries. A commit that wrote an entry twice, or a row's
+    # impulses into another contact's entry, fails it.
+    dt = 2e-3
     sim = _periodic_box()
-    sim.run(19, 2e-3)
-    x0, r = sim.get_positions().astype(np.float64), sim.get_radii().astype(np.float64)
-    ext = np.asarray(sim.get_domain()[1], np.float64) - np.asarray(sim.get_domain()[0], np.float64)
-    sim.run(1, 2e-3)
+    sim.run(19, dt)
+    x0, v0 = sim.get_positions().astype(np.float64), sim.get_velocities().astype(np.float64)
+    r, inv_m = sim.get_radii().astype(np.float64), sim.get_inv_mass().astype(np.float64)
+    lo, hi = (np.asarray(corner, np.float64) for corner in sim.get_domain())
+    sim.run(1, dt)
+    dv_solver = sim.get_velocities().astype(np.float64) - v0
     stats = sim.stats()
     sections = _sections(_peclet.dem.checkpoint_dumps(sim._sim)[HEADER:])
     _, start, entries = _warm_memory(sections)
@@ -317,18 +324,26 @@ def test_warm_start_memory_holds_each_contact_of_the_step_once():
     ids = np.frombuffer(dict(sections)[b"GRNS"][-4 * n:], "<i4")  # stored grain -> user index
     assert len(start) == n + 1 and start[0] == 0 and start[-1] == len(entries)
     assert len(entries) == stats["particle_contacts"] + stats["wall_contacts"] > 0
-    pairs = set()
-    for grain in range(n):
-        keys = [entry[0] for entry in entries[start[grain]:start[grain + 1]]]
-        assert all(0 <= key < n and key != grain for key in keys)  # a box without walls
-        pair_set = {frozenset((int(ids[grain]), int(ids[key]))) for key in keys}
-        assert len(pair_set) == len(keys) and not pair_set & pairs, f"a pair of grain {ids[grain]} twice"
-        pairs |= pair_set
-    assert all(entry[1] >= 0.0 for entry in entries)
+
     d = x0[:, None, :] - x0[None, :, :]
-    d -= ext * np.round(d / ext)
-    gap = np.linalg.norm(d, axis=2) - (r[:, None] + r[None, :])
-    must = np.triu(gap < 0.02 * np.minimum(r[:, None], r[None, :]), 1)
-    within_reach = {frozenset((int(a), int(b))) for a, b in zip(*np.nonzero(must))}
-    assert len(within_reach) > 100 and within_reach <= pairs
-    assert all(gap[a, b] < r[a] + r[b] for a, b in map(sorted, pairs))
+    d -= (hi - lo) * np.round(d / (hi - lo))
+    dist = np.linalg.norm(d, axis=2)
+    gap = dist - (r[:, None] + r[None, :])
+    reach = np.minimum(1.5 * dt * np.linalg.norm(v0, axis=1) + 0.025 * r, r)
+    cut = reach[:, None] + reach[None, :]
+    pairs, dv = set(), np.zeros_like(v0)
+    for grain in range(n):
+        a = int(ids[grain])
+        for key, lambda_n, *lambda_t in entries[start[grain]:start[grain + 1]]:
+            assert 0 <= key < n and key != grain  # a box without walls
+            b = int(ids[key])
+            assert frozenset((a, b)) not in pairs, f"the pair ({a}, {b}) twice"
+            assert gap[a, b] < cut[a, b] + 1e-4, f"the pair ({a}, {b}) was out of reach"
+            pairs.add(frozenset((a, b)))
+            impulse = lambda_n * d[a, b] / dist[a, b] + np.asarray(lambda_t[:3])  # on a; the normal is from b to a
+            dv[a] += inv_m[a] * impulse
+            dv[b] -= inv_m[b] * impulse
+    must = np.triu(gap < cut - 1e-4, 1)
+    assert {frozenset((int(a), int(b))) for a, b in zip(*np.nonzero(must))} <= pairs
+    assert len(pairs) > 100
+    assert np.abs(dv - dv_solver).max() < 1e-5 * np.abs(dv_solver).max()
