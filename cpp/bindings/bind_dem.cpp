@@ -132,8 +132,8 @@ void bind_dem(py::module_& m) {
            [](Simulation& s, const CArray<float>& a) {
              require_shape(a, "positions", -1, 3);
              const std::int64_t n = a.shape(0);
-             if (n != s.size()) s.resize(n);
-             s.forget_warm_starts();
+             if (n != s.size()) s.resize(n);  // which forgets the warm starts too
+             else s.forget_warm_starts();
              from_user(s, s.x, a.data());
            })
       .def("get_positions", [](const Simulation& s) { return rows3(s, s.x); })

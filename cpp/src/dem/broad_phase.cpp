@@ -9,8 +9,9 @@
 // outside it on a non-periodic axis is filed in the nearest boundary cell (it still finds
 // its neighbours, only less efficiently) until check_state() reports it.
 //
-// The sorted copy of (x, radius) is what the pair search reads: the grains of one row of
-// cells are contiguous in it, so the search streams through memory instead of jumping.
+// The sorted copies of (x, radius, reach) are what the pair search reads: the grains of
+// one row of cells are contiguous in them, so the search streams through memory instead
+// of jumping.
 #include <algorithm>
 #include <cmath>
 #include <string>

@@ -44,6 +44,8 @@
 // and tests/toolkit/test_checkpoint.py's resume test will say whether you caught it all.
 #include "peclet/dem/checkpoint.h"
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <string>
 #include <type_traits>
@@ -231,7 +233,7 @@ std::string save_checkpoint(const Simulation& sim) {
   // is followed by its rolling impulse, zero when the memory keeps none.
   for (size_t i = 0; i < sim.cache.size(); ++i) {
     const auto& [key, lambda_n, lambda_t] = sim.cache[i];
-    w.put(key), w.put(lambda_n), w.put(lambda_t), w.put(sim.cache_rolling.empty() ? Vec3{} : sim.cache_rolling[i]);
+    w.put(key), w.put(lambda_n), w.put(lambda_t), w.put(sim.cached_rolling(static_cast<std::int32_t>(i)));
   }
   w.end();
 
@@ -376,6 +378,12 @@ std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) 
     const bool ok = key >= 0 ? key < n : -static_cast<std::int64_t>(key) - 1 < n_parts;
     if (!ok) c.fail("warm-start key " + std::to_string(key) + " names no grain or wall part");
   }
+  // only +0 (what a memory without rolling impulses writes): kept as the empty array,
+  // which writes back the same bytes
+  const auto plus_zero = [](float v) { return v == 0.0f && !std::signbit(v); };
+  if (std::all_of(sim->cache_rolling.begin(), sim->cache_rolling.end(),
+                  [&](Vec3 r) { return plus_zero(r.x) && plus_zero(r.y) && plus_zero(r.z); }))
+    sim->cache_rolling.clear();
   c.finish();
   const auto& cs = sim->cache_start;
   if (!cs.empty()) {

@@ -7,7 +7,8 @@
 // the later grains of its own cell, the next cell of its row, and the nine cells of the
 // row layer above plus three of its own layer. Every pair is then met exactly once, in an
 // order fixed by the grid. Grains are split into fixed chunks of sorted slots whose
-// contacts land in chunk order, so the list is identical for any number of threads. Colouring, warm starting and the solvers see the same rows in the same order.
+// contacts land in chunk order, so the list is identical for any number of threads.
+// Colouring, warm starting and the solvers see the same rows in the same order.
 // The list is also CSR by slot: the pairs of the grain in slot i, which is its a, are
 // [pair_first[i], pair_first[i + 1]); commit_step files warm starts by it.
 //
@@ -55,8 +56,8 @@ inline int offset_cell(int c, int o, int dim, bool periodic) {
   return (k < 0 || k >= dim) ? -1 : k;
 }
 
-// The grains' sorted copies, as the search reads them; padded: four slots may be read
-// from any slot below the end.
+// The grains' sorted copies, as the search reads them; padded: a group of kGroup slots
+// may be read from any slot below the end.
 struct Candidates {
   const Simulation& sim;
   const std::int32_t* sorted;
@@ -69,9 +70,9 @@ struct Candidates {
 // and the slots within reach appended to the chunk's partner list, in order. Keeping the
 // contact arithmetic out of this loop keeps it free of calls and its constants in
 // registers; the arithmetic runs once every contact's place is known.
-class ChunkSearch {
+class ChunkFilter {
  public:
-  ChunkSearch(const Candidates& c, std::vector<std::int32_t>& partners) : c_(c), partners_(partners) {}
+  ChunkFilter(const Candidates& c, std::vector<std::int32_t>& partners) : c_(c), partners_(partners) {}
 
   std::int32_t count() const { return n_; }
 
@@ -115,7 +116,7 @@ class ChunkSearch {
     const float* reach = c_.reach;
     // locals, not members: the integer vector stores below may alias anything, and the
     // loop would reload every member after each of them
-    std::int32_t* hits = partners_.data();
+    std::int32_t* partners = partners_.data();
 #if defined(__AVX2__)
     // eight slots at once; the same float operations per lane
     const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
@@ -140,7 +141,7 @@ class ChunkSearch {
       const int mask = _mm256_movemask_ps(_mm256_cmp_ps(d2, _mm256_mul_ps(reach_ab, reach_ab), _CMP_NGE_US)) &
                        ((1 << std::min(j1 - j, 8)) - 1);
       const __m256i lanes = _mm256_and_si256(_mm256_srlv_epi32(_mm256_set1_epi32(kLanesOf8[mask]), shifts), nibble);
-      _mm256_storeu_si256(reinterpret_cast<__m256i*>(hits + n), _mm256_add_epi32(_mm256_set1_epi32(j), lanes));
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(partners + n), _mm256_add_epi32(_mm256_set1_epi32(j), lanes));
       n += kCountOf8[mask];
     }
 #elif defined(PECLET_SIMD_SSE2)
@@ -165,7 +166,7 @@ class ChunkSearch {
                        kFirstLanes[std::min(j1 - j, 4)];
       // append the passing slots without a branch: their lane numbers, packed by a table
       const __m128i lanes = _mm_load_si128(reinterpret_cast<const __m128i*>(kPacked[mask]));
-      _mm_storeu_si128(reinterpret_cast<__m128i*>(hits + n), _mm_add_epi32(_mm_set1_epi32(j), lanes));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(partners + n), _mm_add_epi32(_mm_set1_epi32(j), lanes));
       n += kPopCount[mask];
     }
 #else
@@ -173,7 +174,7 @@ class ChunkSearch {
       Vec3 d = xa_ - c_.at(j);
       if (Periodic) d = minimum_image(c_.sim, d);
       const float reach_ab = ra_ + c_.radius[j] + ma_ + reach[j];
-      if (!(dot(d, d) >= reach_ab * reach_ab)) hits[n++] = j;
+      if (!(dot(d, d) >= reach_ab * reach_ab)) partners[n++] = j;
     }
 #endif
     return n;
@@ -234,7 +235,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
     std::int32_t range_lo[27], range_hi[27];
     int n_ranges = 0;
     std::int32_t current = -1;
-    ChunkSearch search(cand, s.pair_partners[static_cast<size_t>(chunk)]);
+    ChunkFilter search(cand, s.pair_partners[static_cast<size_t>(chunk)]);
     for (std::int64_t slot = lo; slot < hi; ++slot) {
       const std::int32_t cell = s.cell_of[s.sorted[slot]];
       if (cell != current) {

@@ -110,9 +110,9 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   // oriented for a. The pair list is CSR by the slot of a (contacts.cpp), which is the
   // new numbering; a grain's entries are its pairs in list order, then its wall contacts,
   // which are few and placed by a serial count. So the pairs are written in list order,
-  // grain by grain, each entry after the one before, and each thread's grains are the
-  // lower or upper part of the domain, whose rows it swept; the rows are read through
-  // contact_row.
+  // grain by grain, each entry after the one before, reading each contact's row through
+  // contact_row. (A thread's run of grains lies mostly in the slabs whose rows it swept,
+  // which helps its cache; the result does not depend on it.)
   const auto& contacts = s.contacts;
   const std::int64_t n_pairs = s.n_particle_contacts;
   const auto n_walls = static_cast<std::int64_t>(contacts.size()) - n_pairs;

@@ -206,8 +206,8 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   const std::int64_t n = sim.size();
   const std::int64_t n_chunks = (n + kWallChunk - 1) / kWallChunk;
   // per chunk, kept between steps (lists past the count keep their memory)
-  if (s.chunks.size() < static_cast<size_t>(n_chunks)) s.chunks.resize(static_cast<size_t>(n_chunks));
-  auto& chunks = s.chunks;
+  if (s.wall_chunks.size() < static_cast<size_t>(n_chunks)) s.wall_chunks.resize(static_cast<size_t>(n_chunks));
+  auto& chunks = s.wall_chunks;
   std::vector<std::int64_t> bad_grain(static_cast<size_t>(std::max<std::int64_t>(n_chunks, 1)), -1);
   std::vector<std::int32_t> bad_part(bad_grain.size(), -1);
   if (!sim.parts.empty()) {

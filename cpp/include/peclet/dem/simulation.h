@@ -205,9 +205,11 @@ class Simulation {
   // step, under one of its grains, oriented for that grain (step.cpp)
   std::vector<std::int32_t> cache_start;
   std::vector<CacheEntry> cache;
-  // each entry's rolling impulse, or empty (all zero): a step without rolling rows leaves
-  // it empty, 12 bytes a contact that a simulation without rolling resistance does not write
+  // each entry's rolling impulse, or empty when all are zero: a step without rolling rows
+  // leaves it empty (12 bytes a contact that a simulation without rolling resistance does
+  // not write), and so does a checkpoint that holds only zeros
   std::vector<Vec3> cache_rolling;
+  Vec3 cached_rolling(std::int32_t entry) const { return cache_rolling.empty() ? Vec3{} : cache_rolling[entry]; }
   float cache_dt = 0.0f;
   void forget_warm_starts();  // empties the memory: grains replaced, wall parts renumbered
 
@@ -237,7 +239,7 @@ class Simulation {
     std::vector<std::int32_t> slab_rows;   // row range of each slab, in sweep order (kLanes multiples)
     std::int32_t n_even_slabs = 0;         // sweep order: even slabs, then odd slabs
     std::vector<std::int32_t> row_contact; // canonical contact of each row, or -1 for padding
-    std::vector<std::int32_t> contact_row; // the row of each contact (velocity_solver.cpp)
+    std::vector<std::int32_t> contact_row; // the row of each contact (set by the row build)
     std::vector<WarmStart> warm;           // each contact's warm start (velocity_solver.cpp)
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
@@ -256,7 +258,7 @@ class Simulation {
     // partition_contacts' working arrays
     std::vector<std::int32_t> by_slab, last_slab, last_block;
     std::vector<std::vector<std::int32_t>> packed;
-    std::vector<std::vector<ContactPoint>> chunks;  // the wall search's, per fixed chunk of grains
+    std::vector<std::vector<ContactPoint>> wall_chunks;  // the wall search's, per fixed chunk of grains
     std::vector<std::vector<std::int32_t>> pair_partners;  // the pair search's, per chunk (contacts.cpp)
     // the next state's arrays that commit_step cannot write in place (new storage order)
     struct {
