@@ -228,14 +228,15 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   };
 
   s.pair_first.resize(static_cast<size_t>(n) + 1);
-  // the filter: each slot's partners, and in pair_first their count
-  std::vector<std::int32_t> chunk_first(static_cast<size_t>(n_chunks) + 1, 0);
+  // the filter: each slot's partners, and in pair_first their count; chunk_start[c + 1]
+  // gets chunk c's count, and the prefix sum below makes it each chunk's first pair
+  std::vector<std::int32_t> chunk_start(static_cast<size_t>(n_chunks) + 1, 0);
   parallel_blocks(sim.threads, n, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
     // slot ranges of the current cell's neighbour cells, recomputed when the cell changes
     std::int32_t range_lo[27], range_hi[27];
     int n_ranges = 0;
     std::int32_t current = -1;
-    ChunkFilter search(cand, s.pair_partners[static_cast<size_t>(chunk)]);
+    ChunkFilter filter(cand, s.pair_partners[static_cast<size_t>(chunk)]);
     for (std::int64_t slot = lo; slot < hi; ++slot) {
       const std::int32_t cell = s.cell_of[s.sorted[slot]];
       if (cell != current) {
@@ -298,8 +299,8 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
       }
       // the half stencil starts with the own cell's later grains, joined with the first
       // neighbour range when that continues them (usually the next cell)
-      search.begin_grain(slot);
-      const std::int32_t first = search.count();
+      filter.begin_grain(slot);
+      const std::int32_t first = filter.count();
       std::int32_t j0 = 0, j1 = 0;
       int k = 0;
       if (half) {
@@ -308,25 +309,25 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
         if (n_ranges > 0 && range_lo[0] == j1) j1 = range_hi[k++];
       }
       for (;;) {
-        search.scan(j0, j1);
+        filter.scan(j0, j1);
         if (k == n_ranges) break;
         j0 = range_lo[k];
         j1 = range_hi[k++];
       }
-      if (!half) search.keep_greater(slot, first);
-      s.pair_first[slot] = search.count() - first;
+      if (!half) filter.keep_greater(slot, first);
+      s.pair_first[slot] = filter.count() - first;
     }
-    chunk_first[chunk + 1] = search.count();
+    chunk_start[chunk + 1] = filter.count();
   });
   (void)ctx;
-  for (std::int64_t c = 0; c < n_chunks; ++c) chunk_first[c + 1] += chunk_first[c];
-  s.n_particle_contacts = chunk_first[n_chunks];
+  for (std::int64_t c = 0; c < n_chunks; ++c) chunk_start[c + 1] += chunk_start[c];
+  s.n_particle_contacts = chunk_start[n_chunks];
   s.contacts.resize(static_cast<size_t>(s.n_particle_contacts));
   // the arithmetic: every contact in its place, and the counts per slot become the first
   // contact of each slot
   parallel_blocks(sim.threads, n, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
     const std::int32_t* partner = s.pair_partners[static_cast<size_t>(chunk)].data();
-    std::int32_t at = chunk_first[chunk];
+    std::int32_t at = chunk_start[chunk];
     for (std::int64_t i = lo; i < hi; ++i) {
       const std::int32_t count = std::exchange(s.pair_first[i], at), a = cand.sorted[i];
       const Vec3 xa = cand.at(static_cast<std::int32_t>(i));
