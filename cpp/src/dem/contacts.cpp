@@ -20,15 +20,16 @@
 // discovering them overlapped on the next one.
 //
 // The search runs in two passes over fixed chunks of slots. A filter decides which slots
-// are within reach of each grain and records them, 4 bytes each, with a count per slot;
-// the counts give every contact its place in the list, and the contact arithmetic (for
-// about one candidate in ten) writes each there. Buffering whole contacts per chunk and
-// concatenating them had cost a 32-byte write and a copy per contact; without them the
-// pair search takes 0.83 of its time. With SSE2 the filter tests four consecutive slots
-// at once (eight with AVX2), read straight from the sorted copies, which are
-// structure-of-arrays for that (x, y, z, radius, reach; a group's worth of padding), lane
-// by lane with the scalar test's float operations in the scalar order, so it passes
-// exactly the candidates the scalar test passes.
+// are within reach of each grain and records them, a group of consecutive slots and a bit
+// mask at a time (8 bytes), with a count per slot; the counts give every contact its
+// place in the list, and the contact arithmetic (for about one candidate in ten) writes
+// each there. Buffering whole contacts per chunk and concatenating them had cost a 32-byte
+// write and a copy per contact; without them the pair search takes 0.83 of its time, and
+// masks instead of the passing slots another 0.91 at one thread. With SSE2 the filter
+// tests four consecutive slots at once (eight with AVX2), read straight from the sorted
+// copies, which are structure-of-arrays for that (x, y, z, radius, reach; a group's worth
+// of padding), lane by lane with the scalar test's float operations in the scalar order,
+// so it passes exactly the candidates the scalar test passes.
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -67,14 +68,18 @@ struct Candidates {
 };
 
 // The filter of a chunk's grains, one grain a at a time: a's candidate ranges are tested
-// and the slots within reach appended to the chunk's partner list, in order. Keeping the
-// contact arithmetic out of this loop keeps it free of calls and its constants in
-// registers; the arithmetic runs once every contact's place is known.
+// a group of kGroup consecutive slots at a time, and every group with a slot within reach
+// is appended to the chunk's list as its first slot and a bit mask of the passing slots.
+// Storing the mask, not the passing slots, takes a lane table, a shift and a 32-byte store
+// off each group. Keeping the contact arithmetic out of this loop keeps it free of calls
+// and its constants in registers; the arithmetic runs once every contact's place is
+// known, and expands the masks.
 class ChunkFilter {
  public:
-  ChunkFilter(const Candidates& c, std::vector<std::int32_t>& partners) : c_(c), partners_(partners) {}
+  ChunkFilter(const Candidates& c, std::vector<PartnerGroup>& groups) : c_(c), groups_(groups) {}
 
-  std::int32_t count() const { return n_; }
+  std::int32_t groups() const { return n_; }
+  std::int32_t contacts() const { return contacts_; }
 
   // Makes the grain in `slot` the one whose candidates scan() filters.
   void begin_grain(std::int64_t slot) {
@@ -83,40 +88,47 @@ class ChunkFilter {
     ma_ = c_.reach[slot];
   }
 
-  // Appends the candidates j0 <= j < j1 of the current grain that are within reach.
+  // Appends the groups of the candidates j0 <= j < j1 of the current grain that are within reach.
   void scan(std::int32_t j0, std::int32_t j1) {
-    const size_t need = static_cast<size_t>(n_) + static_cast<size_t>(j1 - j0) + (kGroup - 1);
-    if (need > partners_.size()) partners_.resize(std::max(need, 2 * partners_.size()));
-    n_ = c_.any_periodic ? filter<true>(j0, j1, n_) : filter<false>(j0, j1, n_);
+    const size_t need = static_cast<size_t>(n_) + static_cast<size_t>((j1 - j0 + kGroup - 1) / kGroup) + 1;
+    if (need > groups_.size()) groups_.resize(std::max(need, 2 * groups_.size()));
+    if (c_.any_periodic) filter<true>(j0, j1);
+    else filter<false>(j0, j1);
   }
 
-  // Keeps only the partners from `first` on whose grain index is above a's (the full
+  // Keeps only the partners from group `first` on whose grain index is above a's (the full
   // stencil meets every pair twice).
   void keep_greater(std::int64_t slot, std::int32_t first) {
     const std::int32_t a = c_.sorted[slot];
     std::int32_t kept = first;
-    for (std::int32_t k = first; k < n_; ++k)
-      if (c_.sorted[partners_[k]] > a) partners_[kept++] = partners_[k];
+    for (std::int32_t k = first; k < n_; ++k) {
+      PartnerGroup g = groups_[k];
+      for (std::uint32_t m = g.mask; m != 0; m &= m - 1) {
+        const int l = lowest_set_bit(m);
+        if (!(c_.sorted[g.first + l] > a)) g.mask &= ~(std::uint32_t{1} << l), --contacts_;
+      }
+      if (g.mask != 0) groups_[kept++] = g;
+    }
     n_ = kept;
   }
 
  private:
   const Candidates& c_;
-  // a group stores kGroup entries, passing or not, so the list is kept that much longer
-  // than its count; never shrunk
-  std::vector<std::int32_t>& partners_;
-  std::int32_t n_ = 0;
+  // a group is stored whether it passes or not (and kept only if it does), so the list is
+  // kept one longer than its count; never shrunk
+  std::vector<PartnerGroup>& groups_;
+  std::int32_t n_ = 0, contacts_ = 0;
   Vec3 xa_;
   float ra_ = 0.0f, ma_ = 0.0f;
 
-  // Appends the slots of [j0, j1) within reach to the list, which holds n; returns the
-  // new count.
+  // Appends the groups of [j0, j1) with a slot within reach.
   template <bool Periodic>
-  std::int32_t filter(std::int32_t j0, std::int32_t j1, std::int32_t n) {
+  void filter(std::int32_t j0, std::int32_t j1) {
     const float* reach = c_.reach;
-    // locals, not members: the integer vector stores below may alias anything, and the
-    // loop would reload every member after each of them
-    std::int32_t* partners = partners_.data();
+    // locals, not members: stores through the list may alias anything, and the loop would
+    // reload every member after each of them
+    PartnerGroup* groups = groups_.data();
+    std::int32_t n = n_, contacts = contacts_;
 #if defined(__AVX2__)
     // eight slots at once; the same float operations per lane
     const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
@@ -124,8 +136,6 @@ class ChunkFilter {
     const bool wrap_x = c_.sim.periodic[0], wrap_y = c_.sim.periodic[1], wrap_z = c_.sim.periodic[2];
     const __m256 ax = _mm256_set1_ps(xa_.x), ay = _mm256_set1_ps(xa_.y), az = _mm256_set1_ps(xa_.z);
     const __m256 ra = _mm256_set1_ps(ra_), ma = _mm256_set1_ps(ma_);
-    const __m256i nibble = _mm256_set1_epi32(15);
-    const __m256i shifts = _mm256_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28);
     for (std::int32_t j = j0; j < j1; j += 8) {
       __m256 dx = _mm256_sub_ps(ax, _mm256_loadu_ps(xs + j));
       __m256 dy = _mm256_sub_ps(ay, _mm256_loadu_ps(ys + j));
@@ -138,11 +148,13 @@ class ChunkFilter {
       const __m256 reach_ab = _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(ra, _mm256_loadu_ps(radius + j)), ma),
                                             _mm256_loadu_ps(reach + j));
       const __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)), _mm256_mul_ps(dz, dz));
-      const int mask = _mm256_movemask_ps(_mm256_cmp_ps(d2, _mm256_mul_ps(reach_ab, reach_ab), _CMP_NGE_US)) &
-                       ((1 << std::min(j1 - j, 8)) - 1);
-      const __m256i lanes = _mm256_and_si256(_mm256_srlv_epi32(_mm256_set1_epi32(kLanesOf8[mask]), shifts), nibble);
-      _mm256_storeu_si256(reinterpret_cast<__m256i*>(partners + n), _mm256_add_epi32(_mm256_set1_epi32(j), lanes));
-      n += kCountOf8[mask];
+      // !(d2 >= reach^2), as the scalar test reads; lanes past j1 are dropped
+      const auto mask = static_cast<std::uint32_t>(
+          _mm256_movemask_ps(_mm256_cmp_ps(d2, _mm256_mul_ps(reach_ab, reach_ab), _CMP_NGE_US)) &
+          ((1 << std::min(j1 - j, 8)) - 1));
+      groups[n] = {j, mask};
+      n += mask != 0;
+      contacts += kPopCount[mask];
     }
 #elif defined(PECLET_SIMD_SSE2)
     const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
@@ -162,48 +174,31 @@ class ChunkFilter {
       const __m128 reach_ab = _mm_add_ps(_mm_add_ps(_mm_add_ps(ra, r), ma), _mm_loadu_ps(reach + j));
       const __m128 d2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
       // !(d2 >= reach^2), as the scalar test reads; lanes past j1 are dropped
-      const int mask = _mm_movemask_ps(_mm_cmpnge_ps(d2, _mm_mul_ps(reach_ab, reach_ab))) &
-                       kFirstLanes[std::min(j1 - j, 4)];
-      // append the passing slots without a branch: their lane numbers, packed by a table
-      const __m128i lanes = _mm_load_si128(reinterpret_cast<const __m128i*>(kPacked[mask]));
-      _mm_storeu_si128(reinterpret_cast<__m128i*>(partners + n), _mm_add_epi32(_mm_set1_epi32(j), lanes));
-      n += kPopCount[mask];
+      const auto mask = static_cast<std::uint32_t>(_mm_movemask_ps(_mm_cmpnge_ps(d2, _mm_mul_ps(reach_ab, reach_ab))) &
+                                                   ((1 << std::min(j1 - j, 4)) - 1));
+      groups[n] = {j, mask};
+      n += mask != 0;
+      contacts += kPopCount[mask];
     }
 #else
     for (std::int32_t j = j0; j < j1; ++j) {
       Vec3 d = xa_ - c_.at(j);
       if (Periodic) d = minimum_image(c_.sim, d);
       const float reach_ab = ra_ + c_.radius[j] + ma_ + reach[j];
-      if (!(dot(d, d) >= reach_ab * reach_ab)) partners[n++] = j;
+      if (!(dot(d, d) >= reach_ab * reach_ab)) groups[n++] = {j, 1u}, ++contacts;
     }
 #endif
-    return n;
+    n_ = n;
+    contacts_ = contacts;
   }
 
-#if defined(__AVX2__)
-  // for an 8-bit mask: its set lanes' numbers, one per nibble from the lowest, and their count
-  static constexpr auto kLanesOf8 = [] {
-    std::array<std::uint32_t, 256> t{};
-    for (int m = 0; m < 256; ++m)
-      for (int l = 0, k = 0; l < 8; ++l)
-        if (m >> l & 1) t[m] |= static_cast<std::uint32_t>(l) << (4 * k++);
+  // the number of set bits of a group's mask
+  static constexpr auto kPopCount = [] {
+    std::array<std::uint8_t, 1 << kGroup> t{};
+    for (int m = 0; m < (1 << kGroup); ++m)
+      for (int l = 0; l < kGroup; ++l) t[m] += m >> l & 1;
     return t;
   }();
-  static constexpr auto kCountOf8 = [] {
-    std::array<std::uint8_t, 256> t{};
-    for (int m = 0; m < 256; ++m)
-      for (int l = 0; l < 8; ++l) t[m] += m >> l & 1;
-    return t;
-  }();
-#elif defined(PECLET_SIMD_SSE2)
-  // for a 4-bit mask: the numbers of its set lanes, in order, and how many there are
-  alignas(16) static constexpr std::int32_t kPacked[16][4] = {
-      {0, 0, 0, 0}, {0, 0, 0, 0}, {1, 0, 0, 0}, {0, 1, 0, 0}, {2, 0, 0, 0}, {0, 2, 0, 0},
-      {1, 2, 0, 0}, {0, 1, 2, 0}, {3, 0, 0, 0}, {0, 3, 0, 0}, {1, 3, 0, 0}, {0, 1, 3, 0},
-      {2, 3, 0, 0}, {0, 2, 3, 0}, {1, 2, 3, 0}, {0, 1, 2, 3}};
-  static constexpr int kPopCount[16] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4};
-  static constexpr int kFirstLanes[5] = {0, 1, 3, 7, 15};  // the lanes below a count
-#endif
 };
 
 }  // namespace
@@ -212,7 +207,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const std::int64_t n = sim.size();
   const std::int64_t n_chunks = (n + kPairChunk - 1) / kPairChunk;
-  if (s.pair_partners.size() < static_cast<size_t>(n_chunks)) s.pair_partners.resize(static_cast<size_t>(n_chunks));
+  if (s.pair_groups.size() < static_cast<size_t>(n_chunks)) s.pair_groups.resize(static_cast<size_t>(n_chunks));
   // padding: a group read from a range's last slot stays in bounds
   for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach})
     v->resize(static_cast<size_t>(n) + kGroup - 1);
@@ -228,15 +223,15 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   };
 
   s.pair_first.resize(static_cast<size_t>(n) + 1);
-  // the filter: each slot's partners, and in pair_first their count; chunk_start[c + 1]
-  // gets chunk c's count, and the prefix sum below makes it each chunk's first pair
+  // the filter: each slot's partner groups, and in pair_first their count; chunk_start[c + 1]
+  // gets chunk c's number of pairs, and the prefix sum below makes it each chunk's first pair
   std::vector<std::int32_t> chunk_start(static_cast<size_t>(n_chunks) + 1, 0);
   parallel_blocks(sim.threads, n, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
     // slot ranges of the current cell's neighbour cells, recomputed when the cell changes
     std::int32_t range_lo[27], range_hi[27];
     int n_ranges = 0;
     std::int32_t current = -1;
-    ChunkFilter filter(cand, s.pair_partners[static_cast<size_t>(chunk)]);
+    ChunkFilter filter(cand, s.pair_groups[static_cast<size_t>(chunk)]);
     for (std::int64_t slot = lo; slot < hi; ++slot) {
       const std::int32_t cell = s.cell_of[s.sorted[slot]];
       if (cell != current) {
@@ -300,7 +295,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
       // the half stencil starts with the own cell's later grains, joined with the first
       // neighbour range when that continues them (usually the next cell)
       filter.begin_grain(slot);
-      const std::int32_t first = filter.count();
+      const std::int32_t first = filter.groups();
       std::int32_t j0 = 0, j1 = 0;
       int k = 0;
       if (half) {
@@ -315,9 +310,9 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
         j1 = range_hi[k++];
       }
       if (!half) filter.keep_greater(slot, first);
-      s.pair_first[slot] = filter.count() - first;
+      s.pair_first[slot] = filter.groups() - first;
     }
-    chunk_start[chunk + 1] = filter.count();
+    chunk_start[chunk + 1] = filter.contacts();
   });
   (void)ctx;
   for (std::int64_t c = 0; c < n_chunks; ++c) chunk_start[c + 1] += chunk_start[c];
@@ -326,21 +321,22 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   // the arithmetic: every contact in its place, and the counts per slot become the first
   // contact of each slot
   parallel_blocks(sim.threads, n, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
-    const std::int32_t* partner = s.pair_partners[static_cast<size_t>(chunk)].data();
+    const PartnerGroup* group = s.pair_groups[static_cast<size_t>(chunk)].data();
     std::int32_t at = chunk_start[chunk];
     for (std::int64_t i = lo; i < hi; ++i) {
-      const std::int32_t count = std::exchange(s.pair_first[i], at), a = cand.sorted[i];
+      const std::int32_t n_groups = std::exchange(s.pair_first[i], at), a = cand.sorted[i];
       const Vec3 xa = cand.at(static_cast<std::int32_t>(i));
       const float ra = cand.radius[i];
-      for (std::int32_t e = 0; e < count; ++e) {
-        const std::int32_t j = *partner++;
-        Vec3 d = xa - cand.at(j);
-        if (cand.any_periodic) d = minimum_image(sim, d);
-        const float rb = cand.radius[j];
-        const float dist = std::sqrt(dot(d, d));
-        s.contacts[at++] = {a, cand.sorted[j], dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f},
-                            dist - ra - rb, ra, rb};
-      }
+      for (const PartnerGroup* end = group + n_groups; group != end; ++group)
+        for (std::uint32_t m = group->mask; m != 0; m &= m - 1) {
+          const std::int32_t j = group->first + lowest_set_bit(m);
+          Vec3 d = xa - cand.at(j);
+          if (cand.any_periodic) d = minimum_image(sim, d);
+          const float rb = cand.radius[j];
+          const float dist = std::sqrt(dot(d, d));
+          s.contacts[at++] = {a, cand.sorted[j], dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f},
+                              dist - ra - rb, ra, rb};
+        }
     }
   });
   s.pair_first[n] = static_cast<std::int32_t>(s.n_particle_contacts);

@@ -139,6 +139,13 @@ struct alignas(32) PositionBlock {
   float pair[kLanes];            // 1 for a grain pair, 0 for a wall contact or padding
 };
 
+// The pair search's filter output (contacts.cpp): consecutive candidate slots from
+// `first`, bit l of `mask` set where slot first + l is within reach.
+struct PartnerGroup {
+  std::int32_t first;
+  std::uint32_t mask;
+};
+
 struct CacheEntry {  // warm-start memory of one contact (its rolling impulse: cache_rolling)
   std::int32_t second;  // the other grain, or -(1 + part)
   float lambda_n;
@@ -259,7 +266,7 @@ class Simulation {
     std::vector<std::int32_t> by_slab, last_slab, last_block;
     std::vector<std::vector<std::int32_t>> packed;
     std::vector<std::vector<ContactPoint>> wall_chunks;  // the wall search's, per fixed chunk of grains
-    std::vector<std::vector<std::int32_t>> pair_partners;  // the pair search's, per chunk (contacts.cpp)
+    std::vector<std::vector<PartnerGroup>> pair_groups;  // the pair search's, per chunk (contacts.cpp)
     // the next state's arrays that commit_step cannot write in place (new storage order)
     struct {
       std::vector<Quat> q;
