@@ -86,12 +86,15 @@ struct alignas(16) PointRadius {  // 16 bytes: the position solver's view
 
 // Narrow-phase output, in canonical order (contacts.cpp, walls.cpp). b >= 0: a grain
 // pair; b < 0: grain a against wall part -(1 + b).
-struct ContactPoint {
+// Eight 4-byte fields, 16-byte aligned: the row build reads eight of them as one 8x8
+// transpose (velocity_solver.cpp).
+struct alignas(16) ContactPoint {
   std::int32_t a, b;
   Vec3 n;       // unit normal, pointing from b (or the wall) to a
   float gap;    // surface separation at detection (negative = overlap)
   float ra, rb; // centre-to-contact distances along -n (a) and +n (b; 0 for walls)
 };
+static_assert(sizeof(ContactPoint) == 32, "a contact is eight 4-byte fields");
 
 // The velocity solver's rows, kLanes to a block in structure-of-arrays form: lane l of
 // every field is row l of the block. The rows of one block share no grain
