@@ -103,16 +103,19 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
     }
     s.cell_of[i] = static_cast<std::int32_t>(idx[0] + s.dims[0] * (idx[1] + static_cast<std::int64_t>(s.dims[1]) * idx[2]));
   });
-  s.cell_start.assign(static_cast<size_t>(n_cells) + 1, 0);
-  for (std::int64_t i = 0; i < n; ++i) ++s.cell_start[s.cell_of[i] + 1];
-  for (std::int64_t c = 0; c < n_cells; ++c) s.cell_start[c + 1] += s.cell_start[c];
+  // The counting sort without a copy of the offsets: counted two places up and summed,
+  // cell_start[c + 1] is cell c's first slot, the cursor that the fill advances to its
+  // end, which is cell c + 1's first slot; so the fill leaves cell_start[c] = first slot
+  // of cell c. (One extra entry for the counts of the last cell.)
+  auto& start = s.cell_start;
+  start.assign(static_cast<size_t>(n_cells) + 2, 0);
+  for (std::int64_t i = 0; i < n; ++i) ++start[s.cell_of[i] + 2];
+  for (std::int64_t c = 2; c <= n_cells; ++c) start[c] += start[c - 1];
   s.sorted.resize(static_cast<size_t>(n));
   for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach})
     v->resize(static_cast<size_t>(n));
-  {
-    std::vector<std::int32_t> fill(s.cell_start.begin(), s.cell_start.end() - 1);
-    for (std::int64_t i = 0; i < n; ++i) s.sorted[fill[s.cell_of[i]]++] = static_cast<std::int32_t>(i);
-  }
+  for (std::int64_t i = 0; i < n; ++i) s.sorted[start[s.cell_of[i] + 1]++] = static_cast<std::int32_t>(i);
+  start.pop_back();
   // the copies are gathered in parallel: the serial pass above writes one index a grain
   parallel_for(sim.threads, n, [&](std::int64_t slot) {
     const std::int32_t i = s.sorted[slot];
