@@ -14,6 +14,7 @@
 // of jumping.
 #include <algorithm>
 #include <cmath>
+#include <initializer_list>
 #include <string>
 
 #include "step.h"

@@ -107,8 +107,7 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
   }
   // pack each slab into blocks, even slabs together, then odd slabs
   const std::int64_t n = sim.size();
-  s.last_slab.assign(static_cast<size_t>(n), -1);
-  s.last_block.resize(static_cast<size_t>(n));
+  s.grain_marks.assign(static_cast<size_t>(n) + 2, GrainMark{-1, 0});
   auto& packed = s.packed;
   packed.resize(static_cast<size_t>(n_slabs));
   s.n_even_slabs = (n_slabs + 1) / 2;
@@ -124,7 +123,7 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
           [&](std::int64_t i) {  // b < 0: a wall, no grain
             return std::pair{s.contacts[contact[i]].a, s.contacts[contact[i]].b};
           },
-          [&](std::int64_t i) { return contact[i]; }, k, s.last_slab, s.last_block, packed[k]);
+          [&](std::int64_t i) { return contact[i]; }, k, s.grain_marks, packed[k]);
     });
   }
   // sweep order: even slabs, then odd

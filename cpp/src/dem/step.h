@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <initializer_list>
 #include <vector>
 
 #include "peclet/core/simd.h"
@@ -63,12 +62,14 @@ inline int lowest_set_bit(std::uint64_t m) {
 // Packs items 0..count-1, in order, into blocks of kLanes that share no grain, keeping
 // each grain's items in their order (the rule and why: partition.cpp). grains(i) gives
 // item i's two grains (-1: none), id(i) what its lane stores; out gets kLanes entries per
-// block, -1 for padding. last_stamp/last_block remember, per grain, the latest block of
-// the packing named `stamp` that holds it: packings that may share a grain need distinct
-// stamps and must not run at the same time.
+// block, -1 for padding. marks remember, per grain, the latest block of the packing named
+// `stamp` that holds it: packings that may share a grain need distinct stamps and must
+// not run at the same time. Past the grains' marks are two more: one that no packing
+// writes, read for a missing grain, and one that none reads, written for it, so every
+// look-up and update is a plain load and store (a branch on "seen in this packing yet"
+// missed once per grain).
 template <class Grains, class Id>
-void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stamp,
-                 std::vector<std::int32_t>& last_stamp, std::vector<std::int32_t>& last_block,
+void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stamp, std::vector<GrainMark>& marks,
                  std::vector<std::int32_t>& out) {
   constexpr int kOpenWindow = 64;  // bits of the open-block mask
   // items placed in each open block, at blk % kOpenWindow: a block is only touched while
@@ -78,7 +79,11 @@ void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stam
   std::uint64_t open = 0;  // bit i: block base + i is open
   std::int32_t base = 0;
   out.clear();
-  const auto last = [&](std::int32_t g) { return g >= 0 && last_stamp[g] == stamp ? last_block[g] : -1; };
+  const auto unread = static_cast<std::int32_t>(marks.size()) - 2, unwritten = unread + 1;
+  const auto last = [&](std::int32_t g) {
+    const GrainMark m = marks[g >= 0 ? g : unread];
+    return m.stamp == stamp ? m.block : -1;
+  };
   for (std::int64_t i = 0; i < count; ++i) {
     const auto [a, b] = grains(i);
     const int skip = std::max(last(a), last(b)) + 1 - base;  // open blocks before this are taken
@@ -100,11 +105,8 @@ void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stam
     }
     std::int32_t& placed = fill[blk % kOpenWindow];
     out[static_cast<size_t>(blk) * kLanes + placed] = id(i);
-    for (const std::int32_t g : {a, b})
-      if (g >= 0) {
-        last_stamp[g] = stamp;
-        last_block[g] = blk;
-      }
+    marks[a >= 0 ? a : unwritten] = {stamp, blk};
+    marks[b >= 0 ? b : unwritten] = {stamp, blk};
     if (++placed == kLanes) open &= ~(std::uint64_t{1} << (blk - base));
   }
   out.resize(static_cast<size_t>(n_blocks) * kLanes);

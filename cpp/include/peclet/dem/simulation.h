@@ -149,6 +149,11 @@ struct PartnerGroup {
   std::uint32_t mask;
 };
 
+// Of one grain, the latest block of the row packing named `stamp` that holds it (step.h).
+struct GrainMark {
+  std::int32_t stamp, block;
+};
+
 struct CacheEntry {  // warm-start memory of one contact (its rolling impulse: cache_rolling)
   std::int32_t second;  // the other grain, or -(1 + part)
   float lambda_n;
@@ -266,7 +271,8 @@ class Simulation {
     std::vector<std::vector<std::int32_t>> impact_colliding, impact_packed;
     float margin = 0.0f;  // the largest per-grain reach
     // partition_contacts' working arrays
-    std::vector<std::int32_t> by_slab, last_slab, last_block;
+    std::vector<std::int32_t> by_slab;
+    std::vector<GrainMark> grain_marks;  // pack_blocks' (step.h): a grain's latest block
     std::vector<std::vector<std::int32_t>> packed;
     std::vector<std::vector<ContactPoint>> wall_chunks;  // the wall search's, per fixed chunk of grains
     std::vector<std::vector<PartnerGroup>> pair_groups;  // the pair search's, per chunk (contacts.cpp)
