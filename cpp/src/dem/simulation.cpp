@@ -77,7 +77,10 @@ std::int32_t Simulation::add_wall(const std::int32_t* ints, const float* reals, 
   wall.friction = friction;
   const auto id = static_cast<std::int32_t>(walls.size());
   wall.first_part = static_cast<std::int32_t>(parts.size());
-  for (auto& part : split_wall(wall, id)) parts.push_back(std::move(part));
+  for (auto& part : split_wall(wall, id)) {
+    part.placement = ++placements;
+    parts.push_back(std::move(part));
+  }
   wall.num_parts = static_cast<std::int32_t>(parts.size()) - wall.first_part;
   walls.push_back(std::move(wall));
   forget_warm_starts();  // wall part keys are renumbered
@@ -92,7 +95,11 @@ void Simulation::set_wall_transform(std::int32_t id, Vec3 t, Quat rot) {
   placement.rot = to_matrix(rot);
   placement.t = t;
   wall.full.place(placement);
-  for (std::int32_t k = 0; k < wall.num_parts; ++k) parts[wall.first_part + k].program.place(placement);
+  for (std::int32_t k = 0; k < wall.num_parts; ++k) {
+    WallPart& part = parts[wall.first_part + k];
+    part.program.place(placement);
+    part.placement = ++placements;
+  }
 }
 
 float Simulation::wall_sdf(std::int32_t id, Vec3 p, geom::EvalScratch& es) const {

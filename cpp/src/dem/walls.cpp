@@ -35,7 +35,11 @@
 // of every occupied block, and where that value exceeds the block's largest cutoff by the
 // half diagonal (plus a float-rounding slack far above the actual rounding) no grain of
 // the block can touch the part and none evaluates it. The contacts are exactly the ones
-// a full evaluation finds; for the page's column it makes about 3x fewer evaluations. A
+// a full evaluation finds (tests/dem/test_wall_search.py); for the page's column it makes
+// about 3x fewer evaluations. The grid keeps its size from step to step while the cells
+// allow, and a part that has not moved since the last step (a container, a floor) keeps
+// its values at the block centres: in the page's column the container's two parts are
+// evaluated at about 15 newly occupied blocks a step instead of all 2 300. A
 // culled part is not evaluated at those grains, so its NaN check (below) only covers the
 // grains it is evaluated for, as with the box culling.
 #include <algorithm>
@@ -94,10 +98,12 @@ constexpr std::int64_t kWallChunk = 512;
 
 namespace {
 
-// Block culling (see the essay): cubic blocks of kBlockCells broad-phase cells tile the
-// domain from its low corner; parts past the first kBlockParts are never block culled.
+// Block culling (see the essay): cubic blocks of about kBlockCells broad-phase cells tile
+// the domain from its low corner; parts past the first kBlockParts are never block culled,
+// and the values of the first kCachedParts are kept while they do not move.
 constexpr float kBlockCells = 2.0f;
 constexpr size_t kBlockParts = 64;
+constexpr size_t kCachedParts = 8;
 constexpr std::int64_t kBlockChunk = 64;
 // float rounding allowance, relative to the magnitudes involved (errors are ~2^-20)
 constexpr float kBlockSlack = 1.0f / 4096.0f;
@@ -107,7 +113,7 @@ struct BlockGrid {
   float size, inv_size;
   std::int64_t dims[3];
 
-  explicit BlockGrid(const Simulation& sim) : lo(sim.domain_lo), size(kBlockCells * sim.s.cell), inv_size(1.0f / size) {
+  BlockGrid(const Simulation& sim, float block_size) : lo(sim.domain_lo), size(block_size), inv_size(1.0f / size) {
     const Vec3 ext = sim.domain_hi - sim.domain_lo;
     const float e[3] = {ext.x, ext.y, ext.z};
     for (int d = 0; d < 3; ++d)
@@ -141,12 +147,49 @@ void size_scratch(const Simulation& sim, geom::EvalScratch& es) {
 
 inline float max_abs(Vec3 v) { return std::max(std::fabs(v.x), std::max(std::fabs(v.y), std::fabs(v.z))); }
 
-// Each grain's block; per block of grains the largest cutoff r + reach of its grains
-// (-inf if empty) and a bit per part that may be within reach of one of them.
-void cull_blocks(Simulation& sim, const BlockGrid& grid) {
+// The blocks of this step. Their size follows the cells (which follow the fastest grain)
+// only when it leaves 1.5-3 cells, so that from step to step the grid, and the values
+// cached at its block centres, stay the same; any size culls exactly. `still` gets a bit
+// for each cached part that has not moved since the last step.
+BlockGrid block_grid(Simulation& sim, std::uint8_t& still) {
   auto& s = sim.s;
+  if (!(s.block_size >= 1.5f * s.cell && s.block_size <= 3.0f * s.cell)) s.block_size = kBlockCells * s.cell;
+  const BlockGrid grid(sim, s.block_size);
+  const bool same = grid.lo.x == s.block_lo.x && grid.lo.y == s.block_lo.y && grid.lo.z == s.block_lo.z &&
+                    std::equal(grid.dims, grid.dims + 3, s.block_dims);
+  const size_t n_cached = std::min(sim.parts.size(), kCachedParts);
+  if (!same || s.block_placement.size() != n_cached) {
+    s.block_lo = grid.lo;
+    std::copy(grid.dims, grid.dims + 3, s.block_dims);
+    s.block_known.assign(static_cast<size_t>(grid.count()), 0);
+    s.block_values.resize(static_cast<size_t>(grid.count()) * n_cached);
+    s.block_placement.assign(n_cached, 0);
+  }
+  // a part that moved forgets its values, and keeps new ones from the next step on if it
+  // stays (one that moves every step, like an impeller, is never cached)
+  std::uint8_t moved = 0;
+  for (size_t p = 0; p < n_cached; ++p)
+    if (s.block_placement[p] != sim.parts[p].placement) {
+      s.block_placement[p] = sim.parts[p].placement;
+      moved |= static_cast<std::uint8_t>(1u << p);
+    }
+  if (moved != 0)
+    for (auto& known : s.block_known) known &= static_cast<std::uint8_t>(~moved);
+  still = static_cast<std::uint8_t>(((1u << n_cached) - 1) & ~static_cast<unsigned>(moved));
+  return grid;
+}
+
+// Each grain's block; per block of grains the largest cutoff r + reach of its grains
+// (-inf if empty) and a bit per part that may be within reach of one of them. The value
+// of a part that has not moved since the last step is read from, or kept in, the cache
+// (exact, so it decides as the cutoff-evaluated value would).
+void cull_blocks(Simulation& sim) {
+  auto& s = sim.s;
+  std::uint8_t still = 0;
+  const BlockGrid grid = block_grid(sim, still);
   const std::int64_t n = sim.size();
   const std::int64_t n_blocks = grid.count();
+  const size_t n_cached = s.block_placement.size();
   s.wall_block.resize(static_cast<size_t>(n));
   parallel_for(sim.threads, n, [&](std::int64_t i) { s.wall_block[i] = grid.block_of(s.pos[i].x); });
   s.wall_block_cutoff.assign(static_cast<size_t>(n_blocks), -INFINITY);
@@ -176,8 +219,19 @@ void cull_blocks(Simulation& sim, const BlockGrid& grid) {
           if (part.cull_by_box &&
               std::sqrt(geom::box_distance2(part.program.bounds(), c)) * (1.0f - geom::kCullSlack) >= threshold)
             continue;  // the box alone is far enough
-          Vec3 g;
-          const float value = part.sign * part.program.evaluate(c, &g, part.sign > 0 ? threshold : INFINITY, es);
+          const bool cached = (still >> p & 1) != 0;
+          const size_t at = static_cast<size_t>(b) * n_cached + p;
+          float value;
+          if (cached && (s.block_known[b] >> p & 1)) {
+            value = s.block_values[at];
+          } else {
+            Vec3 g;
+            value = part.sign * part.program.evaluate(c, &g, part.sign > 0 && !cached ? threshold : INFINITY, es);
+            if (cached) {
+              s.block_values[at] = value;
+              s.block_known[b] |= static_cast<std::uint8_t>(1u << p);
+            }
+          }
           if (value >= threshold) continue;  // no grain of the block reaches the part
         }
         bits |= std::uint64_t{1} << p;
@@ -211,8 +265,7 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   std::vector<std::int64_t> bad_grain(static_cast<size_t>(std::max<std::int64_t>(n_chunks, 1)), -1);
   std::vector<std::int32_t> bad_part(bad_grain.size(), -1);
   if (!sim.parts.empty()) {
-    const BlockGrid grid(sim);
-    cull_blocks(sim, grid);
+    cull_blocks(sim);
     const std::uint64_t culled =  // a bit for each of the parts that blocks cull
         sim.parts.size() >= kBlockParts ? ~std::uint64_t{0} : (std::uint64_t{1} << sim.parts.size()) - 1;
     parallel_blocks(sim.threads, n, kWallChunk, [&](std::int64_t c, std::int64_t lo, std::int64_t hi) {

@@ -51,6 +51,7 @@ struct WallPart {
   float sign = 1.0f;
   std::int32_t wall = 0;
   bool cull_by_box = false;  // solid, exact and bounded: its box distance bounds its value
+  std::uint64_t placement = 0;  // new whenever the part is made or moved: keys values cached of it
 };
 
 struct Wall {
@@ -207,6 +208,7 @@ class Simulation {
   ThreadPolicy threads;
   std::vector<Wall> walls;
   std::vector<WallPart> parts;
+  std::uint64_t placements = 0;  // the last WallPart::placement handed out
 
   // state, in storage order; ids[i] is the user's index of stored grain i
   std::vector<Vec3> x, v, w;
@@ -286,6 +288,14 @@ class Simulation {
     std::vector<float> wall_block_cutoff;
     std::vector<std::uint64_t> wall_block_parts;
     std::vector<std::int64_t> wall_block;  // per grain: its block, or -1 off the grid
+    // the blocks' grid, and the values at their centres of parts that have not moved since
+    // (the first few parts: a value per block and part, a bit per block and part once set)
+    Vec3 block_lo;
+    float block_size = 0.0f;
+    std::int64_t block_dims[3] = {0, 0, 0};
+    std::vector<float> block_values;
+    std::vector<std::uint8_t> block_known;
+    std::vector<std::uint64_t> block_placement;  // per cached part: the placement of its values
   } s;
 
   std::int64_t size() const { return static_cast<std::int64_t>(x.size()); }
