@@ -44,7 +44,7 @@ void Simulation::forget_warm_starts() {
 }
 
 std::int64_t Simulation::warm_started_contacts() const {
-  return std::count_if(s.warm.begin(), s.warm.end(), [](const WarmStart& w) { return w.entry >= 0; });
+  return std::count_if(s.warm_entry.begin(), s.warm_entry.end(), [](std::int32_t e) { return e >= 0; });
 }
 
 void Simulation::resize(std::int64_t n) {

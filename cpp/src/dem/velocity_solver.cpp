@@ -67,8 +67,9 @@ namespace {
 // Slow contacts with gaps below this fraction of the summed radii are resting (see the essay).
 constexpr float kRestingSlop = 0.001f;
 
-// What a padding lane of the row build reads as its contact: zeros.
+// What a padding lane of the row build reads as its contact and its warm start: zeros.
 constexpr ContactPoint kNoContact{0, 0, Vec3{}, 0.0f, 0.0f, 0.0f};
+constexpr WarmStart kNoWarmStart{0.0f, Vec3{}};
 
 inline Vec3 clamp_length(Vec3 v, float limit) {
   const float l2 = dot(v, v);
@@ -82,18 +83,20 @@ inline Vec3 clamp_length(Vec3 v, float limit) {
 inline Vec3 tangential(Vec3 v, Vec3 n) { return v - dot(v, n) * n; }
 
 // Each contact's warm start: last step's impulses for it, copied next to the contact in
-// canonical order (entry -1: none), with the tangential impulse oriented for its a. The
-// memory keeps a pair under last step's a (step.cpp), which is this step's a unless the
-// two changed order (they swapped cells, or a periodic wrap made the later grain the
-// first), so a pair is looked for under a, then, rarely, under b. The look-up runs over
-// the contacts in canonical order, which visits the memory's grains in ascending order, as
-// it is stored; the rows come in sweep order, which jumps through it, and reading it from
-// there cost a third of the row build (1.1 of 18.6 ms per stirring step at 1 thread, most
-// of it waiting on memory). Only rolling resistance goes back to the entry.
+// canonical order (zeros, and entry -1, for none), with the tangential impulse oriented
+// for its a. The memory keeps a pair under last step's a (step.cpp), which is this step's
+// a unless the two changed order (they swapped cells, or a periodic wrap made the later
+// grain the first), so a pair is looked for under a, then, rarely, under b. The look-up
+// runs over the contacts in canonical order, which visits the memory's grains in
+// ascending order, as it is stored; the rows come in sweep order, which jumps through it,
+// and reading it from there cost a third of the row build (1.1 of 18.6 ms per stirring
+// step at 1 thread, most of it waiting on memory). Only rolling resistance goes back to
+// the entry; the impulses are 16 bytes, which the row build reads as one transpose.
 void match_warm_starts(Simulation& sim) {
   auto& s = sim.s;
   const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
   s.warm.resize(static_cast<size_t>(n_contacts));
+  s.warm_entry.resize(static_cast<size_t>(n_contacts));
   const auto find = [&](std::int32_t grain, std::int32_t partner) {
     for (std::int32_t e = sim.cache_start[grain]; e < sim.cache_start[grain + 1]; ++e)
       if (sim.cache[e].second == partner) return e;
@@ -107,7 +110,8 @@ void match_warm_starts(Simulation& sim) {
       e = find(c.b, c.a);
       orient = -1.0f;
     }
-    s.warm[k] = e < 0 ? WarmStart{-1, 0.0f, Vec3{}} : WarmStart{e, sim.cache[e].lambda_n, orient * sim.cache[e].lambda_t};
+    s.warm[k] = e < 0 ? WarmStart{0.0f, Vec3{}} : WarmStart{sim.cache[e].lambda_n, orient * sim.cache[e].lambda_t};
+    s.warm_entry[k] = e;
   });
 }
 
@@ -200,7 +204,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
   const bool warm = ctx.dynamics && sim.cache_dt > 0.0f && sim.cache_start.size() == static_cast<size_t>(n) + 1;
   const float warm_scale = warm ? ctx.dt / sim.cache_dt : 0.0f;
   if (warm) match_warm_starts(sim);
-  else s.warm.clear();
+  else s.warm.clear(), s.warm_entry.clear();
   const Material& mat = sim.material;
   const F8 zero = splat8(0.0f), slop = splat8(kRestingSlop), fast = splat8(-ctx.rest_threshold);
   const F8 step = splat8(ctx.dt);
@@ -210,18 +214,17 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
     ImpactBlock& I = s.impacts[blk];
     PositionBlock& P = s.pblocks[blk];
     // per lane, what depends on the kind of row; the contacts' own fields are transposed below
-    const float* contact[kLanes];
-    alignas(16) float warm_factor[kLanes];  // the dt ratio, 0 if cold
+    const float *contact[kLanes], *start[kLanes];
     unsigned padding = 0;
     for (int l = 0; l < kLanes; ++l) {
       const std::int64_t row = blk * kLanes + l;
       const std::int32_t k = s.row_contact[row];
       if (k < 0) {  // padding: a dummy body against itself, no mass, no effect
         contact[l] = reinterpret_cast<const float*>(&kNoContact);
+        start[l] = reinterpret_cast<const float*>(&kNoWarmStart);
         padding |= 1u << l;
         B.b[l] = static_cast<std::int32_t>(first_dummy + slab);
-        B.ltx[l] = B.lty[l] = B.ltz[l] = 0.0f;
-        B.lambda_n[l] = B.mu[l] = warm_factor[l] = 0.0f;
+        B.mu[l] = 0.0f;
         I.e[l] = 0.0f;
         if (rolling) s.rolling[row] = {};
         P.b[l] = static_cast<std::int32_t>(n + slab);
@@ -231,6 +234,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
       }
       const ContactPoint& c = s.contacts[k];
       contact[l] = reinterpret_cast<const float*>(&c);
+      start[l] = reinterpret_cast<const float*>(warm ? &s.warm[k] : &kNoWarmStart);
       s.contact_row[k] = static_cast<std::int32_t>(row);
       if (c.b >= 0) {
         B.b[l] = c.b;
@@ -252,25 +256,18 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         P.plane[l] = dot(c.n, xa) - c.gap;
         P.pair[l] = 0.0f;
       }
-      float ln = 0.0f, factor = 0.0f;
-      Vec3 lt, lr;  // lt: the cached tangential impulse, projected and clamped below
-      if (warm && s.warm[k].entry >= 0) {
-        const WarmStart& w = s.warm[k];
-        ln = warm_scale * w.lambda_n;
-        lt = w.lambda_t;
-        factor = warm_scale;
-        if (rolling) {
-          const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
-          // kept for a when the entry's partner is b, else for b
-          const float orient = sim.cache[w.entry].second == c.b ? 1.0f : -1.0f;
-          const Vec3 cached_r = sim.cached_rolling(w.entry);
-          lr = clamp_length((orient * warm_scale) * tangential(cached_r, c.n), mat.rolling_friction * r_eff * ln);
-        }
+      if (!rolling) continue;
+      Vec3 lr;
+      const std::int32_t entry = warm ? s.warm_entry[k] : -1;
+      if (entry >= 0) {
+        const float ln = warm_scale * s.warm[k].lambda_n;
+        const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
+        // kept for a when the entry's partner is b, else for b
+        const float orient = sim.cache[entry].second == c.b ? 1.0f : -1.0f;
+        const Vec3 cached_r = sim.cached_rolling(entry);
+        lr = clamp_length((orient * warm_scale) * tangential(cached_r, c.n), mat.rolling_friction * r_eff * ln);
       }
-      B.ltx[l] = lt.x, B.lty[l] = lt.y, B.ltz[l] = lt.z;
-      B.lambda_n[l] = ln;
-      warm_factor[l] = factor;
-      if (rolling) s.rolling[row].lambda_r = lr;
+      s.rolling[row].lambda_r = lr;
     }
     // the contacts' fields in lanes: a, b, normal, gap, r_a, r_b (the padding's are zeros)
     F8 field[8];
@@ -287,15 +284,21 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
       B.a[l] = B.b[l];
       P.a[l] = P.b[l];
     }
+    // the warm starts in lanes: normal impulse, tangential impulse (zeros: none, or cold)
+    F8 impulse[4];
+    transpose8x4(start, impulse);
+    const F8 scale = splat8(warm_scale), lambda_n = scale * impulse[0];
+    store8(B.lambda_n, lambda_n);
     // the lanes' grains (a wall's virtual body and the padding's dummy have no mass)
     const LaneBodies L(s, B);
     const V8 nrm{field[2], field[3], field[4]};
     const F8 ra = field[6], rb = field[7], g = field[5];
     // the warm start's tangential impulse: in this step's tangent plane, scaled, inside the
-    // friction cone (clamp_length on eight lanes)
-    const V8 cached = load_v8(B.ltx, B.lty, B.ltz);
-    V8 lt = load8(warm_factor) * (cached - dot(cached, nrm) * nrm);
-    const F8 limit = load8(B.mu) * load8(B.lambda_n), l2 = dot(lt, lt), len = sqrt8(l2);
+    // friction cone (clamp_length on eight lanes); none gives +0 on every lane, as the
+    // scale would
+    const V8 cached{impulse[1], impulse[2], impulse[3]};
+    V8 lt = scale * (cached - dot(cached, nrm) * nrm);
+    const F8 limit = load8(B.mu) * lambda_n, l2 = dot(lt, lt), len = sqrt8(l2);
     lt = select8(l2 > limit * limit, select8(len > zero, (limit / len) * lt, V8{zero, zero, zero}), lt);
     store_v8(B.ltx, B.lty, B.ltz, lt);
     const F8 im = L.am + L.bm;

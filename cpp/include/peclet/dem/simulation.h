@@ -161,8 +161,9 @@ struct CacheEntry {  // warm-start memory of one contact (its rolling impulse: c
   Vec3 lambda_t;
 };
 
-struct WarmStart {     // last step's impulses of one of this step's contacts
-  std::int32_t entry;  // its CacheEntry (and cache_rolling entry), or -1: none
+// Last step's impulses of one of this step's contacts, zeros if it had none: 16 bytes,
+// so the row build reads a block's eight as one transpose (velocity_solver.cpp).
+struct alignas(16) WarmStart {
   float lambda_n;
   Vec3 lambda_t;
 };
@@ -258,6 +259,7 @@ class Simulation {
     std::vector<std::int32_t> row_contact; // canonical contact of each row, or -1 for padding
     std::vector<std::int32_t> contact_row; // the row of each contact (set by the row build)
     std::vector<WarmStart> warm;           // each contact's warm start (velocity_solver.cpp)
+    std::vector<std::int32_t> warm_entry;  // and its CacheEntry (cache_rolling entry), or -1: none
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
     // commit_step's: each grain's new index, the wall contacts before it (then a cursor),
