@@ -22,6 +22,7 @@
 #include <chrono>
 #include <cmath>
 #include <utility>
+#include <vector>
 
 #include "step.h"
 
@@ -93,9 +94,12 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   g.ids.resize(static_cast<size_t>(n));
   auto& rank = s.rank;  // rank[old] = new
   rank.resize(static_cast<size_t>(n));
+  auto& wall_count = s.wall_count;  // per new index, counted below
+  wall_count.resize(static_cast<size_t>(n));
   parallel_for(sim.threads, n, [&](std::int64_t j) {
     const std::int32_t i = s.sorted[j];
     rank[i] = static_cast<std::int32_t>(j);
+    wall_count[j] = 0;
     sim.x[j] = s.pos[i].x;
     sim.v[j] = s.body[i].v;
     sim.w[j] = s.body[i].w;
@@ -108,31 +112,27 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   // Warm-start memory in the new numbering, CSR by grain: every contact is an entry of
   // its grain a, with its partner renumbered and its impulses as its row holds them,
   // oriented for a. The pair list is CSR by the slot of a (contacts.cpp), which is the
-  // new numbering; a grain's entries are its pairs in list order, then its wall contacts,
-  // which are few and placed by a serial count. So the pairs are written in list order,
-  // grain by grain, each entry after the one before, reading each contact's row through
-  // contact_row. (A thread's run of grains lies mostly in the slabs whose rows it swept,
-  // which helps its cache; the result does not depend on it.)
+  // new numbering; a grain's entries are its pairs in list order, then its wall contacts.
+  // So the pairs are written in list order, grain by grain, each entry after the one
+  // before, reading each contact's row through contact_row, and each grain's first entry
+  // is its first pair plus the wall contacts of the grains before it: counted serially
+  // over the wall contacts (a few thousand) per grain and per task of kCommitChunk
+  // grains, and summed by each task over its own grains, so no serial pass runs over the
+  // grains (it had taken 1 % of a stirring step at 2 threads). (A thread's run of grains
+  // lies mostly in the slabs whose rows it swept, which helps its cache; the result does
+  // not depend on it.)
   const auto& contacts = s.contacts;
   const std::int64_t n_pairs = s.n_particle_contacts;
   const auto n_walls = static_cast<std::int64_t>(contacts.size()) - n_pairs;
   const auto& pair_first = s.pair_first;  // by slot, which is the new index
-  // wall_fill[g]: the number of wall contacts of grains before g; while g's are placed,
-  // that plus the ones placed so far
-  auto& wall_fill = s.wall_fill;
-  wall_fill.assign(static_cast<size_t>(n) + 1, 0);
-  for (std::int64_t j = n_pairs; j < n_pairs + n_walls; ++j) ++wall_fill[rank[contacts[j].a] + 1];
-  sim.cache_start.resize(static_cast<size_t>(n) + 1);
-  for (std::int64_t i = 0; i <= n; ++i) {
-    if (i > 0) wall_fill[i] += wall_fill[i - 1];
-    sim.cache_start[i] = pair_first[i] + wall_fill[i];
+  const std::int64_t n_tasks = (n + kCommitChunk - 1) / kCommitChunk;
+  std::vector<std::int32_t> walls_before(static_cast<size_t>(n_tasks) + 1, 0);  // of each task's grains
+  for (std::int64_t j = n_pairs; j < n_pairs + n_walls; ++j) {
+    const std::int32_t grain = rank[contacts[j].a];
+    ++wall_count[grain];
+    ++walls_before[grain / kCommitChunk + 1];
   }
-  auto& wall_entry = s.wall_entry;
-  wall_entry.resize(static_cast<size_t>(n_walls));
-  for (std::int64_t j = 0; j < n_walls; ++j) {
-    const std::int32_t grain = rank[contacts[n_pairs + j].a];
-    wall_entry[j] = pair_first[grain + 1] + wall_fill[grain]++;  // after the grain's pairs
-  }
+  for (std::int64_t b = 0; b < n_tasks; ++b) walls_before[b + 1] += walls_before[b];
   sim.cache.resize(contacts.size());
   const bool rolling = !s.rolling.empty();
   sim.cache_rolling.resize(rolling ? contacts.size() : 0);
@@ -143,12 +143,27 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
     sim.cache[entry] = {partner, B.lambda_n[l], {B.ltx[l], B.lty[l], B.ltz[l]}};
     if (rolling) sim.cache_rolling[entry] = s.rolling[row].lambda_r;
   };
-  parallel_blocks(sim.threads, n, kCommitChunk, [&](std::int64_t, std::int64_t lo, std::int64_t hi) {
+  sim.cache_start.resize(static_cast<size_t>(n) + 1);
+  parallel_blocks(sim.threads, n, kCommitChunk, [&](std::int64_t task, std::int64_t lo, std::int64_t hi) {
+    std::int32_t walls = walls_before[task];
     for (std::int64_t j = lo; j < hi; ++j) {
-      std::int32_t entry = sim.cache_start[j];
+      std::int32_t entry = pair_first[j] + walls;
+      sim.cache_start[j] = entry;
       for (std::int32_t k = pair_first[j]; k < pair_first[j + 1]; ++k) write_entry(k, entry++, rank[contacts[k].b]);
+      walls += wall_count[j];
     }
   });
+  sim.cache_start[n] = pair_first[n] + walls_before[n_tasks];
+  // each wall contact after its grain's pairs and the grain's wall contacts before it (a
+  // grain's wall contacts are neighbours in the list: the wall search finds them together)
+  auto& wall_entry = s.wall_entry;
+  wall_entry.resize(static_cast<size_t>(n_walls));
+  for (std::int64_t j = 0; j < n_walls; ++j) {
+    const ContactPoint& c = contacts[n_pairs + j];
+    const std::int32_t grain = rank[c.a];
+    const bool next_of_grain = j > 0 && contacts[n_pairs + j - 1].a == c.a;
+    wall_entry[j] = next_of_grain ? wall_entry[j - 1] + 1 : sim.cache_start[grain] + (pair_first[grain + 1] - pair_first[grain]);
+  }
   parallel_for(sim.threads, n_walls, [&](std::int64_t j) {
     write_entry(n_pairs + j, wall_entry[j], contacts[n_pairs + j].b);
   });

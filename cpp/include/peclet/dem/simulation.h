@@ -262,9 +262,9 @@ class Simulation {
     std::vector<std::int32_t> warm_entry;  // and its CacheEntry (cache_rolling entry), or -1: none
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
-    // commit_step's: each grain's new index, the wall contacts before it (then a cursor),
+    // commit_step's: each grain's new index, its number of wall contacts (by new index),
     // and each wall contact's warm-start entry
-    std::vector<std::int32_t> rank, wall_fill, wall_entry;
+    std::vector<std::int32_t> rank, wall_count, wall_entry;
     std::vector<RowRolling> rolling;       // empty without rolling resistance
     std::vector<PositionBlock> pblocks;
     // the restitution sweeps' rows (velocity_solver.cpp): each lane's row, copies of those
