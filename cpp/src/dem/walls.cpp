@@ -155,10 +155,11 @@ BlockGrid block_grid(Simulation& sim, std::uint8_t& still) {
   auto& s = sim.s;
   if (!(s.block_size >= 1.5f * s.cell && s.block_size <= 3.0f * s.cell)) s.block_size = kBlockCells * s.cell;
   const BlockGrid grid(sim, s.block_size);
-  const bool same = grid.lo.x == s.block_lo.x && grid.lo.y == s.block_lo.y && grid.lo.z == s.block_lo.z &&
-                    std::equal(grid.dims, grid.dims + 3, s.block_dims);
+  const bool same = grid.size == s.block_values_size && grid.lo.x == s.block_lo.x && grid.lo.y == s.block_lo.y &&
+                    grid.lo.z == s.block_lo.z && std::equal(grid.dims, grid.dims + 3, s.block_dims);
   const size_t n_cached = std::min(sim.parts.size(), kCachedParts);
   if (!same || s.block_placement.size() != n_cached) {
+    s.block_values_size = grid.size;
     s.block_lo = grid.lo;
     std::copy(grid.dims, grid.dims + 3, s.block_dims);
     s.block_known.assign(static_cast<size_t>(grid.count()), 0);

@@ -290,10 +290,12 @@ class Simulation {
     std::vector<float> wall_block_cutoff;
     std::vector<std::uint64_t> wall_block_parts;
     std::vector<std::int64_t> wall_block;  // per grain: its block, or -1 off the grid
-    // the blocks' grid, and the values at their centres of parts that have not moved since
+    // the blocks' size, and the values at their centres of parts that have not moved since
     // (the first few parts: a value per block and part, a bit per block and part once set)
-    Vec3 block_lo;
+    // on the grid they were found on
     float block_size = 0.0f;
+    float block_values_size = 0.0f;
+    Vec3 block_lo;
     std::int64_t block_dims[3] = {0, 0, 0};
     std::vector<float> block_values;
     std::vector<std::uint8_t> block_known;
