@@ -21,9 +21,10 @@
 //
 // The search runs in two passes over fixed chunks of slots. A filter decides which slots
 // are within reach of each grain and records them, a group of consecutive slots and a bit
-// mask at a time (8 bytes), with a count per slot; the counts give every contact its
-// place in the list, and the contact arithmetic (for about one candidate in ten) writes
-// each there. Buffering whole contacts per chunk and concatenating them had cost a 32-byte
+// mask at a time (8 bytes), with each slot's number of groups and each chunk's number of
+// pairs; the chunks' counts give every contact its place in the list, and the contact
+// arithmetic (for about one candidate in ten) expands the masks and writes each contact
+// there. Buffering whole contacts per chunk and concatenating them had cost a 32-byte
 // write and a copy per contact; without them the pair search takes 0.83 of its time, and
 // masks instead of the passing slots another 0.91 at one thread. With SSE2 the filter
 // tests four consecutive slots at once (eight with AVX2), read straight from the sorted
