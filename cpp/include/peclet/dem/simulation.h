@@ -107,18 +107,15 @@ static_assert(sizeof(ContactPoint) == 32, "a contact is eight 4-byte fields");
 // inverse mass and solves to nothing.
 constexpr int kLanes = 8;
 
-struct alignas(64) RowBlock {
+struct alignas(32) RowBlock {
   std::int32_t a[kLanes], b[kLanes];
   float nx[kLanes], ny[kLanes], nz[kLanes];  // unit normal, from b to a
   float ra[kLanes], rb[kLanes];              // centre-to-contact distances (rb = 0 for walls)
-  float mass_n[kLanes];                      // effective mass, normal
-  // the accumulated impulses, normal and tangential: two cache lines of a 64-byte aligned
-  // block, which is what the warm-start memory and the wall loads read of a row
-  float lambda_n[kLanes];
-  float ltx[kLanes], lty[kLanes], ltz[kLanes];
-  float mass_t[kLanes];                      // effective mass, tangential
+  float ltx[kLanes], lty[kLanes], ltz[kLanes];  // accumulated tangential impulse
+  float mass_n[kLanes], mass_t[kLanes];      // effective masses, normal and tangential
   float bias[kLanes];                        // lowest allowed relative normal velocity
   float vn0[kLanes];                         // relative normal velocity before the solve
+  float lambda_n[kLanes];                    // accumulated normal impulse
   float mu[kLanes];                          // Coulomb friction coefficient
 };
 
