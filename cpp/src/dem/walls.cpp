@@ -220,7 +220,7 @@ void cull_blocks(Simulation& sim) {
           if (part.cull_by_box &&
               std::sqrt(geom::box_distance2(part.program.bounds(), c)) * (1.0f - geom::kCullSlack) >= threshold)
             continue;  // the box alone is far enough
-          const bool cached = (still >> p & 1) != 0;
+          const bool cached = p < n_cached && (still >> p & 1) != 0;
           const size_t at = static_cast<size_t>(b) * n_cached + p;
           float value;
           if (cached && (s.block_known[b] >> p & 1)) {
