@@ -165,18 +165,21 @@ BlockGrid block_grid(Simulation& sim, std::uint8_t& still) {
     s.block_known.assign(static_cast<size_t>(grid.count()), 0);
     s.block_values.resize(static_cast<size_t>(grid.count()) * n_cached);
     s.block_placement.assign(n_cached, 0);
+    s.block_kept = 0;
   }
   // a part that moved forgets its values, and keeps new ones from the next step on if it
-  // stays (one that moves every step, like an impeller, is never cached)
+  // stays (one that moves every step, like an impeller, is never cached, and so has
+  // nothing to forget)
   std::uint8_t moved = 0;
   for (size_t p = 0; p < n_cached; ++p)
     if (s.block_placement[p] != sim.parts[p].placement) {
       s.block_placement[p] = sim.parts[p].placement;
       moved |= static_cast<std::uint8_t>(1u << p);
     }
-  if (moved != 0)
+  if ((moved & s.block_kept) != 0)
     for (auto& known : s.block_known) known &= static_cast<std::uint8_t>(~moved);
   still = static_cast<std::uint8_t>(((1u << n_cached) - 1) & ~static_cast<unsigned>(moved));
+  s.block_kept = static_cast<std::uint8_t>((s.block_kept & ~moved) | still);
   return grid;
 }
 

@@ -300,6 +300,7 @@ class Simulation {
     std::vector<float> block_values;
     std::vector<std::uint8_t> block_known;
     std::vector<std::uint64_t> block_placement;  // per cached part: the placement of its values
+    std::uint8_t block_kept = 0;                 // the cached parts that may have values set
   } s;
 
   std::int64_t size() const { return static_cast<std::int64_t>(x.size()); }
