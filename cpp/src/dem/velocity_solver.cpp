@@ -48,6 +48,17 @@
 // their rows. Every other row's restitution update is zero, so this computes what
 // sweeping all rows computes, on about a sixth of the lanes.
 //
+// Idle rows. Most rows are speculative: in the stirred column three in four are pairs
+// still apart, and four in five end the solve carrying no impulse. A row that carries
+// nothing and that the normal update leaves at zero (the grains close less than the gap
+// this step) moves nothing: its friction disc has radius zero. So a relax sweep skips the
+// rest of the update, and the scatter, of a block whose eight rows are all such, and the
+// warm start skips the gather of a block with nothing to apply (in the stirred column
+// about one block in seven; the velocity pass took 0.97 of its time). Nothing changes
+// but the sign of a zero, except where the float arithmetic of the full update would
+// leave its own rule (a tangential impulse whose square underflows escapes the zero
+// disc, a huge spin overflows to NaN): there the skip keeps what the rule says.
+//
 // Lanes. Rows come in blocks of kLanes = 8 that share no grain (partition.cpp), and each
 // kernel below solves a whole block at once, one row per F8 lane (core/simd.h): the
 // grains of the eight rows are gathered into lanes, updated, and scattered back. Because
@@ -348,17 +359,26 @@ PECLET_FORCE_INLINE M8 relax_tangential(RowBlock& B, LaneBodies& L, V8 n, F8 ra,
   return on & (dot(d, d) > bound * bound);
 }
 
+// The lanes whose rows carry no impulse, normal or tangential.
+inline M8 carries_nothing(const RowBlock& B, F8 lambda_n) {
+  const F8 zero = splat8(0.0f);
+  return (lambda_n <= zero) & (abs8(load8(B.ltx)) <= zero) & (abs8(load8(B.lty)) <= zero) & (abs8(load8(B.ltz)) <= zero);
+}
+
 // One projected Gauss-Seidel update of a block's rows. Returns whether a row changed its
 // relative velocity by more than tol. This is the inner loop of the solver.
 inline bool relax_block(Simulation::Scratch& s, RowBlock& B, F8 tol) {
+  const F8 mass_n = load8(B.mass_n), lambda_n = load8(B.lambda_n), zero = splat8(0.0f);
+  const bool unloaded = all8(carries_nothing(B, lambda_n));
   LaneBodies L(s, B);
   const V8 n = load_v8(B.nx, B.ny, B.nz);
   const F8 ra = load8(B.ra), rb = load8(B.rb);
-  const F8 mass_n = load8(B.mass_n), lambda_n = load8(B.lambda_n), zero = splat8(0.0f);
   const M8 live = mass_n > zero;
   V8 vr = L.relative_velocity(n, ra, rb);
   // normal
-  const F8 ln = max8(lambda_n + mass_n * (load8(B.bias) - dot(vr, n)), zero);
+  const F8 pushed = lambda_n + mass_n * (load8(B.bias) - dot(vr, n));
+  if (unloaded && all8(pushed <= zero)) return false;  // rows at rest and still apart: see "Idle rows"
+  const F8 ln = max8(pushed, zero);
   const F8 dn = ln - lambda_n;
   store8(B.lambda_n, ln);
   vr += L.push_normal(n, dn);
@@ -399,6 +419,7 @@ inline bool restitute_block(Simulation::Scratch& s, RowBlock& B, const ImpactBlo
 
 // Last step's impulses, applied once before the sweeps.
 inline void warm_start_block(Simulation::Scratch& s, RowBlock& B) {
+  if (all8(carries_nothing(B, load8(B.lambda_n)))) return;  // nothing to apply
   LaneBodies L(s, B);
   const V8 n = load_v8(B.nx, B.ny, B.nz);
   const F8 ra = load8(B.ra), rb = load8(B.rb), ln = load8(B.lambda_n);
