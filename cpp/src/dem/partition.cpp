@@ -34,6 +34,7 @@
 // depends on the contact list only. (pack_blocks in step.h; the velocity solver packs its
 // impact rows the same way.)
 #include <algorithm>
+#include <climits>
 #include <cstdint>
 #include <utility>
 
@@ -105,9 +106,17 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
     for (int k = 0; k < n_slabs; ++k) next[k] = start[k] + (pair_start[k + 1] - pair_start[k]);
     for (std::int64_t k = n_pairs; k < n_contacts; ++k) by_slab[next[slab_of(k)]++] = static_cast<std::int32_t>(k);
   }
-  // pack each slab into blocks, even slabs together, then odd slabs
+  // pack each slab into blocks, even slabs together, then odd slabs. Each step's packings
+  // (these, then the velocity pass's impact rows) take stamps of their own, two per slab,
+  // so the marks of earlier steps never match and need no reset, until the stamps run out.
   const std::int64_t n = sim.size();
-  s.grain_marks.assign(static_cast<size_t>(n) + 2, GrainMark{-1, 0});
+  const std::int32_t stamps = 2 * n_slabs;
+  if (s.grain_marks.size() != static_cast<size_t>(n) + 2 || s.next_stamp > INT32_MAX - stamps) {
+    s.grain_marks.assign(static_cast<size_t>(n) + 2, GrainMark{-1, 0});
+    s.next_stamp = 0;
+  }
+  s.first_stamp = s.next_stamp;
+  s.next_stamp += stamps;
   auto& packed = s.packed;
   packed.resize(static_cast<size_t>(n_slabs));
   s.n_even_slabs = (n_slabs + 1) / 2;
@@ -123,7 +132,7 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
           [&](std::int64_t i) {  // b < 0: a wall, no grain
             return std::pair{s.contacts[contact[i]].a, s.contacts[contact[i]].b};
           },
-          [&](std::int64_t i) { return contact[i]; }, k, s.grain_marks, packed[k]);
+          [&](std::int64_t i) { return contact[i]; }, s.first_stamp + k, s.grain_marks, packed[k]);
     });
   }
   // sweep order: even slabs, then odd
@@ -136,10 +145,10 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
       s.slab_rows[++pos] = static_cast<std::int32_t>(rows);
     }
   s.row_contact.resize(static_cast<size_t>(rows));
-  pos = 0;
-  for (int parity = 0; parity < 2; ++parity)
-    for (int k = parity; k < n_slabs; k += 2)
-      std::copy(packed[k].begin(), packed[k].end(), s.row_contact.begin() + s.slab_rows[pos++]);
+  parallel_tasks(sim.threads, n_slabs, [&](std::int64_t at) {  // at: the sweep position
+    const auto k = static_cast<int>(at < s.n_even_slabs ? 2 * at : 2 * (at - s.n_even_slabs) + 1);
+    std::copy(packed[k].begin(), packed[k].end(), s.row_contact.begin() + s.slab_rows[at]);
+  });
   sim.stats.rows = rows;
   (void)ctx;
 }

@@ -481,7 +481,8 @@ void gather_impacts(Simulation& sim, const StepContext& ctx) {
           const auto [B, l] = lane(colliding[i]);
           return std::pair{B->a[l], B->b[l] < n ? B->b[l] : -1};  // a wall's virtual body is no grain
         },
-        [&](std::int64_t i) { return colliding[i]; }, n_slabs + p, s.grain_marks, s.impact_packed[p]);
+        [&](std::int64_t i) { return colliding[i]; }, s.first_stamp + n_slabs + p, s.grain_marks,
+        s.impact_packed[p]);
   });
   auto& at = s.impact_slab_rows;
   at.assign(static_cast<size_t>(std::max(n_slabs, 0)) + 1, 0);

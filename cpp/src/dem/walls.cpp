@@ -198,9 +198,13 @@ void cull_blocks(Simulation& sim) {
   parallel_for(sim.threads, n, [&](std::int64_t i) { s.wall_block[i] = grid.block_of(s.pos[i].x); });
   s.wall_block_cutoff.assign(static_cast<size_t>(n_blocks), -INFINITY);
   s.wall_block_parts.resize(static_cast<size_t>(n_blocks));
-  for (std::int64_t i = 0; i < n; ++i) {
-    const std::int64_t b = s.wall_block[i];
-    if (b >= 0) s.wall_block_cutoff[b] = std::max(s.wall_block_cutoff[b], s.pos[i].radius + s.reach[i]);
+  {  // serial, through plain pointers (the vectors' own were reloaded after every store)
+    const std::int64_t* block = s.wall_block.data();
+    const PointRadius* pos = s.pos.data();
+    const float* reach = s.reach.data();
+    float* cutoff = s.wall_block_cutoff.data();
+    for (std::int64_t i = 0; i < n; ++i)
+      if (block[i] >= 0) cutoff[block[i]] = std::max(cutoff[block[i]], pos[i].radius + reach[i]);
   }
   const size_t n_parts = std::min(sim.parts.size(), kBlockParts);
   std::vector<float> magnitude(n_parts);

@@ -277,6 +277,7 @@ class Simulation {
     // partition_contacts' working arrays
     std::vector<std::int32_t> by_slab;
     std::vector<GrainMark> grain_marks;  // pack_blocks' (step.h): a grain's latest block
+    std::int32_t first_stamp = 0, next_stamp = 0;  // this step's first packing stamp, the next step's
     std::vector<std::vector<std::int32_t>> packed;
     std::vector<std::vector<ContactPoint>> wall_chunks;  // the wall search's, per fixed chunk of grains
     std::vector<std::vector<PartnerGroup>> pair_groups;  // the pair search's, per chunk (contacts.cpp)
