@@ -302,10 +302,9 @@ def test_version_2_warm_start_memory_continues_bit_for_bit(tmp_path):
 def test_warm_start_memory_holds_each_contact_of_the_step_once():
     # After a step the memory holds one entry per contact of that step, under one of its
     # two grains, with the impulses that contact applied. Checked against the step's start:
-    # (1) every pair whose gap is below its band (contacts.cpp: 1.5 |v_a - v_b| dt +
-    # 0.025 (r_a + r_b), at most the sum of the two grains' reaches, min(1.5 |v| dt +
-    # 0.025 r, r) each; no gravity here) is there once and no pair beyond it is (a 1e-4
-    # band for float32 rounding); (2) momentum: without gravity or walls, a
+    # (1) every pair whose gap is below the sum of the two grains' reaches (broad_phase.cpp:
+    # min(1.5 |v| dt + 0.025 r, r) each; no gravity here) is there once and no pair beyond
+    # it is (a 1e-4 band for float32 rounding); (2) momentum: without gravity or walls, a
     # grain's velocity change is its inverse mass times the sum of its contacts' impulses,
     # lambda_n along the start-of-step normal plus lambda_t, which adds up only with the
     # right impulses in the right entries. A commit that wrote an entry twice, or a row's
@@ -331,8 +330,7 @@ def test_warm_start_memory_holds_each_contact_of_the_step_once():
     dist = np.linalg.norm(d, axis=2)
     gap = dist - (r[:, None] + r[None, :])
     reach = np.minimum(1.5 * dt * np.linalg.norm(v0, axis=1) + 0.025 * r, r)
-    relative = np.linalg.norm(v0[:, None, :] - v0[None, :, :], axis=2)
-    cut = np.minimum(1.5 * dt * relative + 0.025 * (r[:, None] + r[None, :]), reach[:, None] + reach[None, :])
+    cut = reach[:, None] + reach[None, :]
     pairs, dv = set(), np.zeros_like(v0)
     for grain in range(n):
         a = int(ids[grain])

@@ -33,12 +33,11 @@ constexpr double kMinCellBudget = 65536.0;
 void build_cell_grid(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const std::int64_t n = sim.size();
-  // each grain's reach: how far its surface may travel this step (kTravel |v*| dt, plus
-  // kSliver of its radius for what the solve adds), capped at its radius. A pair is a
-  // contact candidate when its gap is below the sum of the two reaches (and a contact when
-  // below its band, contacts.cpp).
+  // each grain's reach: how far its surface may travel this step (1.5 |v*| dt, plus a
+  // sliver of its radius for what the solve adds), capped at its radius. A pair is a
+  // contact candidate when its gap is below the sum of the two reaches.
   s.reach.resize(static_cast<size_t>(n));
-  const float travel = ctx.dynamics ? kTravel * ctx.dt : 0.0f;
+  const float travel = ctx.dynamics ? 1.5f * ctx.dt : 0.0f;
   // per fixed block of grains the largest radius and reach (a maximum is the same in any order)
   constexpr std::int64_t kBlock = 4096;
   std::vector<float> block_r(static_cast<size_t>((n + kBlock - 1) / kBlock)), block_m(block_r.size());
@@ -46,7 +45,7 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
     float r_max = 0.0f, m_max = 0.0f;
     for (std::int64_t i = lo; i < hi; ++i) {
       const float r = s.radius[i];
-      const float m = std::min(travel * length(s.body[i].v) + kSliver * r, r);
+      const float m = std::min(travel * length(s.body[i].v) + 0.025f * r, r);
       s.reach[i] = m;
       r_max = std::max(r_max, r);
       m_max = std::max(m_max, m);
@@ -114,8 +113,7 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
   for (std::int64_t i = 0; i < n; ++i) ++start[s.cell_of[i] + 2];
   for (std::int64_t c = 2; c <= n_cells; ++c) start[c] += start[c - 1];
   s.sorted.resize(static_cast<size_t>(n));
-  for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach, &s.sorted_vx,
-                  &s.sorted_vy, &s.sorted_vz})
+  for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach})
     v->resize(static_cast<size_t>(n));
   for (std::int64_t i = 0; i < n; ++i) s.sorted[start[s.cell_of[i] + 1]++] = static_cast<std::int32_t>(i);
   start.pop_back();
@@ -127,9 +125,6 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
     s.sorted_z[slot] = s.pos[i].x.z;
     s.sorted_radius[slot] = s.pos[i].radius;
     s.sorted_reach[slot] = s.reach[i];
-    s.sorted_vx[slot] = s.body[i].v.x;
-    s.sorted_vy[slot] = s.body[i].v.y;
-    s.sorted_vz[slot] = s.body[i].v.z;
   });
   partition_slabs(sim);
 }

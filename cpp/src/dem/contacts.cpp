@@ -15,24 +15,14 @@
 // A periodic axis with fewer than three cells would make the half stencil meet a cell
 // twice; such grids use the full stencil with a b > a filter instead.
 //
-// A pair is a contact when its gap is below its speculative band, so the velocity solver
-// stops grains that would meet during the step instead of finding them overlapped on the
-// next one. The band is how far the pair's own motion may close the gap, kTravel
-// |v_a - v_b| dt, plus kSliver of the summed radii for what the solve adds, and never more
-// than the sum of the two grains' reaches (each from its own speed, broad_phase.cpp),
-// which sizes the grid. Taken from the relative velocity, the band is the same in every
-// frame: grains that move together have the contacts of grains at rest. Against the sum
-// of the reaches it leaves out a quarter of the stirred column's pairs (45 000 -> 34 000),
-// all speculative ones: the state after 200 stirring steps from the benchmark checkpoint
-// was bit for bit the same, none of them having carried an impulse. Every later stage
-// gets cheaper (0.82-0.84 of the partition, velocity and position passes; the step 0.93
-// at 2 threads, the pair search 1.28).
+// A pair is a contact when its gap is below the sum of the grains' reaches: the speculative
+// band lets the velocity solver stop grains that would meet during the step instead of
+// discovering them overlapped on the next one.
 //
 // The search runs in two passes over fixed chunks of slots. A filter decides which slots
 // are within reach of each grain and records them, a group of consecutive slots and a bit
-// mask at a time (8 bytes); a pass over the grain's recorded groups narrows them to the
-// band (in the filter's loop the band's registers slowed the filter down whether it ran
-// or not); each slot's number of groups and each chunk's number of pairs are kept; the chunks' counts give every contact its place in the list, and the contact
+// mask at a time (8 bytes), with each slot's number of groups and each chunk's number of
+// pairs; the chunks' counts give every contact its place in the list, and the contact
 // arithmetic (for about one candidate in ten) expands the masks and writes each contact
 // there. Buffering whole contacts per chunk and concatenating them had cost a 32-byte
 // write and a copy per contact; without them the pair search takes 0.83 of its time, and
@@ -45,7 +35,6 @@
 #include <array>
 #include <cmath>
 #include <initializer_list>
-#include <type_traits>
 #include <utility>
 
 #include "peclet/core/simd.h"
@@ -76,11 +65,8 @@ struct Candidates {
   const Simulation& sim;
   const std::int32_t* sorted;
   const float *x, *y, *z, *radius, *reach;
-  const float *vx, *vy, *vz;  // the predicted velocity
   bool any_periodic;
-  float travel2, cross2;  // t^2 and 4 t^2 for t = kTravel dt (0 on a relaxation step)
   Vec3 at(std::int32_t j) const { return {x[j], y[j], z[j]}; }
-  Vec3 velocity(std::int32_t j) const { return {vx[j], vy[j], vz[j]}; }
 };
 
 // The filter of a chunk's grains, one grain a at a time: a's candidate ranges are tested
@@ -100,7 +86,6 @@ class ChunkFilter {
   // Makes the grain in `slot` the one whose candidates scan() filters.
   void begin_grain(std::int64_t slot) {
     xa_ = c_.at(static_cast<std::int32_t>(slot));
-    va_ = c_.velocity(static_cast<std::int32_t>(slot));
     ra_ = c_.radius[slot];
     ma_ = c_.reach[slot];
   }
@@ -111,14 +96,6 @@ class ChunkFilter {
     if (need > groups_.size()) groups_.resize(std::max(need, 2 * groups_.size()));
     if (c_.any_periodic) filter<true>(j0, j1);
     else filter<false>(j0, j1);
-  }
-
-  // Keeps only the partners from group `first` on that lie within the band (near_groups):
-  // the filter passed them within the two reaches, this narrows it to the pair's motion.
-  // A separate pass, a group at a time, so the filter's loop keeps its registers.
-  void keep_near(std::int32_t first) {
-    if (c_.any_periodic) near_groups<true>(first);
-    else near_groups<false>(first);
   }
 
   // Keeps only the partners from group `first` on whose grain index is above a's (the full
@@ -143,7 +120,7 @@ class ChunkFilter {
   // kept one longer than its count; never shrunk
   std::vector<PartnerGroup>& groups_;
   std::int32_t n_ = 0, contacts_ = 0;
-  Vec3 xa_, va_;
+  Vec3 xa_;
   float ra_ = 0.0f, ma_ = 0.0f;
 
   // Appends the groups of [j0, j1) with a slot within reach.
@@ -217,39 +194,6 @@ class ChunkFilter {
     contacts_ = contacts;
   }
 
-  // Groups [first, n_) narrowed to the band on lanes, a group at a time: d < c + t |u|
-  // with c = (1 + kSliver) r_ab, t = kTravel dt and u the relative velocity, tested
-  // without a square root as d^2 - c^2 - t^2 u^2 < 2 c t |u|, squared where the left side
-  // is positive. d^2 and r_ab take the filter's float operations. (Without SIMD a group is
-  // one slot, and the lanes past it are masked off.)
-  template <bool Periodic>
-  void near_groups(std::int32_t first) {
-    using F = std::conditional_t<kGroup == 8, F8, F4>;
-    using L = Lanes<F>;
-    using V = Lanes3<F>;
-    PartnerGroup* groups = groups_.data();
-    std::int32_t kept = first, contacts = contacts_;
-    const V xa{L::splat(xa_.x), L::splat(xa_.y), L::splat(xa_.z)}, va{L::splat(va_.x), L::splat(va_.y), L::splat(va_.z)};
-    const F ra = L::splat(ra_), sliver = L::splat(kSliver), zero = L::splat(0.0f);
-    const F travel2 = L::splat(c_.travel2), cross2 = L::splat(c_.cross2);
-    for (std::int32_t k = first; k < n_; ++k) {
-      const PartnerGroup g = groups[k];
-      const std::int32_t j = g.first;
-      V d = xa - V{L::loadu(c_.x + j), L::loadu(c_.y + j), L::loadu(c_.z + j)};
-      if constexpr (Periodic) d = minimum_image(c_.sim, d);
-      const V u = va - V{L::loadu(c_.vx + j), L::loadu(c_.vy + j), L::loadu(c_.vz + j)};
-      const F d2 = dot(d, d), u2 = dot(u, u), r_ab = ra + L::loadu(c_.radius + j);
-      const F c = r_ab + sliver * r_ab, c2 = c * c;
-      const F gap = (d2 - c2) - travel2 * u2;
-      const std::uint32_t mask = g.mask & L::bits((gap < zero) | (gap * gap < (cross2 * c2) * u2));
-      contacts -= kPopCount[g.mask] - kPopCount[mask];
-      groups[kept] = {j, mask};
-      kept += mask != 0;
-    }
-    n_ = kept;
-    contacts_ = contacts;
-  }
-
   // the number of set bits of a group's mask
   static constexpr auto kPopCount = [] {
     std::array<std::uint8_t, 1 << kGroup> t{};
@@ -267,23 +211,11 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   const std::int64_t n_chunks = (n + kPairChunk - 1) / kPairChunk;
   if (s.pair_groups.size() < static_cast<size_t>(n_chunks)) s.pair_groups.resize(static_cast<size_t>(n_chunks));
   // padding: a group read from a range's last slot stays in bounds
-  for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach, &s.sorted_vx,
-                  &s.sorted_vy, &s.sorted_vz})
+  for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach})
     v->resize(static_cast<size_t>(n) + kGroup - 1);
-  const float travel = ctx.dynamics ? kTravel * ctx.dt : 0.0f;
-  const Candidates cand{sim,
-                        s.sorted.data(),
-                        s.sorted_x.data(),
-                        s.sorted_y.data(),
-                        s.sorted_z.data(),
-                        s.sorted_radius.data(),
-                        s.sorted_reach.data(),
-                        s.sorted_vx.data(),
-                        s.sorted_vy.data(),
-                        s.sorted_vz.data(),
-                        any_periodic(sim),
-                        travel * travel,
-                        (2.0f * travel) * (2.0f * travel)};
+  const Candidates cand{sim, s.sorted.data(), s.sorted_x.data(), s.sorted_y.data(), s.sorted_z.data(),
+                        s.sorted_radius.data(), s.sorted_reach.data(),
+                        any_periodic(sim)};
   const int* dims = s.dims;
   const bool half = uses_half_stencil(sim);
   const std::int64_t row_stride = dims[0];
@@ -380,11 +312,11 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
         j1 = range_hi[k++];
       }
       if (!half) filter.keep_greater(slot, first);
-      filter.keep_near(first);
       s.pair_first[slot] = filter.groups() - first;
     }
     chunk_start[chunk + 1] = filter.contacts();
   });
+  (void)ctx;
   for (std::int64_t c = 0; c < n_chunks; ++c) chunk_start[c + 1] += chunk_start[c];
   s.n_particle_contacts = chunk_start[n_chunks];
   s.contacts.resize(static_cast<size_t>(s.n_particle_contacts));

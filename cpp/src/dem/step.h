@@ -31,11 +31,6 @@ void accumulate_wall_loads(Simulation& sim, const StepContext& ctx);   // walls.
 void check_state(Simulation& sim, const StepContext& ctx);             // checks.cpp
 void commit_step(Simulation& sim, const StepContext& ctx);             // step.cpp
 
-// How far a grain's surface may travel in a step, for the speculative contacts: kTravel
-// |v| dt, plus kSliver of its radius for what the solve adds (broad_phase.cpp); a pair
-// takes its relative velocity instead (contacts.cpp).
-constexpr float kTravel = 1.5f, kSliver = 0.025f;
-
 // Orientation: q' = normalise(q + dt/2 (w, 0) q), w in the world frame. Spheres do not
 // need it for their physics; it is kept so that output and user fields can show the
 // spin. commit_step applies it on its pass over the state, so it lives here to be inlined

@@ -42,7 +42,6 @@ struct M4 {  // a lane mask: all bits set where true
 };
 
 inline F4 load4(const float* p) { return {_mm_load_ps(p)}; }  // 16-byte aligned
-inline F4 loadu4(const float* p) { return {_mm_loadu_ps(p)}; }
 inline void store4(float* p, F4 a) { _mm_store_ps(p, a.v); }
 inline F4 splat4(float x) { return {_mm_set1_ps(x)}; }
 inline F4 operator+(F4 a, F4 b) { return {_mm_add_ps(a.v, b.v)}; }
@@ -63,7 +62,6 @@ inline M4 andnot4(M4 a, M4 b) { return {_mm_andnot_ps(a.m, b.m)}; }  // b and no
 inline F4 select4(M4 m, F4 a, F4 b) { return {_mm_or_ps(_mm_and_ps(m.m, a.v), _mm_andnot_ps(m.m, b.v))}; }
 inline bool any4(M4 m) { return _mm_movemask_ps(m.m) != 0; }
 inline bool all4(M4 m) { return _mm_movemask_ps(m.m) == 15; }
-inline unsigned bits4(M4 m) { return static_cast<unsigned>(_mm_movemask_ps(m.m)); }  // bit i: lane i
 // Rows p[0..3] of four floats each become columns: out[j] holds p[0][j], ..., p[3][j].
 inline void transpose4(const float* const p[4], F4 out[4]) {
   __m128 r0 = _mm_load_ps(p[0]), r1 = _mm_load_ps(p[1]), r2 = _mm_load_ps(p[2]), r3 = _mm_load_ps(p[3]);
@@ -96,7 +94,6 @@ struct M4 {
   return r
 
 inline F4 load4(const float* p) { PECLET_F4_MAP(p[i]); }
-inline F4 loadu4(const float* p) { PECLET_F4_MAP(p[i]); }
 inline void store4(float* p, F4 a) { std::memcpy(p, a.v, sizeof a.v); }
 inline F4 splat4(float x) { PECLET_F4_MAP(x); }
 inline F4 operator+(F4 a, F4 b) { PECLET_F4_MAP(a.v[i] + b.v[i]); }
@@ -117,7 +114,6 @@ inline M4 andnot4(M4 a, M4 b) { PECLET_M4_MAP(!a.m[i] && b.m[i]); }
 inline F4 select4(M4 m, F4 a, F4 b) { PECLET_F4_MAP(m.m[i] ? a.v[i] : b.v[i]); }
 inline bool any4(M4 m) { return m.m[0] || m.m[1] || m.m[2] || m.m[3]; }
 inline bool all4(M4 m) { return m.m[0] && m.m[1] && m.m[2] && m.m[3]; }
-inline unsigned bits4(M4 m) { return unsigned{m.m[0]} | unsigned{m.m[1]} << 1 | unsigned{m.m[2]} << 2 | unsigned{m.m[3]} << 3; }
 inline void transpose4(const float* const p[4], F4 out[4]) {
   for (int j = 0; j < 4; ++j)
     for (int i = 0; i < 4; ++i) out[j].v[i] = p[i][j];
@@ -165,12 +161,11 @@ inline V4 select4(M4 m, V4 a, V4 b) { return {select4(m, a.x, b.x), select4(m, a
 // low one lanes 0-3), which need twice the registers: a block's gathered grains alone are
 // 32 of SSE2's 16, and the spills are most of what AVX saves (velocity pass -13 %).
 //
-// Both forms: load8/store8 take 16-byte aligned pointers, loadu8 any; bits8 has bit l
-// set where lane l is; andnot8(a, b) is b and not a; comparisons are false on NaN;
-// transpose8 makes rows p[0..7] of eight floats (16-byte aligned) into columns, out[j]
-// holding p[0][j], ..., p[7][j], and untranspose8 writes column j of `in` back to
-// p[0][j], ..., p[7][j]; transpose8x4 and untranspose8x4 do the same for rows of four
-// floats. kLaneInstructions names the form built.
+// Both forms: load8/store8 take 16-byte aligned pointers; andnot8(a, b) is b and not a;
+// comparisons are false on NaN; transpose8 makes rows p[0..7] of eight floats (16-byte
+// aligned) into columns, out[j] holding p[0][j], ..., p[7][j], and untranspose8 writes
+// column j of `in` back to p[0][j], ..., p[7][j]; transpose8x4 and untranspose8x4 do the
+// same for rows of four floats. kLaneInstructions names the form built.
 #if defined(__AVX2__)
 inline constexpr const char* kLaneInstructions = "avx2";
 struct F8 {
@@ -180,7 +175,6 @@ struct M8 {
   __m256 m;
 };
 inline F8 load8(const float* p) { return {_mm256_loadu_ps(p)}; }
-inline F8 loadu8(const float* p) { return {_mm256_loadu_ps(p)}; }
 inline void store8(float* p, F8 a) { _mm256_storeu_ps(p, a.v); }
 inline F8 splat8(float x) { return {_mm256_set1_ps(x)}; }
 inline F8 operator+(F8 a, F8 b) { return {_mm256_add_ps(a.v, b.v)}; }
@@ -201,7 +195,6 @@ inline M8 operator|(M8 a, M8 b) { return {_mm256_or_ps(a.m, b.m)}; }
 inline F8 select8(M8 m, F8 a, F8 b) { return {_mm256_blendv_ps(b.v, a.v, m.m)}; }
 inline bool any8(M8 m) { return _mm256_movemask_ps(m.m) != 0; }
 inline bool all8(M8 m) { return _mm256_movemask_ps(m.m) == 255; }
-inline unsigned bits8(M8 m) { return static_cast<unsigned>(_mm256_movemask_ps(m.m)); }
 // Within each 128-bit half, a 4x4 transpose.
 inline void transpose_halves(__m256& r0, __m256& r1, __m256& r2, __m256& r3) {
   const __m256 t0 = _mm256_unpacklo_ps(r0, r1), t1 = _mm256_unpackhi_ps(r0, r1);
@@ -256,7 +249,6 @@ struct M8 {
 };
 
 inline F8 load8(const float* p) { return {load4(p), load4(p + 4)}; }
-inline F8 loadu8(const float* p) { return {loadu4(p), loadu4(p + 4)}; }
 inline void store8(float* p, F8 a) { store4(p, a.lo), store4(p + 4, a.hi); }
 inline F8 splat8(float x) { return {splat4(x), splat4(x)}; }
 inline F8 operator+(F8 a, F8 b) { return {a.lo + b.lo, a.hi + b.hi}; }
@@ -277,7 +269,6 @@ inline M8 operator|(M8 a, M8 b) { return {a.lo | b.lo, a.hi | b.hi}; }
 inline F8 select8(M8 m, F8 a, F8 b) { return {select4(m.lo, a.lo, b.lo), select4(m.hi, a.hi, b.hi)}; }
 inline bool any8(M8 m) { return any4(m.lo) || any4(m.hi); }
 inline bool all8(M8 m) { return all4(m.lo) && all4(m.hi); }
-inline unsigned bits8(M8 m) { return bits4(m.lo) | bits4(m.hi) << 4; }
 inline void transpose8(const float* const p[8], F8 out[8]) {
   F4 t[4];
   for (int half = 0; half < 2; ++half)
@@ -323,7 +314,6 @@ struct Lanes<F4> {
   using M = M4;
   static constexpr int kWidth = 4;
   static F4 load(const float* p) { return load4(p); }
-  static F4 loadu(const float* p) { return loadu4(p); }
   static void store(float* p, F4 a) { store4(p, a); }
   static F4 splat(float x) { return splat4(x); }
   static F4 abs(F4 a) { return abs4(a); }
@@ -334,7 +324,6 @@ struct Lanes<F4> {
   static M andnot(M a, M b) { return andnot4(a, b); }
   static bool any(M m) { return any4(m); }
   static bool all(M m) { return all4(m); }
-  static unsigned bits(M m) { return bits4(m); }
   static void gather(const float* const p[4], F4 out[4]) { transpose4(p, out); }
   static void scatter(const F4 in[4], float* const p[4]) { untranspose4(in, p); }
 };
@@ -343,7 +332,6 @@ struct Lanes<F8> {
   using M = M8;
   static constexpr int kWidth = 8;
   static F8 load(const float* p) { return load8(p); }
-  static F8 loadu(const float* p) { return loadu8(p); }
   static void store(float* p, F8 a) { store8(p, a); }
   static F8 splat(float x) { return splat8(x); }
   static F8 abs(F8 a) { return abs8(a); }
@@ -354,7 +342,6 @@ struct Lanes<F8> {
   static M andnot(M a, M b) { return andnot8(a, b); }
   static bool any(M m) { return any8(m); }
   static bool all(M m) { return all8(m); }
-  static unsigned bits(M m) { return bits8(m); }
   static void gather(const float* const p[8], F8 out[4]) { transpose8x4(p, out); }
   static void scatter(const F8 in[4], float* const p[8]) { untranspose8x4(in, p); }
 };

@@ -247,7 +247,6 @@ class Simulation {
     std::vector<std::int32_t> cell_start, cell_of, sorted;
     std::vector<float> reach;  // per grain: how far its surface may move this step
     std::vector<float> sorted_x, sorted_y, sorted_z, sorted_radius, sorted_reach;  // in slot order
-    std::vector<float> sorted_vx, sorted_vy, sorted_vz;                             // the predicted velocity
     // contacts in canonical order and the solver rows, in sweep order
     std::vector<ContactPoint> contacts;
     std::int64_t n_particle_contacts = 0;
