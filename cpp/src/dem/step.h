@@ -65,10 +65,10 @@ inline int lowest_set_bit(std::uint64_t m) {
 // block, -1 for padding. marks remember, per grain, the latest block of the packing named
 // `stamp` that holds it: packings that may share a grain need distinct stamps and must
 // not run at the same time, and since the marks are not reset between steps, a stamp is
-// never reused until they are (partition.cpp). Past the grains' marks are two more: one that no packing
-// writes, read for a missing grain, and one that none reads, written for it, so every
-// look-up and update is a plain load and store (a branch on "seen in this packing yet"
-// missed once per grain).
+// never reused until they are (partition.cpp). Past the grains' marks are two more: one
+// that no packing writes, read for a missing grain, and one that none reads, written for
+// it, so every look-up and update is a plain load and store (a branch on "seen in this
+// packing yet" missed once per grain).
 template <class Grains, class Id>
 void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stamp, std::vector<GrainMark>& marks,
                  std::vector<std::int32_t>& out) {

@@ -291,9 +291,9 @@ class Simulation {
     std::vector<float> wall_block_cutoff;
     std::vector<std::uint64_t> wall_block_parts;
     std::vector<std::int64_t> wall_block;  // per grain: its block, or -1 off the grid
-    // the blocks' size, and the values at their centres of parts that have not moved since
-    // (the first few parts: a value per block and part, a bit per block and part once set)
-    // on the grid they were found on
+    // the blocks' size; the grid (size, corner, dims) on which the cached values were
+    // found, and for the first few parts the value at each block centre (a bit per block
+    // and part once set), kept while the part does not move
     float block_size = 0.0f;
     float block_values_size = 0.0f;
     Vec3 block_lo;
