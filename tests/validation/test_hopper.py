@@ -41,9 +41,9 @@ def test_flow_rate_independent_of_fill_height():
     assert abs(rates[1] - rates[0]) / (0.5 * (rates[0] + rates[1])) <= H.FILL_TOL, rates
 
 
-def test_flow_rate_converged_in_dt(beverloo_runs):
-    half = H.discharge(6.0, silo_radius=SILO_RADIUS, fill_height=FILL, dt=DT / 2, **TIMES)
-    full = beverloo_runs[6.0]
+def test_flow_rate_converged_in_dt():
+    full, half = (H.discharge(6.0, silo_radius=SILO_RADIUS, fill_height=FILL, dt=dt, **H.DT_TIMES)
+                  for dt in (DT, DT / 2))
     assert abs(half.rate - full.rate) / full.rate <= H.DT_TOL, (full.rate, half.rate)
 
 

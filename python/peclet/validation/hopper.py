@@ -56,8 +56,11 @@ FILL_SILO_RADIUS = 6.0
 FILL_ORIFICE = 6.0
 FILL_HEIGHTS = (15.0, 25.0)
 FILL_TIMES = dict(t_transient=3.0, t_measure=30.0)
-#: convergence: W at dt and dt/2 agree within this
+#: convergence: W at dt and dt/2 agree within this, each measured over 30 time units (over
+#: 12, a 6 d orifice's rate at seeds 1-4 scattered by -14 % to +7 % between dt and dt/2;
+#: over 30, within 5 % at seeds 1-3)
 DT_TOL = 0.10
+DT_TIMES = dict(t_transient=3.0, t_measure=30.0)
 
 PLATE = 0.5 * D          # floor plate thickness
 RADIUS_SPREAD = 0.10     # grain radii uniform within +-10 %
