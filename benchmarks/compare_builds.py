@@ -147,9 +147,13 @@ def interleave(builds: list, threads: int, steps: int, k: int) -> int:
     for name, r, h in zip(builds, runs, hashes):
         print(f"{name}\n  median {1e3 * med(x['seconds'] for x in r):.3f} ms/step, state hash {h}")
     print(f"B / A, median over neighbouring steps: {med(y['seconds'] / x['seconds'] for x, y in zip(a, b)):.4f}")
-    stages = a[0]["stages"].keys()
+    stages = [s for s in a[0]["stages"] if s in b[0]["stages"]]
     print("  per stage: " + ", ".join(
         f"{s} {med(y['stages'][s] / max(x['stages'][s], 1e-12) for x, y in zip(a, b)):.3f}" for s in stages))
+    for name, r, other in ((builds[0], a, b), (builds[1], b, a)):
+        only = [s for s in r[0]["stages"] if s not in other[0]["stages"]]
+        if only:
+            print(f"  only in {name}: " + ", ".join(f"{s} {1e3 * med(x['stages'][s] for x in r):.3f} ms" for s in only))
     if hashes[0] != hashes[1]:
         print("\nthe builds computed different states")
     return 0

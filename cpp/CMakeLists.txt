@@ -7,6 +7,7 @@ add_library(peclet_core STATIC
   src/dem/integrate.cpp
   src/dem/broad_phase.cpp
   src/dem/contacts.cpp
+  src/dem/warm_starts.cpp
   src/dem/partition.cpp
   src/dem/velocity_solver.cpp
   src/dem/position_solver.cpp

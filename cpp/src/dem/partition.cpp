@@ -22,16 +22,26 @@
 // axis needs an even count (the last slab touches the first); a grid too thin to split
 // runs as one slab.
 //
+// A slab's sweep order is its idle contacts, then the others, each in canonical order. A
+// contact is idle when it is still apart and brings no impulse from the last step
+// (warm_starts.cpp): it does nothing in a sweep unless its grains close the gap, and a
+// block of eight such rows skips the rest of its update (velocity_solver.cpp, "Idle
+// rows"). In the stirred column three in four contacts are idle; in canonical order they
+// were mixed with the others and one block in seven could be skipped, in this order 47 %
+// of the relax blocks and 75 % of the warm-start blocks are (velocity pass 0.75, position
+// pass 0.85, with 0.5 % more padding). It is a different Gauss-Seidel order, as
+// deterministic as the canonical one: it depends on the contacts and their warm starts.
+//
 // Inside a slab, rows are packed into blocks of kLanes rows that share no grain, which the
-// velocity solver runs as one SIMD row per lane. A slab's contacts arrive in canonical
-// order, where all contacts of a grain are neighbours: solved one after another, each
-// row waits for the previous one's velocity update (a latency chain of a hundred cycles
-// per row). Packing is greedy and keeps each grain's rows in their canonical order: a
-// contact goes to the oldest open block that comes after every block already holding one
-// of its grains, or opens a new one; blocks more than 64 behind the newest are closed
-// (padded). Rows that share no grain commute, so the sweep computes exactly what the
-// canonical Gauss-Seidel sweep computes, only with eight rows in flight; the packing
-// depends on the contact list only. (pack_blocks in step.h; the velocity solver packs its
+// velocity solver runs as one SIMD row per lane. In canonical order all contacts of a
+// grain are neighbours: solved one after another, each row waits for the previous one's
+// velocity update (a latency chain of a hundred cycles per row). Packing is greedy and
+// keeps each grain's rows in their sweep order: a contact goes to the oldest open block
+// that comes after every block already holding one of its grains, or opens a new one;
+// blocks more than 64 behind the newest are closed (padded). Rows that share no grain
+// commute, so the sweep computes exactly what the one-row-at-a-time Gauss-Seidel sweep in
+// that order computes, only with eight rows in flight; the packing depends on the contact
+// list and its warm starts only. (pack_blocks in step.h; the velocity solver packs its
 // impact rows the same way.)
 #include <algorithm>
 #include <climits>
@@ -80,13 +90,14 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
   std::vector<std::int32_t> slab_of_layer(static_cast<size_t>(s.dims[2]));
   for (int k = 0; k < n_slabs; ++k)
     for (int z = s.slab_layer[k]; z < s.slab_layer[k + 1]; ++z) slab_of_layer[z] = k;
-  // The contacts of each slab in canonical order: its grain pairs, then its wall contacts.
-  // The pairs need no sorting: the pair search visits grains in cell order, so the slab of
-  // a pair's first grain never decreases along the list and each slab's pairs are a run,
-  // found by binary search. Only the wall contacts (found in storage order) are bucketed.
+  // The contacts of each slab: its grain pairs, then its wall contacts, in canonical
+  // order. The pairs need no sorting: the pair search visits grains in cell order, so the
+  // slab of a pair's first grain never decreases along the list and each slab's pairs are
+  // a run, found by binary search. Only the wall contacts (found in storage order) are
+  // bucketed.
   const auto slab_of = [&](std::int64_t k) { return slab_of_layer[s.cell_of[s.contacts[k].a] / per_layer]; };
   const std::int64_t n_pairs = s.n_particle_contacts;
-  std::vector<std::int64_t> pair_start(static_cast<size_t>(n_slabs) + 1), start(pair_start.size(), 0);
+  std::vector<std::int64_t> pair_start(static_cast<size_t>(n_slabs) + 1), wall_start(pair_start.size(), 0);
   for (int k = 0; k <= n_slabs; ++k) {
     std::int64_t lo = 0, hi = n_pairs;  // the first pair whose slab is >= k
     while (lo < hi) {
@@ -96,16 +107,24 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
     }
     pair_start[k] = lo;
   }
-  for (std::int64_t k = n_pairs; k < n_contacts; ++k) ++start[slab_of(k) + 1];
-  for (int k = 0; k < n_slabs; ++k) start[k + 1] += start[k];
-  for (int k = 0; k <= n_slabs; ++k) start[k] += pair_start[k];  // walls before k, plus pairs before k
+  for (std::int64_t k = n_pairs; k < n_contacts; ++k) ++wall_start[slab_of(k) + 1];
+  for (int k = 0; k < n_slabs; ++k) wall_start[k + 1] += wall_start[k];
+  auto& walls = s.walls_by_slab;
+  walls.resize(static_cast<size_t>(n_contacts - n_pairs));
+  {
+    std::vector<std::int64_t> next(wall_start.begin(), wall_start.end() - 1);
+    for (std::int64_t k = n_pairs; k < n_contacts; ++k) walls[next[slab_of(k)]++] = static_cast<std::int32_t>(k);
+  }
+  // a slab's idle contacts come first (see the essay)
+  const bool warm = !s.warm.empty();
+  const auto idle = [&](std::int32_t k) -> bool {  // without branches: about one contact in four is not idle
+    const bool apart = s.contacts[k].gap > 0.0f;
+    if (!warm) return apart;
+    const WarmStart& w = s.warm[k];
+    return apart & (w.lambda_n == 0.0f) & (w.lambda_t.x == 0.0f) & (w.lambda_t.y == 0.0f) & (w.lambda_t.z == 0.0f);
+  };
   auto& by_slab = s.by_slab;
   by_slab.resize(static_cast<size_t>(n_contacts));
-  {
-    std::vector<std::int64_t> next(static_cast<size_t>(n_slabs));
-    for (int k = 0; k < n_slabs; ++k) next[k] = start[k] + (pair_start[k + 1] - pair_start[k]);
-    for (std::int64_t k = n_pairs; k < n_contacts; ++k) by_slab[next[slab_of(k)]++] = static_cast<std::int32_t>(k);
-  }
   // pack each slab into blocks, even slabs together, then odd slabs. Each step's packings
   // (these, then the velocity pass's impact rows) take stamps of their own, two per slab,
   // so the marks of earlier steps never match and need no reset, until the stamps run out.
@@ -124,11 +143,22 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
     const int count = parity == 0 ? s.n_even_slabs : n_slabs / 2;
     parallel_tasks(sim.threads, count, [&](std::int64_t t) {
       const int k = parity + 2 * static_cast<int>(t);
-      for (std::int64_t i = pair_start[k]; i < pair_start[k + 1]; ++i)
-        by_slab[start[k] + (i - pair_start[k])] = static_cast<std::int32_t>(i);
-      const std::int32_t* contact = by_slab.data() + start[k];
+      // the slab's idle contacts forward from its start, the others backward from its end
+      // (then reversed): one pass, in order
+      std::int32_t* contact = by_slab.data() + pair_start[k] + wall_start[k];
+      const std::int64_t size = (pair_start[k + 1] - pair_start[k]) + (wall_start[k + 1] - wall_start[k]);
+      std::int64_t front = 0, back = size;
+      const auto place = [&](std::int32_t c) {
+        const bool first = idle(c);
+        contact[first ? front : back - 1] = c;
+        front += first;
+        back -= !first;
+      };
+      for (std::int64_t i = pair_start[k]; i < pair_start[k + 1]; ++i) place(static_cast<std::int32_t>(i));
+      for (std::int64_t i = wall_start[k]; i < wall_start[k + 1]; ++i) place(walls[i]);
+      std::reverse(contact + front, contact + size);
       pack_blocks(
-          start[k + 1] - start[k],
+          size,
           [&](std::int64_t i) {  // b < 0: a wall, no grain
             return std::pair{s.contacts[contact[i]].a, s.contacts[contact[i]].b};
           },

@@ -25,10 +25,10 @@ int default_threads() {
 }  // namespace
 
 const char* stage_name(int stage) {
-  static const char* names[kStageCount] = {"predict",       "broad_phase",     "particle_contacts",
-                                           "wall_contacts", "partition",       "velocity_solve",
-                                           "integrate",     "position_solve",  "wall_loads",
-                                           "check"};
+  static const char* names[kStageCount] = {"predict",        "broad_phase",      "particle_contacts",
+                                           "wall_contacts",  "warm_start_match", "partition",
+                                           "velocity_solve", "integrate",        "position_solve",
+                                           "wall_loads",     "check"};
   return stage >= 0 && stage < kStageCount ? names[stage] : "";
 }
 

@@ -7,6 +7,7 @@
 //   build_cell_grid        counting sort of grains into cells           (broad_phase.cpp)
 //   find_particle_contacts grain pairs within the margin, canonical     (contacts.cpp)
 //   find_wall_contacts     grains against each wall part                (walls.cpp)
+//   match_warm_starts      each contact's impulses from the last step   (warm_starts.cpp)
 //   partition_contacts     slabs of contacts for parallel Gauss-Seidel  (partition.cpp)
 //   solve_velocities       warm start, relax sweeps, restitution        (velocity_solver.cpp)
 //   integrate_positions    x' = x + v dt                                (integrate.cpp)
@@ -59,6 +60,8 @@ void Simulation::step(float step_dt) {
   timer.lap(kStageParticleContacts);
   find_wall_contacts(*this, ctx);
   timer.lap(kStageWallContacts);
+  match_warm_starts(*this, ctx);
+  timer.lap(kStageWarmStartMatch);
   partition_contacts(*this, ctx);
   timer.lap(kStagePartition);
   solve_velocities(*this, ctx);

@@ -22,6 +22,7 @@ void predict_velocities(Simulation& sim, const StepContext& ctx);      // integr
 void build_cell_grid(Simulation& sim, const StepContext& ctx);         // broad_phase.cpp
 void find_particle_contacts(Simulation& sim, const StepContext& ctx);  // contacts.cpp
 void find_wall_contacts(Simulation& sim, const StepContext& ctx);      // walls.cpp
+void match_warm_starts(Simulation& sim, const StepContext& ctx);       // warm_starts.cpp
 void partition_contacts(Simulation& sim, const StepContext& ctx);      // partition.cpp
 void partition_slabs(Simulation& sim);                                  // partition.cpp
 void solve_velocities(Simulation& sim, const StepContext& ctx);        // velocity_solver.cpp
@@ -30,6 +31,12 @@ void solve_positions(Simulation& sim, const StepContext& ctx);         // positi
 void accumulate_wall_loads(Simulation& sim, const StepContext& ctx);   // walls.cpp
 void check_state(Simulation& sim, const StepContext& ctx);             // checks.cpp
 void commit_step(Simulation& sim, const StepContext& ctx);             // step.cpp
+
+// Whether last step's impulses warm-start this step: a dynamic step after a dynamic step
+// whose memory is in this numbering (match_warm_starts fills s.warm then, and only then).
+inline bool warm_starts_apply(const Simulation& sim, const StepContext& ctx) {
+  return ctx.dynamics && sim.cache_dt > 0.0f && sim.cache_start.size() == static_cast<size_t>(sim.size()) + 1;
+}
 
 // Orientation: q' = normalise(q + dt/2 (w, 0) q), w in the world frame. Spheres do not
 // need it for their physics; it is kept so that output and user fields can show the

@@ -53,8 +53,9 @@
 // nothing and that the normal update leaves at zero (the grains close less than the gap
 // this step) moves nothing: its friction disc has radius zero. So a relax sweep skips the
 // rest of the update, and the scatter, of a block whose eight rows are all such, and the
-// warm start skips the gather of a block with nothing to apply (in the stirred column
-// about one block in seven; the velocity pass took 0.97 of its time). Nothing changes
+// warm start skips the gather of a block with nothing to apply. The partition sweeps the
+// rows that start so first, where they fill blocks of their own: in the stirred column
+// 47 % of the relax blocks and 75 % of the warm-start blocks are skipped. Nothing changes
 // but the sign of a zero, except where the float arithmetic of the full update would
 // leave its own rule (a tangential impulse whose square underflows escapes the zero
 // disc, a huge spin overflows to NaN): there the skip keeps what the rule says.
@@ -92,39 +93,6 @@ inline Vec3 clamp_length(Vec3 v, float limit) {
 }
 
 inline Vec3 tangential(Vec3 v, Vec3 n) { return v - dot(v, n) * n; }
-
-// Each contact's warm start: last step's impulses for it, copied next to the contact in
-// canonical order (zeros, and entry -1, for none), with the tangential impulse oriented
-// for its a. The memory keeps a pair under last step's a (step.cpp), which is this step's
-// a unless the two changed order (they swapped cells, or a periodic wrap made the later
-// grain the first), so a pair is looked for under a, then, rarely, under b. The look-up
-// runs over the contacts in canonical order, which visits the memory's grains in
-// ascending order, as it is stored; the rows come in sweep order, which jumps through it,
-// and reading it from there cost a third of the row build (1.1 of 18.6 ms per stirring
-// step at 1 thread, most of it waiting on memory). Only rolling resistance goes back to
-// the entry; the impulses are 16 bytes, which the row build reads as one transpose.
-void match_warm_starts(Simulation& sim) {
-  auto& s = sim.s;
-  const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
-  s.warm.resize(static_cast<size_t>(n_contacts));
-  s.warm_entry.resize(static_cast<size_t>(n_contacts));
-  const auto find = [&](std::int32_t grain, std::int32_t partner) {
-    for (std::int32_t e = sim.cache_start[grain]; e < sim.cache_start[grain + 1]; ++e)
-      if (sim.cache[e].second == partner) return e;
-    return std::int32_t{-1};
-  };
-  parallel_for(sim.threads, n_contacts, [&](std::int64_t k) {
-    const ContactPoint& c = s.contacts[k];
-    std::int32_t e = find(c.a, c.b);
-    float orient = 1.0f;
-    if (e < 0 && c.b >= 0) {  // kept under b, oriented for b
-      e = find(c.b, c.a);
-      orient = -1.0f;
-    }
-    s.warm[k] = e < 0 ? WarmStart{0.0f, Vec3{}} : WarmStart{sim.cache[e].lambda_n, orient * sim.cache[e].lambda_t};
-    s.warm_entry[k] = e;
-  });
-}
 
 // The grains of a block's eight rows, gathered into lanes: velocity v, inverse mass m,
 // spin w, inverse inertia i, for a and b. A BodyState is exactly the eight floats
@@ -213,10 +181,8 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
   s.pblocks.resize(s.blocks.size());
   s.pos.resize(static_cast<size_t>(n) + s.slab_rows.size() - 1);  // a dummy slot per slab
   std::fill(s.pos.begin() + n, s.pos.end(), PointRadius{});
-  const bool warm = ctx.dynamics && sim.cache_dt > 0.0f && sim.cache_start.size() == static_cast<size_t>(n) + 1;
+  const bool warm = warm_starts_apply(sim, ctx);  // matched to the contacts (warm_starts.cpp)
   const float warm_scale = warm ? ctx.dt / sim.cache_dt : 0.0f;
-  if (warm) match_warm_starts(sim);
-  else s.warm.clear(), s.warm_entry.clear();
   const Material& mat = sim.material;
   const F8 zero = splat8(0.0f), slop = splat8(kRestingSlop), fast = splat8(-ctx.rest_threshold);
   const F8 step = splat8(ctx.dt);

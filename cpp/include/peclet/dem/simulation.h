@@ -173,6 +173,7 @@ enum Stage : int {
   kStageBroadPhase,
   kStageParticleContacts,
   kStageWallContacts,
+  kStageWarmStartMatch,
   kStagePartition,
   kStageVelocitySolve,
   kStageIntegrate,
@@ -274,8 +275,8 @@ class Simulation {
     std::vector<ImpactBlock> impact_iblocks;
     std::vector<std::vector<std::int32_t>> impact_colliding, impact_packed;
     float margin = 0.0f;  // the largest per-grain reach
-    // partition_contacts' working arrays
-    std::vector<std::int32_t> by_slab;
+    // partition_contacts' working arrays: each slab's contacts in sweep order, its wall contacts
+    std::vector<std::int32_t> by_slab, walls_by_slab;
     std::vector<GrainMark> grain_marks;  // pack_blocks' (step.h): a grain's latest block
     std::int32_t first_stamp = 0, next_stamp = 0;  // this step's first packing stamp, the next step's
     std::vector<std::vector<std::int32_t>> packed;

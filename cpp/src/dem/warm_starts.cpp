@@ -1,0 +1,51 @@
+// SPDX-License-Identifier: MIT
+// Warm starts: last step's impulses found for this step's contacts.
+//
+// commit_step keeps every contact's converged impulses, CSR by grain in the new storage
+// order (step.cpp). Here each of this step's contacts looks its own up, by grain pair or
+// by grain and wall part, and gets a copy next to it in canonical order: zeros, and entry
+// -1, for none, with the tangential impulse oriented for its a. The memory keeps a pair
+// under last step's a, which is this step's a unless the two changed order (they swapped
+// cells, or a periodic wrap made the later grain the first), so a pair is looked for
+// under a, then, rarely, under b.
+//
+// The match runs before the partition, which orders each slab by what it finds: a contact
+// still apart with no impulse to carry over is idle, and the idle rows are packed apart
+// from the others (partition.cpp). It runs over the contacts in canonical order,
+// which visits the memory's grains in ascending order, as it is stored; read from the
+// rows, in sweep order, it jumped through the memory and cost a third of the row build
+// (1.1 of 18.6 ms per stirring step at 1 thread, most of it waiting on memory). Only
+// rolling resistance goes back to the entry; the impulses are 16 bytes, which the row
+// build reads as one transpose (velocity_solver.cpp).
+#include "step.h"
+
+namespace peclet::dem {
+
+void match_warm_starts(Simulation& sim, const StepContext& ctx) {
+  auto& s = sim.s;
+  const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
+  if (!warm_starts_apply(sim, ctx)) {
+    s.warm.clear(), s.warm_entry.clear();
+    return;
+  }
+  s.warm.resize(static_cast<size_t>(n_contacts));
+  s.warm_entry.resize(static_cast<size_t>(n_contacts));
+  const auto find = [&](std::int32_t grain, std::int32_t partner) {
+    for (std::int32_t e = sim.cache_start[grain]; e < sim.cache_start[grain + 1]; ++e)
+      if (sim.cache[e].second == partner) return e;
+    return std::int32_t{-1};
+  };
+  parallel_for(sim.threads, n_contacts, [&](std::int64_t k) {
+    const ContactPoint& c = s.contacts[k];
+    std::int32_t e = find(c.a, c.b);
+    float orient = 1.0f;
+    if (e < 0 && c.b >= 0) {  // kept under b, oriented for b
+      e = find(c.b, c.a);
+      orient = -1.0f;
+    }
+    s.warm[k] = e < 0 ? WarmStart{0.0f, Vec3{}} : WarmStart{sim.cache[e].lambda_n, orient * sim.cache[e].lambda_t};
+    s.warm_entry[k] = e;
+  });
+}
+
+}  // namespace peclet::dem
