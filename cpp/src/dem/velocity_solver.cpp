@@ -434,13 +434,12 @@ void gather_impacts(Simulation& sim, const StepContext& ctx) {
   sweep_slabs(sim, 1, [&](int p) {
     auto& colliding = s.impact_colliding[p];
     colliding.clear();
-    // a block's colliding lanes as a bit mask, without a branch per row: about one row in
-    // fourteen collides, in no pattern a predictor learns
+    // a block's colliding lanes as a bit mask, tested on the lanes, without a branch per
+    // row: about one row in fourteen collides, in no pattern a predictor learns
+    const F8 zero = splat8(0.0f), fast = splat8(0.0f - threshold);
     for (std::int32_t blk = rows[p] / kLanes; blk < rows[p + 1] / kLanes; ++blk) {
       const RowBlock& B = s.blocks[blk];
-      unsigned mask = 0;
-      for (int l = 0; l < kLanes; ++l)
-        mask |= static_cast<unsigned>((B.mass_n[l] > 0.0f) & (B.lambda_n[l] > 0.0f) & (B.vn0[l] < 0.0f - threshold)) << l;
+      unsigned mask = bits8((load8(B.mass_n) > zero) & (load8(B.lambda_n) > zero) & (load8(B.vn0) < fast));
       for (; mask != 0; mask &= mask - 1) colliding.push_back(blk * kLanes + lowest_set_bit(mask));
     }
     pack_blocks(

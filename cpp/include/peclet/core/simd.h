@@ -62,6 +62,7 @@ inline M4 andnot4(M4 a, M4 b) { return {_mm_andnot_ps(a.m, b.m)}; }  // b and no
 inline F4 select4(M4 m, F4 a, F4 b) { return {_mm_or_ps(_mm_and_ps(m.m, a.v), _mm_andnot_ps(m.m, b.v))}; }
 inline bool any4(M4 m) { return _mm_movemask_ps(m.m) != 0; }
 inline bool all4(M4 m) { return _mm_movemask_ps(m.m) == 15; }
+inline unsigned bits4(M4 m) { return static_cast<unsigned>(_mm_movemask_ps(m.m)); }  // bit i: lane i
 // Rows p[0..3] of four floats each become columns: out[j] holds p[0][j], ..., p[3][j].
 inline void transpose4(const float* const p[4], F4 out[4]) {
   __m128 r0 = _mm_load_ps(p[0]), r1 = _mm_load_ps(p[1]), r2 = _mm_load_ps(p[2]), r3 = _mm_load_ps(p[3]);
@@ -114,6 +115,7 @@ inline M4 andnot4(M4 a, M4 b) { PECLET_M4_MAP(!a.m[i] && b.m[i]); }
 inline F4 select4(M4 m, F4 a, F4 b) { PECLET_F4_MAP(m.m[i] ? a.v[i] : b.v[i]); }
 inline bool any4(M4 m) { return m.m[0] || m.m[1] || m.m[2] || m.m[3]; }
 inline bool all4(M4 m) { return m.m[0] && m.m[1] && m.m[2] && m.m[3]; }
+inline unsigned bits4(M4 m) { return unsigned{m.m[0]} | unsigned{m.m[1]} << 1 | unsigned{m.m[2]} << 2 | unsigned{m.m[3]} << 3; }
 inline void transpose4(const float* const p[4], F4 out[4]) {
   for (int j = 0; j < 4; ++j)
     for (int i = 0; i < 4; ++i) out[j].v[i] = p[i][j];
@@ -195,6 +197,7 @@ inline M8 operator|(M8 a, M8 b) { return {_mm256_or_ps(a.m, b.m)}; }
 inline F8 select8(M8 m, F8 a, F8 b) { return {_mm256_blendv_ps(b.v, a.v, m.m)}; }
 inline bool any8(M8 m) { return _mm256_movemask_ps(m.m) != 0; }
 inline bool all8(M8 m) { return _mm256_movemask_ps(m.m) == 255; }
+inline unsigned bits8(M8 m) { return static_cast<unsigned>(_mm256_movemask_ps(m.m)); }  // bit i: lane i
 // Within each 128-bit half, a 4x4 transpose.
 inline void transpose_halves(__m256& r0, __m256& r1, __m256& r2, __m256& r3) {
   const __m256 t0 = _mm256_unpacklo_ps(r0, r1), t1 = _mm256_unpackhi_ps(r0, r1);
@@ -269,6 +272,7 @@ inline M8 operator|(M8 a, M8 b) { return {a.lo | b.lo, a.hi | b.hi}; }
 inline F8 select8(M8 m, F8 a, F8 b) { return {select4(m.lo, a.lo, b.lo), select4(m.hi, a.hi, b.hi)}; }
 inline bool any8(M8 m) { return any4(m.lo) || any4(m.hi); }
 inline bool all8(M8 m) { return all4(m.lo) && all4(m.hi); }
+inline unsigned bits8(M8 m) { return bits4(m.lo) | bits4(m.hi) << 4; }
 inline void transpose8(const float* const p[8], F8 out[8]) {
   F4 t[4];
   for (int half = 0; half < 2; ++half)
