@@ -29,8 +29,9 @@
 // rows"). In the stirred column three in four contacts are idle; in canonical order they
 // were mixed with the others and one block in seven could be skipped, in this order 47 %
 // of the relax blocks and 75 % of the warm-start blocks are (velocity pass 0.75, position
-// pass 0.85, with 0.5 % more padding). It is a different Gauss-Seidel order, as
-// deterministic as the canonical one: it depends on the contacts and their warm starts.
+// pass 0.85; the padding stays at 0.3 % of the rows). It is a different Gauss-Seidel
+// order, as deterministic as the canonical one: it depends on the contacts and their warm
+// starts.
 //
 // Inside a slab, rows are packed into blocks of kLanes rows that share no grain, which the
 // velocity solver runs as one SIMD row per lane. In canonical order all contacts of a
