@@ -299,6 +299,39 @@ def test_version_2_warm_start_memory_continues_bit_for_bit(tmp_path):
     assert old.stats()["warm_starts"] == new.stats()["warm_starts"] > 0
 
 
+@pytest.mark.parametrize("field, value, match", [
+    (1, float("nan"), "non-finite impulse"), (1, -1.0, "negative normal impulse"),
+    (3, float("inf"), "non-finite impulse"), (7, float("nan"), "non-finite impulse"),
+    ("dt", float("nan"), "time step"), ("dt", -2e-3, "time step")])
+def test_warm_start_values_no_step_leaves_are_refused(tmp_path, field, value, match):
+    # A step leaves every impulse finite and each normal impulse >= 0; a file that says
+    # otherwise would be refused by every following step (non-finite velocities), so it is
+    # refused at loading, naming the entry. The unmodified memory loads.
+    sim = _periodic_box()
+    sim.run(3, 2e-3)
+    version = struct.unpack_from("<I", _peclet.dem.checkpoint_dumps(sim._sim), 8)[0]
+    sections = _sections(_peclet.dem.checkpoint_dumps(sim._sim)[HEADER:])
+    tags = [tag for tag, _ in sections]
+    cache_dt, start, entries = _warm_memory(sections)
+    assert entries, "no warm-start entry to corrupt"
+
+    def with_memory(dt, body):
+        out = list(sections)
+        out[tags.index(b"WARM")] = (b"WARM", struct.pack("<fQ", dt, len(start)) + struct.pack(f"<{len(start)}i", *start)
+                                    + struct.pack("<Q", len(body)) + b"".join(struct.pack("<i7f", *e) for e in body))
+        return _write(tmp_path / "w.ckpt", _checkpoint(version, out))
+
+    dem.Simulation.load_checkpoint(with_memory(cache_dt, entries))
+    body = [list(e) for e in entries]
+    if field == "dt":
+        path = with_memory(value, body)
+    else:
+        body[len(body) // 2][field] = value
+        path = with_memory(cache_dt, body)
+    with pytest.raises(ValueError, match=match):
+        dem.Simulation.load_checkpoint(path)
+
+
 def test_warm_start_memory_holds_each_contact_of_the_step_once():
     # After a step the memory holds one entry per contact of that step, under one of its
     # two grains, with the impulses that contact applied. Checked against the step's start:

@@ -36,7 +36,8 @@
 // a struct memcpy, so compiler padding never reaches the file). Loading checks the
 // magic, version, byte order, size and checksum before reading a field, then that every
 // section has its tag, is consumed exactly, and that every count and index is consistent
-// (n <= capacity, per-grain arrays of n, warm-start rows monotone and keys in range), and
+// (n <= capacity, per-grain arrays of n, warm-start rows monotone, keys in range and
+// impulses finite, the normal one >= 0, as a step leaves them), and
 // throws CheckpointError (ValueError) naming what is wrong: a corrupt, truncated or foreign
 // file never becomes a half-built simulation.
 //
@@ -364,6 +365,8 @@ std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) 
 
   Reader c = r.section("WARM");
   sim->cache_dt = c.get<float>();
+  if (!(std::isfinite(sim->cache_dt) && sim->cache_dt >= 0.0f))
+    c.fail("warm-start time step " + std::to_string(sim->cache_dt) + " is not a finite number >= 0");
   sim->cache_start = c.array<std::int32_t>("warm-start rows");
   const auto n_cache = c.count(32, "warm-start entries");
   sim->cache.resize(static_cast<std::size_t>(n_cache));
@@ -377,6 +380,13 @@ std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) 
     sim->cache_rolling[i] = c.vec();
     const bool ok = key >= 0 ? key < n : -static_cast<std::int64_t>(key) - 1 < n_parts;
     if (!ok) c.fail("warm-start key " + std::to_string(key) + " names no grain or wall part");
+    const Vec3 lambda_r = sim->cache_rolling[i];
+    const bool finite = std::isfinite(lambda_n) && std::isfinite(lambda_t.x) && std::isfinite(lambda_t.y) &&
+                        std::isfinite(lambda_t.z) && std::isfinite(lambda_r.x) && std::isfinite(lambda_r.y) &&
+                        std::isfinite(lambda_r.z);
+    if (!finite) c.fail("warm-start entry " + std::to_string(i) + " holds a non-finite impulse");
+    if (lambda_n < 0.0f)
+      c.fail("warm-start entry " + std::to_string(i) + " holds a negative normal impulse " + std::to_string(lambda_n));
   }
   // only +0 (what a memory without rolling impulses writes): kept as the empty array,
   // which writes back the same bytes

@@ -325,8 +325,7 @@ PECLET_FORCE_INLINE M8 relax_tangential(RowBlock& B, LaneBodies& L, V8 n, F8 ra,
   return on & (dot(d, d) > bound * bound);
 }
 
-// The lanes whose rows carry no impulse, normal or tangential (exact zeros: a negative
-// normal impulse, which only a hand-made checkpoint could hold, is not nothing).
+// The lanes whose rows carry no impulse, normal or tangential (exact zeros of either sign).
 inline M8 carries_nothing(const RowBlock& B, F8 lambda_n) {
   const F8 zero = splat8(0.0f);
   return (abs8(lambda_n) <= zero) & (abs8(load8(B.ltx)) <= zero) & (abs8(load8(B.lty)) <= zero) &
