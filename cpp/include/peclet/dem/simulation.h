@@ -259,7 +259,7 @@ class Simulation {
     std::int32_t n_even_slabs = 0;         // sweep order: even slabs, then odd slabs
     std::vector<std::int32_t> row_contact; // canonical contact of each row, or -1 for padding
     std::vector<std::int32_t> contact_row; // the row of each contact (set by the row build)
-    std::vector<WarmStart> warm;           // each contact's warm start (velocity_solver.cpp)
+    std::vector<WarmStart> warm;           // each contact's warm start (warm_starts.cpp)
     std::vector<std::int32_t> warm_entry;  // and its CacheEntry (cache_rolling entry), or -1: none
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
