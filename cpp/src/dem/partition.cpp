@@ -15,7 +15,8 @@
 // layer and the next one only (contacts.cpp), so the contacts of slab k touch grains of
 // slab k and of the first layer of slab k + 1, never slab k + 2: even slabs are
 // independent of each other, and so are odd slabs. A sweep solves all even slabs in
-// parallel, each slab serially in its sweep order (below), then all odd slabs: two barriers.
+// parallel, each slab serially in its sweep order (below), then all odd slabs: two
+// barriers.
 // Which thread takes which slab does not matter (the slabs share no grain), so the answer
 // is bit-identical for any thread count; how slabs are handed to threads for cache reuse
 // and balance is in step.h. The slab count depends on the grid only, never on the threads. A periodic z
@@ -29,9 +30,9 @@
 // rows"). In the stirred column three in four contacts are idle; in canonical order they
 // were mixed with the others and one block in seven could be skipped, in this order 47 %
 // of the relax blocks and 75 % of the warm-start blocks are (velocity pass with the
-// warm-start match 0.85-0.89, position pass 0.85; the padding stays at 0.3 % of the rows). It is a different Gauss-Seidel
-// order, as deterministic as the canonical one: it depends on the contacts and their warm
-// starts.
+// warm-start match 0.85-0.89, position pass 0.85; the padding stays at 0.3 % of the
+// rows). It is a different Gauss-Seidel order, as deterministic as the canonical one: it
+// depends on the contacts and their warm starts.
 //
 // Inside a slab, rows are packed into blocks of kLanes rows that share no grain, which the
 // velocity solver runs as one SIMD row per lane. In canonical order all contacts of a
