@@ -299,6 +299,7 @@ def test_version_2_warm_start_memory_continues_bit_for_bit(tmp_path):
     assert old.stats()["warm_starts"] == new.stats()["warm_starts"] > 0
 
 
+# an entry's fields: key 0, lambda_n 1, lambda_t 2-4, lambda_r 5-7
 @pytest.mark.parametrize("field, value, match", [
     (1, float("nan"), "non-finite impulse"), (1, -1.0, "negative normal impulse"),
     (3, float("inf"), "non-finite impulse"), (7, float("nan"), "non-finite impulse"),

@@ -118,7 +118,7 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
     for (std::int64_t k = n_pairs; k < n_contacts; ++k) walls[next[slab_of(k)]++] = static_cast<std::int32_t>(k);
   }
   // a slab's idle contacts come first (see the essay)
-  const bool warm = !s.warm.empty();
+  const bool warm = warm_starts_apply(sim, ctx);  // s.warm holds this step's warm starts
   const auto idle = [&](std::int32_t k) -> bool {  // without branches: about one contact in four is not idle
     const bool apart = s.contacts[k].gap > 0.0f;
     if (!warm) return apart;
@@ -184,7 +184,6 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
     std::copy(p.begin(), p.end(), s.row_contact.begin() + s.slab_rows[at]);
   });
   sim.stats.rows = rows;
-  (void)ctx;
 }
 
 }  // namespace peclet::dem

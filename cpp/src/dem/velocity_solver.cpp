@@ -54,9 +54,8 @@
 // this step) moves nothing: its friction disc has radius zero. So a relax sweep skips the
 // rest of the update, and the scatter, of a block whose eight rows are all such, and the
 // warm start skips the gather of a block with nothing to apply. The partition sweeps the
-// rows that start so first, where they fill blocks of their own: in the stirred column
-// 47 % of the relax blocks and 75 % of the warm-start blocks are skipped. Nothing changes
-// but the sign of a zero, except where the float arithmetic of the full update would
+// rows that start so first, where they fill blocks of their own (partition.cpp). Nothing
+// changes but the sign of a zero, except where the float arithmetic of the full update would
 // leave its own rule (a tangential impulse whose square underflows escapes the zero
 // disc, a huge spin overflows to NaN): there the skip keeps what the rule says.
 //
