@@ -233,15 +233,26 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
     std::int32_t range_lo[27], range_hi[27];
     int n_ranges = 0;
     std::int32_t current = -1;
+    // the current cell's coordinates; a cell of the same row needs no division (an
+    // occupied row holds a dozen occupied cells, and the three divisions had been a
+    // sixth of the filter's time)
+    std::int32_t row_first = -1;
+    int cx = 0, cy = 0, cz = 0;
     ChunkFilter filter(cand, s.pair_groups[static_cast<size_t>(chunk)]);
     for (std::int64_t slot = lo; slot < hi; ++slot) {
       const std::int32_t cell = s.cell_of[s.sorted[slot]];
       if (cell != current) {
         current = cell;
         n_ranges = 0;
-        const int cx = cell % dims[0];
-        const int cy = (cell / dims[0]) % dims[1];
-        const int cz = cell / (dims[0] * dims[1]);
+        if (row_first >= 0 && cell - row_first < dims[0]) {
+          cx = cell - row_first;
+        } else {
+          const std::int32_t row = cell / dims[0];
+          cx = cell - row * dims[0];
+          cy = row % dims[1];
+          cz = row / dims[1];
+          row_first = cell - cx;
+        }
         auto add_cell = [&](int x, int y, int z) {
           if (x < 0 || y < 0 || z < 0) return;
           const std::int64_t c = cell_index(x, y, z);

@@ -87,7 +87,7 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const int n_slabs = static_cast<int>(s.slab_layer.size()) - 1;
   const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
-  const std::int64_t per_layer = static_cast<std::int64_t>(s.dims[0]) * s.dims[1];
+  const std::int32_t per_layer = s.dims[0] * s.dims[1];  // cell indices are 32-bit: so is their division
   // slab of each layer
   std::vector<std::int32_t> slab_of_layer(static_cast<size_t>(s.dims[2]));
   for (int k = 0; k < n_slabs; ++k)

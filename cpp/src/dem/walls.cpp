@@ -130,9 +130,21 @@ struct BlockGrid {
     return static_cast<std::int64_t>(cx) +
            dims[0] * (static_cast<std::int64_t>(cy) + dims[1] * static_cast<std::int64_t>(cz));
   }
-  Vec3 centre(std::int64_t b) const {
-    const auto ix = static_cast<float>(b % dims[0]), iy = static_cast<float>((b / dims[0]) % dims[1]);
-    const auto iz = static_cast<float>(b / (dims[0] * dims[1]));
+  // A block's coordinates on the grid, stepped along with its index (three 64-bit
+  // divisions per occupied block had been a third of the culling's time).
+  struct Coords {
+    std::int64_t x, y, z;
+  };
+  Coords coords(std::int64_t b) const { return {b % dims[0], (b / dims[0]) % dims[1], b / (dims[0] * dims[1])}; }
+  void next(Coords& c) const {
+    if (++c.x < dims[0]) return;
+    c.x = 0;
+    if (++c.y < dims[1]) return;
+    c.y = 0;
+    ++c.z;
+  }
+  Vec3 centre(Coords c) const {
+    const auto ix = static_cast<float>(c.x), iy = static_cast<float>(c.y), iz = static_cast<float>(c.z);
     return {lo.x + (ix + 0.5f) * size, lo.y + (iy + 0.5f) * size, lo.z + (iz + 0.5f) * size};
   }
 };
@@ -214,10 +226,11 @@ void cull_blocks(Simulation& sim) {
   parallel_blocks(sim.threads, n_blocks, kBlockChunk, [&](std::int64_t, std::int64_t lo, std::int64_t hi) {
     geom::EvalScratch es;
     size_scratch(sim, es);
-    for (std::int64_t b = lo; b < hi; ++b) {
+    BlockGrid::Coords xyz = grid.coords(lo);
+    for (std::int64_t b = lo; b < hi; ++b, grid.next(xyz)) {
       const float cut = s.wall_block_cutoff[b];
       if (cut == -INFINITY) continue;
-      const Vec3 c = grid.centre(b);
+      const Vec3 c = grid.centre(xyz);
       std::uint64_t bits = 0;
       for (size_t p = 0; p < n_parts; ++p) {
         const WallPart& part = sim.parts[p];
