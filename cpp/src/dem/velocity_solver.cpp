@@ -314,8 +314,11 @@ PECLET_FORCE_INLINE M8 relax_tangential(RowBlock& B, LaneBodies& L, V8 n, F8 ra,
   const V8 vt = vr - dot(vr, n) * n;
   const V8 lt0 = load_v8(B.ltx, B.lty, B.ltz);
   V8 lt = lt0 + mass_t * (target - vt);
+  // clamped to the disc where it left it; the square root and the division wait for
+  // the block's grains, so a block whose rows all stick inside their discs skips them
   const F8 l2 = dot(lt, lt);
-  lt = select8(l2 > limit * limit, (limit / sqrt8(l2)) * lt, lt);
+  const M8 outside = on & (l2 > limit * limit);
+  if (any8(outside)) lt = select8(outside, (limit / sqrt8(l2)) * lt, lt);
   lt = select8(on, lt, lt0);
   const V8 d = lt - lt0;
   store_v8(B.ltx, B.lty, B.ltz, lt);
