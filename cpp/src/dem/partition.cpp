@@ -133,7 +133,7 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
   const std::int64_t n = sim.size();
   const std::int32_t stamps = 2 * n_slabs;
   if (s.grain_marks.size() != static_cast<size_t>(n) + 2 || s.next_stamp > INT32_MAX - stamps) {
-    s.grain_marks.assign(static_cast<size_t>(n) + 2, GrainMark{-1, 0});
+    s.grain_marks.assign(static_cast<size_t>(n) + 2, grain_mark(-1, 0));
     s.next_stamp = 0;
   }
   s.first_stamp = s.next_stamp;

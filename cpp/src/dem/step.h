@@ -66,6 +66,13 @@ inline int lowest_set_bit(std::uint64_t m) {
 #endif
 }
 
+// A GrainMark (simulation.h) holds a packing's stamp in its low half, a block in its high half.
+inline GrainMark grain_mark(std::int32_t stamp, std::int32_t block) {
+  return std::uint64_t{static_cast<std::uint32_t>(stamp)} | std::uint64_t{static_cast<std::uint32_t>(block)} << 32;
+}
+inline std::int32_t mark_stamp(GrainMark m) { return static_cast<std::int32_t>(static_cast<std::uint32_t>(m)); }
+inline std::int32_t mark_block(GrainMark m) { return static_cast<std::int32_t>(static_cast<std::uint32_t>(m >> 32)); }
+
 // Packs items 0..count-1, in order, into blocks of kLanes that share no grain, keeping
 // each grain's items in their order (the rule and why: partition.cpp). grains(i) gives
 // item i's two grains (-1: none), id(i) what its lane stores; out gets kLanes entries per
@@ -87,10 +94,15 @@ void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stam
   std::uint64_t open = 0;  // bit i: block base + i is open
   std::int32_t base = 0;
   out.clear();
+  // Through plain pointers, each mark one 64-bit word: the next item usually looks up
+  // one of the grains just marked, and its load is forwarded from a single store of the
+  // same width, while nothing else needs reloading after it.
+  GrainMark* const mark = marks.data();
+  std::int32_t* slot = out.data();
   const auto unread = static_cast<std::int32_t>(marks.size()) - 2, unwritten = unread + 1;
   const auto last = [&](std::int32_t g) {
-    const GrainMark m = marks[g >= 0 ? g : unread];
-    return m.stamp == stamp ? m.block : -1;
+    const GrainMark m = mark[g >= 0 ? g : unread];
+    return mark_stamp(m) == stamp ? mark_block(m) : -1;
   };
   for (std::int64_t i = 0; i < count; ++i) {
     const auto [a, b] = grains(i);
@@ -103,7 +115,10 @@ void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stam
       blk = n_blocks++;
       fill[blk % kOpenWindow] = 0;
       const size_t end = static_cast<size_t>(n_blocks) * kLanes;  // grown in doubling steps, trimmed below
-      if (end > out.size()) out.resize(std::max(end, 2 * out.size()), -1);
+      if (end > out.size()) {
+        out.resize(std::max(end, 2 * out.size()), -1);
+        slot = out.data();
+      }
       if (blk - base >= kOpenWindow) {  // slide the window, closing the blocks left behind
         const int drop = blk - base - (kOpenWindow - 1);
         open = drop >= kOpenWindow ? 0 : open >> drop;
@@ -112,9 +127,10 @@ void pack_blocks(std::int64_t count, Grains&& grains, Id&& id, std::int32_t stam
       open |= std::uint64_t{1} << (blk - base);
     }
     std::int32_t& placed = fill[blk % kOpenWindow];
-    out[static_cast<size_t>(blk) * kLanes + placed] = id(i);
-    marks[a >= 0 ? a : unwritten] = {stamp, blk};
-    marks[b >= 0 ? b : unwritten] = {stamp, blk};
+    slot[static_cast<size_t>(blk) * kLanes + placed] = id(i);
+    const GrainMark m = grain_mark(stamp, blk);
+    mark[a >= 0 ? a : unwritten] = m;
+    mark[b >= 0 ? b : unwritten] = m;
     if (++placed == kLanes) open &= ~(std::uint64_t{1} << (blk - base));
   }
   out.resize(static_cast<size_t>(n_blocks) * kLanes);

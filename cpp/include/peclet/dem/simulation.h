@@ -150,10 +150,9 @@ struct PartnerGroup {
   std::uint32_t mask;
 };
 
-// Of one grain, the latest block of the row packing named `stamp` that holds it (step.h).
-struct GrainMark {
-  std::int32_t stamp, block;
-};
+// Of one grain, the latest block of the row packing named by a stamp that holds it: the
+// two in one 64-bit word (grain_mark in step.h).
+using GrainMark = std::uint64_t;
 
 struct CacheEntry {  // warm-start memory of one contact (its rolling impulse: cache_rolling)
   std::int32_t second;  // the other grain, or -(1 + part)
