@@ -6,10 +6,12 @@
 // offending grain, and the state stays exactly as it was before the step. Nothing is lost
 // silently: grains are never deleted, clamped or frozen behind the user's back. On
 // periodic axes positions are wrapped into [lo, hi) here.
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <vector>
 
+#include "peclet/core/simd.h"
 #include "step.h"
 
 namespace peclet::dem {
@@ -24,6 +26,29 @@ std::string describe(const Simulation& sim, std::int64_t i) {
 
 inline bool finite3(Vec3 a) { return std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z); }
 
+// Whether the grains [i0, i1) certainly pass: every float of their records finite (the
+// radius and the masses too, which the test below does not ask for) and every position
+// inside lo..hi, which hold -inf..inf on the periodic axes and for the radius. Tested on
+// lanes, two position records or one body record at a time; a block this cannot clear
+// is looked at grain by grain, which decides. (The per-grain test had been 1.2 % of a
+// stirring step.)
+bool certainly_passes(const Simulation::Scratch& s, std::int64_t i0, std::int64_t i1, F8 lo, F8 hi) {
+  const F8 zero = splat8(0.0f);
+  const auto finite = [&](F8 x) { return abs8(x - x) <= zero; };  // inf - inf and NaN - NaN are NaN
+  const auto* pos = reinterpret_cast<const float*>(s.pos.data());
+  const auto* body = reinterpret_cast<const float*>(s.body.data());
+  static_assert(sizeof(PointRadius) == 4 * sizeof(float) && sizeof(BodyState) == 8 * sizeof(float));
+  if (i1 - i0 < 2) return false;
+  M8 ok = zero <= zero;
+  // grains i and i + 1; an odd count ends on the last two, its second last tested twice
+  for (std::int64_t k = i0; k < i1; k += 2) {
+    const std::int64_t i = std::min(k, i1 - 2);
+    const F8 p = load8(pos + 4 * i);
+    ok = ok & finite(p) & (p >= lo) & (p <= hi) & finite(load8(body + 8 * i)) & finite(load8(body + 8 * i + 8));
+  }
+  return all8(ok);
+}
+
 }  // namespace
 
 void check_state(Simulation& sim, const StepContext& ctx) {
@@ -36,8 +61,20 @@ void check_state(Simulation& sim, const StepContext& ctx) {
   constexpr std::int64_t kBlock = 4096;
   const std::int64_t n_blocks = (n + kBlock - 1) / kBlock;
   std::vector<std::int64_t> first_bad(static_cast<size_t>(n_blocks), -1), first_out(first_bad), count_out(first_bad);
+  F8 lo8 = splat8(0.0f), hi8 = lo8;
+  {
+    alignas(32) float l[8], h[8];
+    for (int k = 0; k < 8; ++k) {
+      const int d = k % 4;  // x, y, z, radius
+      const bool bounded = d < 3 && !sim.periodic[d];
+      l[k] = bounded ? lo[d] : -INFINITY;
+      h[k] = bounded ? hi[d] : INFINITY;
+    }
+    lo8 = load8(l), hi8 = load8(h);
+  }
   parallel_blocks(sim.threads, n, kBlock, [&](std::int64_t b, std::int64_t i0, std::int64_t i1) {
     std::int64_t bad = -1, out = -1, count = 0;
+    if (certainly_passes(s, i0, i1, lo8, hi8)) i1 = i0;
     for (std::int64_t i = i0; i < i1; ++i) {
       const Vec3 p = s.pos[i].x;
       if (!finite3(p) || !finite3(s.body[i].v) || !finite3(s.body[i].w)) {
