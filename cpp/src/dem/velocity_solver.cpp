@@ -190,77 +190,85 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
     RowBlock& B = s.blocks[blk];
     ImpactBlock& I = s.impacts[blk];
     PositionBlock& P = s.pblocks[blk];
-    // per lane, what depends on the kind of row; the contacts' own fields are transposed below
+    // per lane its contact, found through its row; the contacts' own fields are transposed below
     const float *contact[kLanes], *start[kLanes];
-    unsigned padding = 0;
+    std::int32_t lane_contact[kLanes];
+    unsigned padding = 0, walls = 0;
     for (int l = 0; l < kLanes; ++l) {
       const std::int64_t row = blk * kLanes + l;
       const std::int32_t k = s.row_contact[row];
+      lane_contact[l] = k;
       if (k < 0) {  // padding: a dummy body against itself, no mass, no effect
         contact[l] = reinterpret_cast<const float*>(&kNoContact);
         start[l] = reinterpret_cast<const float*>(&kNoWarmStart);
         padding |= 1u << l;
-        B.b[l] = static_cast<std::int32_t>(first_dummy + slab);
-        B.mu[l] = 0.0f;
-        I.e[l] = 0.0f;
-        if (rolling) s.rolling[row] = {};
-        P.b[l] = static_cast<std::int32_t>(n + slab);
-        P.plane[l] = -INFINITY;
-        P.pair[l] = 0.0f;
         continue;
       }
-      const ContactPoint& c = s.contacts[k];
-      contact[l] = reinterpret_cast<const float*>(&c);
+      contact[l] = reinterpret_cast<const float*>(&s.contacts[k]);
       start[l] = reinterpret_cast<const float*>(warm ? &s.warm[k] : &kNoWarmStart);
       s.contact_row[k] = static_cast<std::int32_t>(row);
-      if (c.b >= 0) {
-        B.b[l] = c.b;
-        B.mu[l] = mat.friction;
-        I.e[l] = mat.restitution;
-        P.b[l] = c.b;
-        P.pair[l] = 1.0f;  // its plane, r_a + r_b, is set on the lanes below
-      } else {
-        const WallPart& part = sim.parts[static_cast<size_t>(-1 - c.b)];
-        const Wall& wall = sim.walls[static_cast<size_t>(part.wall)];
-        const auto b = static_cast<std::int32_t>(n + (k - first_wall));
-        const Vec3 xa = s.pos[c.a].x;
-        const Vec3 p_wall = xa - (c.gap + c.ra) * c.n;
-        s.body[b] = {wall.lin_vel + cross(wall.ang_vel, p_wall - wall.center), 0.0f, Vec3{}, 0.0f};
-        B.b[l] = b;
-        B.mu[l] = wall.friction;
-        I.e[l] = wall.restitution;
-        P.b[l] = static_cast<std::int32_t>(n + slab);
-        P.plane[l] = dot(c.n, xa) - c.gap;
-        P.pair[l] = 0.0f;
-      }
-      if (!rolling) continue;
-      Vec3 lr;
-      const std::int32_t entry = warm ? s.warm_entry[k] : -1;
-      if (entry >= 0) {
-        const float ln = warm_scale * s.warm[k].lambda_n;
-        const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
-        // kept for a when the entry's partner is b, else for b
-        const float orient = sim.cache[entry].second == c.b ? 1.0f : -1.0f;
-        const Vec3 cached_r = sim.cached_rolling(entry);
-        lr = clamp_length((orient * warm_scale) * tangential(cached_r, c.n), mat.rolling_friction * r_eff * ln);
-      }
-      s.rolling[row].lambda_r = lr;
+      walls |= static_cast<unsigned>(k >= first_wall) << l;
     }
-    // the contacts' fields in lanes: a, b, normal, gap, r_a, r_b (the padding's are zeros)
+    // the contacts' fields in lanes: a, b, normal, gap, r_a, r_b (the padding's are zeros),
+    // stored as grain pairs on every lane, then the wall and padding lanes are mended (a
+    // branch per lane on the kind of contact had waited for the contact's load)
     F8 field[8];
     transpose8(contact, field);
     store8(reinterpret_cast<float*>(B.a), field[0]);
     store8(reinterpret_cast<float*>(P.a), field[0]);
+    store8(reinterpret_cast<float*>(B.b), field[1]);
+    store8(reinterpret_cast<float*>(P.b), field[1]);
     store_v8(B.nx, B.ny, B.nz, {field[2], field[3], field[4]});
     store_v8(P.nx, P.ny, P.nz, {field[2], field[3], field[4]});
     store8(B.ra, field[6]);
     store8(B.rb, field[7]);
-    store8(P.plane, select8(load8(P.pair) > splat8(0.0f), field[6] + field[7], load8(P.plane)));
-    for (; padding != 0; padding &= padding - 1) {
-      const int l = lowest_set_bit(padding);
-      B.a[l] = B.b[l];
-      P.a[l] = P.b[l];
+    store8(B.mu, splat8(mat.friction));
+    store8(I.e, splat8(mat.restitution));
+    store8(P.pair, splat8(1.0f));
+    store8(P.plane, field[6] + field[7]);  // a pair's plane: r_a + r_b
+    for (unsigned m = walls; m != 0; m &= m - 1) {
+      const int l = lowest_set_bit(m);
+      const std::int32_t k = lane_contact[l];
+      const ContactPoint& c = s.contacts[k];
+      const WallPart& part = sim.parts[static_cast<size_t>(-1 - c.b)];
+      const Wall& wall = sim.walls[static_cast<size_t>(part.wall)];
+      const auto b = static_cast<std::int32_t>(n + (k - first_wall));
+      const Vec3 xa = s.pos[c.a].x;
+      const Vec3 p_wall = xa - (c.gap + c.ra) * c.n;
+      s.body[b] = {wall.lin_vel + cross(wall.ang_vel, p_wall - wall.center), 0.0f, Vec3{}, 0.0f};
+      B.b[l] = b;
+      B.mu[l] = wall.friction;
+      I.e[l] = wall.restitution;
+      P.b[l] = static_cast<std::int32_t>(n + slab);
+      P.plane[l] = dot(c.n, xa) - c.gap;
+      P.pair[l] = 0.0f;
     }
+    for (unsigned m = padding; m != 0; m &= m - 1) {
+      const int l = lowest_set_bit(m);
+      B.a[l] = B.b[l] = static_cast<std::int32_t>(first_dummy + slab);
+      B.mu[l] = 0.0f;
+      I.e[l] = 0.0f;
+      P.a[l] = P.b[l] = static_cast<std::int32_t>(n + slab);
+      P.plane[l] = -INFINITY;
+      P.pair[l] = 0.0f;
+    }
+    if (rolling)
+      for (int l = 0; l < kLanes; ++l) {
+        const std::int64_t row = blk * kLanes + l;
+        const std::int32_t k = lane_contact[l];
+        Vec3 lr;
+        const std::int32_t entry = warm && k >= 0 ? s.warm_entry[k] : -1;
+        if (entry >= 0) {
+          const ContactPoint& c = s.contacts[k];
+          const float ln = warm_scale * s.warm[k].lambda_n;
+          const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
+          // kept for a when the entry's partner is b, else for b
+          const float orient = sim.cache[entry].second == c.b ? 1.0f : -1.0f;
+          const Vec3 cached_r = sim.cached_rolling(entry);
+          lr = clamp_length((orient * warm_scale) * tangential(cached_r, c.n), mat.rolling_friction * r_eff * ln);
+        }
+        s.rolling[row] = {0.0f, lr};
+      }
     // the warm starts in lanes: normal impulse, tangential impulse (zeros: none, or cold)
     F8 impulse[4];
     transpose8x4(start, impulse);
