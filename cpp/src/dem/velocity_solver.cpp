@@ -156,13 +156,14 @@ inline void store_v8(float* x, float* y, float* z, V8 v) {
 
 // Rows in sweep order from the canonical contacts, with last step's impulses. Body
 // indices: grains, then one virtual body per wall contact, then one dummy per slab for
-// the padding lanes. Per block, a pass over the lanes sets what depends on the kind of
-// row (partner body, friction, restitution, the wall's surface velocity, the rolling warm
-// start); the eight contacts' own fields (grains, normal, gap, arms) and their warm starts
-// come into lanes as an 8x8 and an 8x4 transpose (the velocity pass took 0.92, then 0.97
-// of its time at one thread, against copying them lane by lane); then one pass on eight
-// lanes computes what needs the grains' velocities and masses: effective masses, the
-// pre-solve approach speed, the bias.
+// the padding lanes. Per block, the eight contacts' own fields (grains, normal, gap,
+// arms) and their warm starts come into lanes as an 8x8 and an 8x4 transpose (the
+// velocity pass took 0.92, then 0.97 of its time at one thread, against copying them lane
+// by lane); what depends on the kind of row (partner body, friction, restitution, plane)
+// is stored for a grain pair on all lanes, then rewritten on the few wall and padding
+// lanes (with the wall's surface velocity), and the rolling warm start has a pass of its
+// own; then one pass on eight lanes computes what needs the grains' velocities and
+// masses: effective masses, the pre-solve approach speed, the bias.
 void build_rows(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const std::int64_t n = sim.size();
