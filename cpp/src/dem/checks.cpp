@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "peclet/core/simd.h"
@@ -49,6 +50,21 @@ bool certainly_passes(const Simulation::Scratch& s, std::int64_t i0, std::int64_
   return all8(ok);
 }
 
+// The bounds certainly_passes holds two position records (x, y, z, radius) to: the
+// domain on its non-periodic axes, -inf..inf on the periodic ones and for the radius.
+std::pair<F8, F8> record_bounds(const Simulation& sim) {
+  const float lo[3] = {sim.domain_lo.x, sim.domain_lo.y, sim.domain_lo.z};
+  const float hi[3] = {sim.domain_hi.x, sim.domain_hi.y, sim.domain_hi.z};
+  alignas(32) float l[8], h[8];
+  for (int k = 0; k < 8; ++k) {
+    const int d = k % 4;
+    const bool bounded = d < 3 && !sim.periodic[d];
+    l[k] = bounded ? lo[d] : -INFINITY;
+    h[k] = bounded ? hi[d] : INFINITY;
+  }
+  return {load8(l), load8(h)};
+}
+
 }  // namespace
 
 void check_state(Simulation& sim, const StepContext& ctx) {
@@ -61,21 +77,12 @@ void check_state(Simulation& sim, const StepContext& ctx) {
   constexpr std::int64_t kBlock = 4096;
   const std::int64_t n_blocks = (n + kBlock - 1) / kBlock;
   std::vector<std::int64_t> first_bad(static_cast<size_t>(n_blocks), -1), first_out(first_bad), count_out(first_bad);
-  F8 lo8 = splat8(0.0f), hi8 = lo8;
-  {
-    alignas(32) float l[8], h[8];
-    for (int k = 0; k < 8; ++k) {
-      const int d = k % 4;  // x, y, z, radius
-      const bool bounded = d < 3 && !sim.periodic[d];
-      l[k] = bounded ? lo[d] : -INFINITY;
-      h[k] = bounded ? hi[d] : INFINITY;
-    }
-    lo8 = load8(l), hi8 = load8(h);
-  }
+  const std::pair<F8, F8> bounds = record_bounds(sim);
   parallel_blocks(sim.threads, n, kBlock, [&](std::int64_t b, std::int64_t i0, std::int64_t i1) {
     std::int64_t bad = -1, out = -1, count = 0;
-    if (certainly_passes(s, i0, i1, lo8, hi8)) i1 = i0;
-    for (std::int64_t i = i0; i < i1; ++i) {
+    // a block cleared on lanes has nothing to report; any other is tested grain by grain
+    const std::int64_t end = certainly_passes(s, i0, i1, bounds.first, bounds.second) ? i0 : i1;
+    for (std::int64_t i = i0; i < end; ++i) {
       const Vec3 p = s.pos[i].x;
       if (!finite3(p) || !finite3(s.body[i].v) || !finite3(s.body[i].w)) {
         bad = lowest_user_index(sim, bad, i);
