@@ -15,7 +15,8 @@ F32_MAX = float(np.finfo(np.float32).max)
 def finite_float(name: str, value: Any, *, minimum: float | None = None, maximum: float | None = None,
                  strict_minimum: bool = False) -> float:
     """A finite real number within [minimum, maximum] (or (minimum, ...) if strict)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.number)):
+    if type(value) is not float and (isinstance(value, (bool, np.bool_)) or
+                                     not isinstance(value, (numbers.Real, np.number))):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
     v = float(value)
     if not math.isfinite(v):
@@ -33,7 +34,8 @@ def finite_float(name: str, value: Any, *, minimum: float | None = None, maximum
 
 
 def whole_number(name: str, value: Any, *, minimum: int | None = None, maximum: int | None = None) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Integral, np.integer)):
+    if type(value) is not int and (isinstance(value, (bool, np.bool_)) or
+                                   not isinstance(value, (numbers.Integral, np.integer))):
         raise TypeError(f"{name} must be an integer, got {type(value).__name__}")
     v = int(value)
     if minimum is not None and v < minimum:
@@ -68,16 +70,25 @@ def _fit_float32(name: str, arr: np.ndarray, allow_nonfinite: bool = False) -> n
     return out
 
 
+_FLOAT = frozenset((float,))
+_FLOAT_OR_INT = frozenset((float, int))
+
+
 def float_vector(name: str, value: Any, length: int) -> tuple[float, ...]:
     """A sequence of `length` finite floats that fit in float32 (bool, complex, object and
     str refused with TypeError, a wrong length with ValueError)."""
-    if type(value) in (tuple, list) and len(value) == length and all(
-            type(x) is float or (type(x) is int and -2**63 <= x < 2**63) for x in value):
-        # the common case, a few plain numbers, decided without numpy (this runs every
-        # step); anything else, or a value to refuse, takes the numpy path and its messages
-        out = tuple(float(x) for x in value)
-        if all(math.isfinite(x) and abs(x) <= F32_MAX for x in out):
-            return out
+    if type(value) in (tuple, list) and len(value) == length:
+        # the common case, a few plain numbers, decided without numpy and with C-level
+        # loops (a per-step control call runs this three times); anything else, or a value
+        # to refuse, takes the numpy path and its messages
+        kinds = set(map(type, value))
+        if kinds <= _FLOAT or (kinds <= _FLOAT_OR_INT and all(
+                -2**63 <= x < 2**63 for x in value if type(x) is int)):
+            out = tuple(map(float, value))
+            # a NaN or an infinity makes the sum NaN or infinite; a sum that is merely too
+            # big for float32 takes the numpy path, which decides value by value
+            if sum(map(abs, out)) <= F32_MAX:
+                return out
     arr = _as_array(name, value, f"{length} real numbers")
     if arr.dtype.kind not in "fiu":
         raise TypeError(f"{name} must be {length} real numbers, got dtype {arr.dtype}: {value!r}")
@@ -93,7 +104,8 @@ def unit_quaternion(name: str, value: Any) -> tuple[float, float, float, float]:
     n = math.hypot(*q)  # no overflow or underflow in the squares
     if not n > 1e-12:
         raise ValueError(f"{name} (x, y, z, w) must be a non-zero quaternion, got {value!r}")
-    return tuple(c / n for c in q)  # type: ignore[return-value]
+    # c / n for each c, looped in C
+    return tuple(map(n.__rtruediv__, q))  # type: ignore[return-value]
 
 
 def float_array(name: str, value: Any, shape: tuple[int | None, ...], *, dtype=np.float32,
