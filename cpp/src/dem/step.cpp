@@ -47,34 +47,48 @@ struct StageTimer {
 
 }  // namespace
 
+namespace {
+
+void run_stages(Simulation& sim, const StepContext& ctx) {
+  StageTimer timer{sim.stats};
+  predict_velocities(sim, ctx);
+  timer.lap(kStagePredict);
+  build_cell_grid(sim, ctx);
+  timer.lap(kStageBroadPhase);
+  find_particle_contacts(sim, ctx);
+  timer.lap(kStageParticleContacts);
+  find_wall_contacts(sim, ctx);
+  timer.lap(kStageWallContacts);
+  match_warm_starts(sim, ctx);
+  timer.lap(kStageWarmStartMatch);
+  partition_contacts(sim, ctx);
+  timer.lap(kStagePartition);
+  solve_velocities(sim, ctx);
+  timer.lap(kStageVelocitySolve);
+  integrate_positions(sim, ctx);
+  timer.lap(kStageIntegrate);
+  solve_positions(sim, ctx);
+  timer.lap(kStagePositionSolve);
+  accumulate_wall_loads(sim, ctx);
+  timer.lap(kStageWallLoads);
+  check_state(sim, ctx);
+  commit_step(sim, ctx);
+  timer.lap(kStageCheck);
+}
+
+}  // namespace
+
 void Simulation::step(float step_dt) {
   if (!(step_dt >= 0.0f) || !std::isfinite(step_dt))
     throw InputError("dt must be a finite number >= 0, got " + std::to_string(step_dt));
   const StepContext ctx{step_dt, step_dt > 0.0f, 2.0f * step_dt * length(gravity)};
-  StageTimer timer{stats};
-  predict_velocities(*this, ctx);
-  timer.lap(kStagePredict);
-  build_cell_grid(*this, ctx);
-  timer.lap(kStageBroadPhase);
-  find_particle_contacts(*this, ctx);
-  timer.lap(kStageParticleContacts);
-  find_wall_contacts(*this, ctx);
-  timer.lap(kStageWallContacts);
-  match_warm_starts(*this, ctx);
-  timer.lap(kStageWarmStartMatch);
-  partition_contacts(*this, ctx);
-  timer.lap(kStagePartition);
-  solve_velocities(*this, ctx);
-  timer.lap(kStageVelocitySolve);
-  integrate_positions(*this, ctx);
-  timer.lap(kStageIntegrate);
-  solve_positions(*this, ctx);
-  timer.lap(kStagePositionSolve);
-  accumulate_wall_loads(*this, ctx);
-  timer.lap(kStageWallLoads);
-  check_state(*this, ctx);
-  commit_step(*this, ctx);
-  timer.lap(kStageCheck);
+  // the stages' kernels run on the simulation's crew (core/parallel.h)
+  const bool crewed = has_openmp() && threads.num_threads > 1;  // a serial build stays serial
+  if (crewed && (!crew || crew->size() != threads.num_threads || crew->forked())) {
+    crew.reset();  // (a parent's crew is left alone in a fork's child: Crew::Deleter)
+    crew.reset(new Crew(threads.num_threads));
+  }
+  with_crew(crewed ? crew.get() : nullptr, [&] { run_stages(*this, ctx); });
 }
 
 void commit_step(Simulation& sim, const StepContext& ctx) {

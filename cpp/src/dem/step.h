@@ -235,23 +235,19 @@ template <class F>
 void sweep_slabs(const Simulation& sim, int sweeps, F&& f) {
   const int n_slabs = static_cast<int>(sim.s.slab_rows.size()) - 1;
   if (n_slabs <= 0 || sweeps <= 0) return;
-#ifdef PECLET_HAS_OPENMP
   if (sweep_in_parallel(sim, sim.s.slab_rows.back())) {
     std::vector<StealableRun> runs(static_cast<size_t>(sim.threads.num_threads));
-#pragma omp parallel num_threads(sim.threads.num_threads)
-    {
-      const int tid = omp_get_thread_num(), threads = omp_get_num_threads();
+    run_team(sim.threads, [&](int tid, int threads) {
       const OwnedSlabs own = owned_slabs(sim, tid, threads);
       for (int it = 0; it < sweeps; ++it) {
         run_and_steal(runs, tid, threads, own.even_lo, own.even_hi, f);
-#pragma omp barrier
+        team_barrier();
         run_and_steal(runs, tid, threads, own.odd_lo, own.odd_hi, f);
-#pragma omp barrier
+        team_barrier();
       }
-    }
+    });
     return;
   }
-#endif
   for (int it = 0; it < sweeps; ++it)
     for (int k = 0; k < n_slabs; ++k) f(k);
 }
@@ -269,34 +265,30 @@ template <class F>
 int sweep_slabs_until(const Simulation& sim, const std::vector<std::int32_t>& rows, int max_sweeps, F&& f) {
   const int n_slabs = static_cast<int>(rows.size()) - 1;
   if (n_slabs <= 0 || max_sweeps <= 0) return 0;
-#ifdef PECLET_HAS_OPENMP
   if (sweep_in_parallel(sim, rows.back())) {
     const int max_threads = sim.threads.num_threads;
     std::vector<StealableRun> runs(static_cast<size_t>(max_threads));
     std::vector<char> moved(2 * static_cast<size_t>(max_threads), 0);
     int done = max_sweeps;
-#pragma omp parallel num_threads(max_threads)
-    {
-      const int tid = omp_get_thread_num(), threads = omp_get_num_threads();
+    run_team(sim.threads, [&](int tid, int threads) {
       const OwnedSlabs own = owned_slabs(sim, tid, threads);
       for (int it = 0; it < max_sweeps; ++it) {
         bool m = false;
         const auto g = [&](int k) { m |= f(k); };
         run_and_steal(runs, tid, threads, own.even_lo, own.even_hi, g);
-#pragma omp barrier
+        team_barrier();
         run_and_steal(runs, tid, threads, own.odd_lo, own.odd_hi, g);
         char* slots = moved.data() + (it % 2) * max_threads;
         slots[tid] = m;
-#pragma omp barrier
+        team_barrier();
         if (std::find(slots, slots + max_threads, char{1}) == slots + max_threads) {
           if (tid == 0) done = it + 1;
           break;
         }
       }
-    }
+    });
     return done;
   }
-#endif
   for (int it = 0; it < max_sweeps; ++it) {
     bool m = false;
     for (int k = 0; k < n_slabs; ++k) m |= f(k);

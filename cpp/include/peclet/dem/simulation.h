@@ -207,6 +207,7 @@ class Simulation {
   int position_iterations = 4, velocity_iterations = 4;
   float dt = 0.0f;  // set_dt: the default for run()
   ThreadPolicy threads;
+  OwnedCrew crew;  // the threads of its steps (core/parallel.h), made by step()
   std::vector<Wall> walls;
   std::vector<WallPart> parts;
   std::uint64_t placements = 0;  // the last WallPart::placement handed out

@@ -1,0 +1,100 @@
+"""The threads a simulation keeps for its steps (the crew, cpp/include/peclet/core/parallel.h).
+
+A simulation stepping on several threads keeps helper threads between steps. These tests
+hold it to what a user may do around them: step two simulations at once from two Python
+threads, step on in a forked child, and step on after a step was refused. In each case
+the state must be bit for bit what one thread computes, and nothing may hang.
+"""
+
+from __future__ import annotations
+
+import gc
+import multiprocessing
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import peclet
+from peclet import dem
+from dem_scenes import column_digest_run, periodic_box_scene, state_digest
+
+DT = 2e-3
+
+pytestmark = pytest.mark.skipif(not peclet.has_openmp, reason="serial build: no threads to keep")
+
+
+def test_two_simulations_stepping_at_once_from_two_threads():
+    reference = column_digest_run(1, 40, 40)
+    digests = [None, None]
+
+    def run(k):
+        digests[k] = column_digest_run(2, 40, 40)
+
+    workers = [threading.Thread(target=run, args=(k,)) for k in range(2)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join(timeout=300)
+    assert not any(w.is_alive() for w in workers), "a stepping thread hung"
+    assert digests == [reference, reference]
+
+
+def _child_steps(sim, queue):
+    sim.run(30, DT)
+    queue.put(state_digest(sim))
+    del sim  # joins the child's own threads
+    gc.collect()
+
+
+def _child_drops(sim):
+    del sim  # the parent's threads are not in the child: nothing may wait for them
+    gc.collect()
+
+
+@pytest.mark.skipif("fork" not in multiprocessing.get_all_start_methods(), reason="no fork on this platform")
+def test_a_forked_child_steps_on_with_its_own_threads():
+    sim = periodic_box_scene(2)
+    sim.run(10, DT)  # the parent's simulation has its threads now
+    time.sleep(0.1)  # long enough for them to go to sleep
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    for target, args in ((_child_steps, (sim, queue)), (_child_drops, (sim,))):
+        child = ctx.Process(target=target, args=args)
+        child.start()
+        child.join(timeout=300)
+        if child.is_alive():
+            child.kill()
+            pytest.fail(f"the forked child hung in {target.__name__}")
+        assert child.exitcode == 0, target.__name__
+    expected = periodic_box_scene(1)
+    expected.run(40, DT)
+    assert queue.get(timeout=10) == state_digest(expected)
+    sim.run(30, DT)  # and the parent's threads still serve it
+    assert state_digest(sim) == state_digest(expected)
+
+
+def test_a_refused_step_leaves_the_threads_serving():
+    sims = {t: periodic_box_scene(t) for t in (1, 2)}
+    for sim in sims.values():
+        sim.run(10, DT)
+        v = sim.get_velocities()
+        bad = v.copy()
+        bad[7] = (3e38, 0.0, 0.0)  # finite, but x + v dt is not
+        sim.set_velocities(bad)
+        with pytest.raises(dem.StepError, match="non-finite"):
+            sim.step(10.0)
+        sim.set_velocities(v)
+        sim.run(20, DT)
+    assert state_digest(sims[2]) == state_digest(sims[1])
+
+
+def test_changing_the_thread_count_between_steps():
+    sim, reference = periodic_box_scene(1), periodic_box_scene(1)
+    for threads in (2, 3, 1, 4, 2):
+        sim.set_num_threads(threads)
+        sim.run(5, DT)
+    reference.run(25, DT)
+    assert np.array_equal(sim.get_positions(), reference.get_positions())
+    assert state_digest(sim) == state_digest(reference)
