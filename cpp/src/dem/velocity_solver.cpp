@@ -102,7 +102,7 @@ struct LaneBodies {
   V8 av, aw, bv, bw;
   F8 am, ai, bm, bi;
 
-  LaneBodies(Simulation::Scratch& s, const RowBlock& B) {
+  PECLET_FORCE_INLINE LaneBodies(Simulation::Scratch& s, const RowBlock& B) {
     for (int l = 0; l < kLanes; ++l) {
       pa[l] = reinterpret_cast<float*>(&s.body[B.a[l]]);
       pb[l] = reinterpret_cast<float*>(&s.body[B.b[l]]);
@@ -110,7 +110,7 @@ struct LaneBodies {
     gather(pa, av, am, aw, ai);
     gather(pb, bv, bm, bw, bi);
   }
-  void store() const {
+  PECLET_FORCE_INLINE void store() const {
     scatter(pb, bv, bm, bw, bi);
     scatter(pa, av, am, aw, ai);
   }
@@ -135,13 +135,13 @@ struct LaneBodies {
   }
 
  private:
-  static void gather(float* const p[kLanes], V8& v, F8& m, V8& w, F8& i) {
+  PECLET_FORCE_INLINE static void gather(float* const p[kLanes], V8& v, F8& m, V8& w, F8& i) {
     F8 t[8];
     transpose8(p, t);
     v = {t[0], t[1], t[2]}, m = t[3];
     w = {t[4], t[5], t[6]}, i = t[7];
   }
-  static void scatter(float* const p[kLanes], V8 v, F8 m, V8 w, F8 i) {
+  PECLET_FORCE_INLINE static void scatter(float* const p[kLanes], V8 v, F8 m, V8 w, F8 i) {
     const F8 t[8] = {v.x, v.y, v.z, m, w.x, w.y, w.z, i};
     untranspose8(t, p);
   }

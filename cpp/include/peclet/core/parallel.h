@@ -136,23 +136,7 @@ class Crew {
   // thread is done with f (thread 0's first); f must not throw past a barrier().
   template <class F>
   void run(int threads, F& f) {
-    fn_ = [](void* c, int tid, int n) { (*static_cast<F*>(c))(tid, n); };
-    ctx_ = &f;
-    threads_ = threads;
-    pending_.store(size_ - 1, std::memory_order_relaxed);
-    post();
-    where().kernel = this;
-    std::exception_ptr error;
-    try {
-      f(0, threads);
-    } catch (...) {
-      error = std::current_exception();
-    }
-    where().kernel = nullptr;
-    wait_until([&] { return pending_.load(std::memory_order_acquire) == 0; });
-    if (!error) std::swap(error, server_error_);
-    server_error_ = nullptr;
-    if (error) std::rethrow_exception(error);
+    run_erased(threads, [](void* c, int tid, int n) { (*static_cast<F*>(c))(tid, n); }, &f);
   }
 
   // On every thread of a kernel run by run(): waits until all of them have called it.
@@ -185,6 +169,28 @@ class Crew {
 #else
     return static_cast<long>(getpid());
 #endif
+  }
+
+  // run() without the kernel's type: one copy of this, not one per kernel (inlined into
+  // every kernel's caller, it had pushed the solver's own helpers out of line)
+  [[gnu::noinline]] void run_erased(int threads, void (*fn)(void*, int, int), void* ctx) {
+    fn_ = fn;
+    ctx_ = ctx;
+    threads_ = threads;
+    pending_.store(size_ - 1, std::memory_order_relaxed);
+    post();
+    where().kernel = this;
+    std::exception_ptr error;
+    try {
+      fn(ctx, 0, threads);
+    } catch (...) {
+      error = std::current_exception();
+    }
+    where().kernel = nullptr;
+    wait_until([&] { return pending_.load(std::memory_order_acquire) == 0; });
+    if (!error) std::swap(error, server_error_);
+    server_error_ = nullptr;
+    if (error) std::rethrow_exception(error);
   }
 
   // Spins a few microseconds, then yields the core, until `done`.

@@ -205,7 +205,7 @@ inline void transpose_halves(__m256& r0, __m256& r1, __m256& r2, __m256& r3) {
   r0 = _mm256_shuffle_ps(t0, t2, 0x44), r1 = _mm256_shuffle_ps(t0, t2, 0xEE);
   r2 = _mm256_shuffle_ps(t1, t3, 0x44), r3 = _mm256_shuffle_ps(t1, t3, 0xEE);
 }
-inline void transpose8(const float* const p[8], F8 out[8]) {
+PECLET_FORCE_INLINE void transpose8(const float* const p[8], F8 out[8]) {
   for (int c = 0; c < 8; c += 4) {
     __m256 r[4];
     for (int k = 0; k < 4; ++k) r[k] = _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_load_ps(p[k] + c)), _mm_load_ps(p[k + 4] + c), 1);
@@ -213,7 +213,7 @@ inline void transpose8(const float* const p[8], F8 out[8]) {
     for (int k = 0; k < 4; ++k) out[c + k].v = r[k];
   }
 }
-inline void untranspose8(const F8 in[8], float* const p[8]) {
+PECLET_FORCE_INLINE void untranspose8(const F8 in[8], float* const p[8]) {
   for (int c = 0; c < 8; c += 4) {
     __m256 r[4] = {in[c].v, in[c + 1].v, in[c + 2].v, in[c + 3].v};
     transpose_halves(r[0], r[1], r[2], r[3]);
@@ -223,13 +223,13 @@ inline void untranspose8(const F8 in[8], float* const p[8]) {
     }
   }
 }
-inline void transpose8x4(const float* const p[8], F8 out[4]) {
+PECLET_FORCE_INLINE void transpose8x4(const float* const p[8], F8 out[4]) {
   __m256 r[4];
   for (int k = 0; k < 4; ++k) r[k] = _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_load_ps(p[k])), _mm_load_ps(p[k + 4]), 1);
   transpose_halves(r[0], r[1], r[2], r[3]);
   for (int k = 0; k < 4; ++k) out[k].v = r[k];
 }
-inline void untranspose8x4(const F8 in[4], float* const p[8]) {
+PECLET_FORCE_INLINE void untranspose8x4(const F8 in[4], float* const p[8]) {
   __m256 r[4] = {in[0].v, in[1].v, in[2].v, in[3].v};
   transpose_halves(r[0], r[1], r[2], r[3]);
   for (int k = 0; k < 4; ++k) {
@@ -273,7 +273,7 @@ inline F8 select8(M8 m, F8 a, F8 b) { return {select4(m.lo, a.lo, b.lo), select4
 inline bool any8(M8 m) { return any4(m.lo) || any4(m.hi); }
 inline bool all8(M8 m) { return all4(m.lo) && all4(m.hi); }
 inline unsigned bits8(M8 m) { return bits4(m.lo) | bits4(m.hi) << 4; }
-inline void transpose8(const float* const p[8], F8 out[8]) {
+PECLET_FORCE_INLINE void transpose8(const float* const p[8], F8 out[8]) {
   F4 t[4];
   for (int half = 0; half < 2; ++half)
     for (int c = 0; c < 8; c += 4) {
@@ -282,7 +282,7 @@ inline void transpose8(const float* const p[8], F8 out[8]) {
       for (int j = 0; j < 4; ++j) (half == 0 ? out[c + j].lo : out[c + j].hi) = t[j];
     }
 }
-inline void untranspose8(const F8 in[8], float* const p[8]) {
+PECLET_FORCE_INLINE void untranspose8(const F8 in[8], float* const p[8]) {
   F4 t[4];
   for (int half = 0; half < 2; ++half)
     for (int c = 0; c < 8; c += 4) {
@@ -291,12 +291,12 @@ inline void untranspose8(const F8 in[8], float* const p[8]) {
       untranspose4(t, q);
     }
 }
-inline void transpose8x4(const float* const p[8], F8 out[4]) {
+PECLET_FORCE_INLINE void transpose8x4(const float* const p[8], F8 out[4]) {
   F4 lo[4], hi[4];
   transpose4(p, lo), transpose4(p + 4, hi);
   for (int k = 0; k < 4; ++k) out[k] = {lo[k], hi[k]};
 }
-inline void untranspose8x4(const F8 in[4], float* const p[8]) {
+PECLET_FORCE_INLINE void untranspose8x4(const F8 in[4], float* const p[8]) {
   const F4 lo[4] = {in[0].lo, in[1].lo, in[2].lo, in[3].lo}, hi[4] = {in[0].hi, in[1].hi, in[2].hi, in[3].hi};
   untranspose4(lo, p), untranspose4(hi, p + 4);
 }
