@@ -107,16 +107,24 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
   // The counting sort without a copy of the offsets: counted two places up and summed,
   // cell_start[c + 1] is cell c's first slot, the cursor that the fill advances to its
   // end, which is cell c + 1's first slot; so the fill leaves cell_start[c] = first slot
-  // of cell c. (One extra entry for the counts of the last cell.)
-  auto& start = s.cell_start;
-  start.assign(static_cast<size_t>(n_cells) + 2, 0);
-  for (std::int64_t i = 0; i < n; ++i) ++start[s.cell_of[i] + 2];
-  for (std::int64_t c = 2; c <= n_cells; ++c) start[c] += start[c - 1];
-  s.sorted.resize(static_cast<size_t>(n));
+  // of cell c. (One extra entry for the counts of the last cell.) It is serial, so the
+  // wall search's binning of grains into blocks, which needs only the positions, reaches
+  // and cell size, runs beside it on another thread (walls.cpp).
+  const auto counting_sort = [&] {
+    auto& start = s.cell_start;
+    start.assign(static_cast<size_t>(n_cells) + 2, 0);
+    for (std::int64_t i = 0; i < n; ++i) ++start[s.cell_of[i] + 2];
+    for (std::int64_t c = 2; c <= n_cells; ++c) start[c] += start[c - 1];
+    s.sorted.resize(static_cast<size_t>(n));
+    for (std::int64_t i = 0; i < n; ++i) s.sorted[start[s.cell_of[i] + 1]++] = static_cast<std::int32_t>(i);
+    start.pop_back();
+  };
+  parallel_tasks(sim.threads, 2, [&](std::int64_t task) {
+    if (task == 0) counting_sort();
+    else bin_wall_blocks(sim);
+  });
   for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach})
     v->resize(static_cast<size_t>(n));
-  for (std::int64_t i = 0; i < n; ++i) s.sorted[start[s.cell_of[i] + 1]++] = static_cast<std::int32_t>(i);
-  start.pop_back();
   // the copies are gathered in parallel: the serial pass above writes one index a grain
   parallel_for(sim.threads, n, [&](std::int64_t slot) {
     const std::int32_t i = s.sorted[slot];

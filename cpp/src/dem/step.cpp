@@ -4,7 +4,8 @@
 // peclet's solver is position-based DEM with one substep per step(dt):
 //
 //   predict_velocities     v* = v + g dt                                (integrate.cpp)
-//   build_cell_grid        counting sort of grains into cells           (broad_phase.cpp)
+//   build_cell_grid        counting sort of grains into cells, and      (broad_phase.cpp)
+//                          beside it their wall-search blocks           (walls.cpp)
 //   find_particle_contacts grain pairs within the margin, canonical     (contacts.cpp)
 //   find_wall_contacts     grains against each wall part                (walls.cpp)
 //   match_warm_starts      each contact's impulses from the last step   (warm_starts.cpp)

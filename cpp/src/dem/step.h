@@ -25,6 +25,7 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx);      // walls.
 void match_warm_starts(Simulation& sim, const StepContext& ctx);       // warm_starts.cpp
 void partition_contacts(Simulation& sim, const StepContext& ctx);      // partition.cpp
 void partition_slabs(Simulation& sim);                                  // partition.cpp
+void bin_wall_blocks(Simulation& sim);                                  // walls.cpp
 void solve_velocities(Simulation& sim, const StepContext& ctx);        // velocity_solver.cpp
 void integrate_positions(Simulation& sim, const StepContext& ctx);     // integrate.cpp
 void solve_positions(Simulation& sim, const StepContext& ctx);         // position_solver.cpp

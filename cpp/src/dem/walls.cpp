@@ -31,10 +31,11 @@
 // Block culling. Most grains are far from every part, but a container's inside is no box
 // to cull by. A part whose leaves are all exact distances is 1-Lipschitz: its value at a
 // grain is at least its value at any point minus their distance. So the grains are binned
-// into cubic blocks of two broad-phase cells, each part is evaluated once at the centre
-// of every occupied block, and where that value exceeds the block's largest cutoff by the
-// half diagonal (plus a float-rounding slack far above the actual rounding) no grain of
-// the block can touch the part and none evaluates it. The contacts are exactly the ones
+// into cubic blocks of two broad-phase cells (in the broad phase, on a second thread while
+// the first does the counting sort), each part is evaluated once at the centre of every
+// occupied block, and where that value exceeds the block's largest cutoff by the half
+// diagonal (plus a float-rounding slack far above the actual rounding) no grain of the
+// block can touch the part and none evaluates it. The contacts are exactly the ones
 // a full evaluation finds (tests/dem/test_wall_search.py); for the page's column it makes
 // about 3x fewer evaluations. The grid keeps its size from step to step while the cells
 // allow, and a part that has not moved since the last step (a container, a floor) keeps
@@ -195,21 +196,20 @@ BlockGrid block_grid(Simulation& sim, std::uint8_t& still) {
   return grid;
 }
 
-// Each grain's block; per block of grains the largest cutoff r + reach of its grains
-// (-inf if empty) and a bit per part that may be within reach of one of them. The value
-// of a part that has not moved since the last step is read from, or kept in, the cache
-// (exact, so it decides as the cutoff-evaluated value would).
-void cull_blocks(Simulation& sim) {
+}  // namespace
+
+// Each grain's block, and per block of grains the largest cutoff r + reach of its grains
+// (-inf if empty). It needs only the positions, the reaches and the cell size, so the
+// broad phase runs it beside its serial counting sort (broad_phase.cpp).
+void bin_wall_blocks(Simulation& sim) {
   auto& s = sim.s;
-  std::uint8_t still = 0;
-  const BlockGrid grid = block_grid(sim, still);
+  if (sim.parts.empty()) return;
+  const BlockGrid grid = block_grid(sim, s.block_still);
   const std::int64_t n = sim.size();
   const std::int64_t n_blocks = grid.count();
-  const size_t n_cached = s.block_placement.size();
   s.wall_block.resize(static_cast<size_t>(n));
   parallel_for(sim.threads, n, [&](std::int64_t i) { s.wall_block[i] = grid.block_of(s.pos[i].x); });
   s.wall_block_cutoff.assign(static_cast<size_t>(n_blocks), -INFINITY);
-  s.wall_block_parts.resize(static_cast<size_t>(n_blocks));
   {  // serial, through plain pointers (the vectors' own were reloaded after every store)
     const std::int64_t* block = s.wall_block.data();
     const PointRadius* pos = s.pos.data();
@@ -218,6 +218,21 @@ void cull_blocks(Simulation& sim) {
     for (std::int64_t i = 0; i < n; ++i)
       if (block[i] >= 0) cutoff[block[i]] = std::max(cutoff[block[i]], pos[i].radius + reach[i]);
   }
+}
+
+namespace {
+
+// Per block of grains (binned by bin_wall_blocks) a bit per part that may be within reach
+// of one of its grains. The value of a part that has not moved since the last step is
+// read from, or kept in, the cache (exact, so it decides as the cutoff-evaluated value
+// would).
+void cull_blocks(Simulation& sim) {
+  auto& s = sim.s;
+  const std::uint8_t still = s.block_still;
+  const BlockGrid grid(sim, s.block_size);
+  const std::int64_t n_blocks = grid.count();
+  const size_t n_cached = s.block_placement.size();
+  s.wall_block_parts.resize(static_cast<size_t>(n_blocks));
   const size_t n_parts = std::min(sim.parts.size(), kBlockParts);
   std::vector<float> magnitude(n_parts);
   for (size_t p = 0; p < n_parts; ++p) magnitude[p] = sim.parts[p].program.magnitude();

@@ -303,6 +303,7 @@ class Simulation {
     std::vector<std::uint8_t> block_known;
     std::vector<std::uint64_t> block_placement;  // per cached part: the placement of its values
     std::uint8_t block_kept = 0;                 // the cached parts that may have values set
+    std::uint8_t block_still = 0;                // this step's cached parts that have not moved
   } s;
 
   std::int64_t size() const { return static_cast<std::int64_t>(x.size()); }
