@@ -116,7 +116,7 @@ float largest_overlap(const Simulation& sim) {
   std::vector<float> worst(std::max<size_t>(rows.size(), 1), 0.0f);
   using L = Lanes<CallLanes>;
   constexpr int W = L::kWidth;
-  sweep_slabs(sim, 1, [&](int k) {
+  for_each_slab(sim, [&](int k) {
     CallLanes w = L::splat(0.0f);
     for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk)
       for (int o = 0; o < kLanes; o += W) w = L::max(overlap_lanes<CallLanes, Periodic>(s, s.pblocks[blk], o, sim), w);

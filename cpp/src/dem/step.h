@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <initializer_list>
 #include <vector>
 
 #include "peclet/core/simd.h"
@@ -251,6 +252,30 @@ void sweep_slabs(const Simulation& sim, int sweeps, F&& f) {
   }
   for (int it = 0; it < sweeps; ++it)
     for (int k = 0; k < n_slabs; ++k) f(k);
+}
+
+// Runs f(k) once for every slab k, for passes whose slabs share nothing they write (the
+// row build, copies of rows): each thread takes its own even and odd runs without a
+// barrier between them, then steals from the others' ends.
+template <class F>
+void for_each_slab(const Simulation& sim, F&& f) {
+  const int n_slabs = static_cast<int>(sim.s.slab_rows.size()) - 1;
+  if (n_slabs <= 0) return;
+  if (sweep_in_parallel(sim, sim.s.slab_rows.back())) {
+    std::vector<StealableRun> even(static_cast<size_t>(sim.threads.num_threads)), odd(even.size());
+    run_team(sim.threads, [&](int tid, int threads) {
+      const OwnedSlabs own = owned_slabs(sim, tid, threads);
+      even[static_cast<size_t>(tid)].reset(own.even_lo, own.even_hi);
+      odd[static_cast<size_t>(tid)].reset(own.odd_lo, own.odd_hi);
+      for (auto* runs : {&even, &odd})
+        for (std::int32_t k; (k = (*runs)[static_cast<size_t>(tid)].take_front()) >= 0;) f(k);
+      for (int o = 1; o < threads; ++o)
+        for (auto* runs : {&even, &odd})
+          for (std::int32_t k; (k = (*runs)[static_cast<size_t>((tid + o) % threads)].take_back()) >= 0;) f(k);
+    });
+    return;
+  }
+  for (int k = 0; k < n_slabs; ++k) f(k);
 }
 
 // Like sweep_slabs, but f(k) returns whether a row of slab k still changed its relative

@@ -309,7 +309,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
     }
   };
   // slab by slab, each on the thread that sweeps it
-  sweep_slabs(sim, 1, [&](int slab) {
+  for_each_slab(sim, [&](int slab) {
     for (std::int64_t blk = s.slab_rows[slab] / kLanes; blk < s.slab_rows[slab + 1] / kLanes; ++blk) build_block(blk, slab);
   });
 }
@@ -492,7 +492,7 @@ void gather_impacts(Simulation& sim, const StepContext& ctx) {
       J.e[l] = I.e[k], J.vtx[l] = I.vtx[k], J.vty[l] = I.vty[k], J.vtz[l] = I.vtz[k];
     }
   };
-  sweep_slabs(sim, 1, [&](int p) {
+  for_each_slab(sim, [&](int p) {
     for (std::int64_t blk = at[p] / kLanes; blk < at[p + 1] / kLanes; ++blk) copy_block(blk, p);
   });
 }
@@ -545,7 +545,7 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
         return moved;
       });
   // the impulses back to their rows
-  sweep_slabs(sim, 1, [&](int p) {
+  for_each_slab(sim, [&](int p) {
     for (std::int32_t i = impact_rows[p]; i < impact_rows[p + 1]; ++i) {
       const std::int32_t row = s.impact_rows[i];
       if (row < 0) continue;
