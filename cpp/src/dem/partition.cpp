@@ -167,22 +167,14 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
           [&](std::int64_t i) { return contact[i]; }, s.first_stamp + k, s.grain_marks, packed[k]);
     });
   }
-  // sweep order: even slabs, then odd; slab[pos] is the slab at sweep position pos
+  // sweep order: even slabs, then odd (slab_at_position); the row build reads each
+  // slab's rows from its packing
   s.slab_rows.assign(static_cast<size_t>(n_slabs) + 1, 0);
-  std::vector<std::int32_t> slab(static_cast<size_t>(n_slabs));
   std::int64_t rows = 0;
-  int pos = 0;
-  for (int parity = 0; parity < 2; ++parity)
-    for (int k = parity; k < n_slabs; k += 2) {
-      slab[pos] = k;
-      rows += static_cast<std::int64_t>(packed[k].size());
-      s.slab_rows[++pos] = static_cast<std::int32_t>(rows);
-    }
-  s.row_contact.resize(static_cast<size_t>(rows));
-  parallel_tasks(sim.threads, n_slabs, [&](std::int64_t at) {
-    const auto& p = packed[slab[at]];
-    std::copy(p.begin(), p.end(), s.row_contact.begin() + s.slab_rows[at]);
-  });
+  for (int pos = 0; pos < n_slabs; ++pos) {
+    rows += static_cast<std::int64_t>(packed[slab_at_position(s, pos)].size());
+    s.slab_rows[pos + 1] = static_cast<std::int32_t>(rows);
+  }
   sim.stats.rows = rows;
 }
 

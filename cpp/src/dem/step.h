@@ -185,6 +185,11 @@ inline V minimum_image(const Simulation& sim, V d) {
   return d;
 }
 
+// The slab at sweep position pos: the even slabs come first, then the odd (partition.cpp).
+inline int slab_at_position(const Simulation::Scratch& s, int pos) {
+  return pos < s.n_even_slabs ? 2 * pos : 2 * (pos - s.n_even_slabs) + 1;
+}
+
 // Slabs and threads. Slabs of one parity share no grain (partition.cpp), so any thread
 // may solve any of them and the answer is the same. Which thread does is still worth
 // choosing: each thread owns one contiguous run of the even slabs and one of the odd

@@ -170,7 +170,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
   const std::int64_t first_wall = s.n_particle_contacts;
   const std::int64_t n_wall = static_cast<std::int64_t>(s.contacts.size()) - first_wall;
   const std::int64_t first_dummy = n + n_wall;
-  const auto n_rows = static_cast<std::int64_t>(s.row_contact.size());
+  const std::int64_t n_rows = s.slab_rows.back();
   s.body.resize(static_cast<size_t>(first_dummy) + s.slab_rows.size() - 1);
   std::fill(s.body.begin() + first_dummy, s.body.end(), BodyState{});
   s.blocks.resize(static_cast<size_t>(n_rows / kLanes));
@@ -195,9 +195,11 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
     const float *contact[kLanes], *start[kLanes];
     std::int32_t lane_contact[kLanes];
     unsigned padding = 0, walls = 0;
+    const std::int32_t* packed = s.packed[static_cast<size_t>(slab_at_position(s, slab))].data() +
+                                 (blk * kLanes - s.slab_rows[slab]);
     for (int l = 0; l < kLanes; ++l) {
       const std::int64_t row = blk * kLanes + l;
-      const std::int32_t k = s.row_contact[row];
+      const std::int32_t k = packed[l];
       lane_contact[l] = k;
       if (k < 0) {  // padding: a dummy body against itself, no mass, no effect
         contact[l] = reinterpret_cast<const float*>(&kNoContact);

@@ -257,7 +257,6 @@ class Simulation {
     std::vector<std::int32_t> slab_layer;  // first cell layer (z) of each slab, and the end
     std::vector<std::int32_t> slab_rows;   // row range of each slab, in sweep order (kLanes multiples)
     std::int32_t n_even_slabs = 0;         // sweep order: even slabs, then odd slabs
-    std::vector<std::int32_t> row_contact; // canonical contact of each row, or -1 for padding
     std::vector<std::int32_t> contact_row; // the row of each contact (set by the row build)
     std::vector<WarmStart> warm;           // each contact's warm start (warm_starts.cpp)
     std::vector<std::int32_t> warm_entry;  // and its CacheEntry (cache_rolling entry), or -1: none
@@ -279,7 +278,7 @@ class Simulation {
     std::vector<std::int32_t> by_slab, walls_by_slab;
     std::vector<GrainMark> grain_marks;  // pack_blocks' (step.h): a grain's latest block
     std::int32_t first_stamp = 0, next_stamp = 0;  // this step's first packing stamp, the next step's
-    std::vector<std::vector<std::int32_t>> packed;
+    std::vector<std::vector<std::int32_t>> packed;  // per slab, the canonical contact of each row (-1: padding)
     std::vector<std::vector<ContactPoint>> wall_chunks;  // the wall search's, per fixed chunk of grains
     std::vector<std::vector<PartnerGroup>> pair_groups;  // the pair search's, per chunk (contacts.cpp)
     // the next state's arrays that commit_step cannot write in place (new storage order)
