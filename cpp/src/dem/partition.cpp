@@ -93,22 +93,15 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
   for (int k = 0; k < n_slabs; ++k)
     for (int z = s.slab_layer[k]; z < s.slab_layer[k + 1]; ++z) slab_of_layer[z] = k;
   // The contacts of each slab: its grain pairs, then its wall contacts, in canonical
-  // order. The pairs need no sorting: the pair search visits grains in cell order, so the
-  // slab of a pair's first grain never decreases along the list and each slab's pairs are
-  // a run, found by binary search. Only the wall contacts (found in storage order) are
-  // bucketed.
+  // order. The pairs need no sorting: the pair search visits grains in cell order and
+  // files the pairs by the slot of their first grain (pair_first, contacts.cpp), so a
+  // slab's pairs are the run from the first pair of its first layer's first slot. Only
+  // the wall contacts (found in storage order) are bucketed.
   const auto slab_of = [&](std::int64_t k) { return slab_of_layer[s.cell_of[s.contacts[k].a] / per_layer]; };
   const std::int64_t n_pairs = s.n_particle_contacts;
   std::vector<std::int64_t> pair_start(static_cast<size_t>(n_slabs) + 1), wall_start(pair_start.size(), 0);
-  for (int k = 0; k <= n_slabs; ++k) {
-    std::int64_t lo = 0, hi = n_pairs;  // the first pair whose slab is >= k
-    while (lo < hi) {
-      const std::int64_t mid = lo + (hi - lo) / 2;
-      if (slab_of(mid) < k) lo = mid + 1;
-      else hi = mid;
-    }
-    pair_start[k] = lo;
-  }
+  for (int k = 0; k <= n_slabs; ++k)
+    pair_start[k] = s.pair_first[s.cell_start[static_cast<std::int64_t>(s.slab_layer[k]) * per_layer]];
   for (std::int64_t k = n_pairs; k < n_contacts; ++k) ++wall_start[slab_of(k) + 1];
   for (int k = 0; k < n_slabs; ++k) wall_start[k + 1] += wall_start[k];
   auto& walls = s.walls_by_slab;
