@@ -84,12 +84,16 @@ void Simulation::step(float step_dt) {
     throw InputError("dt must be a finite number >= 0, got " + std::to_string(step_dt));
   const StepContext ctx{step_dt, step_dt > 0.0f, 2.0f * step_dt * length(gravity)};
   // the stages' kernels run on the simulation's crew (core/parallel.h)
-  const bool crewed = has_openmp() && threads.num_threads > 1;  // a serial build stays serial
-  if (crewed && (!crew || crew->size() != threads.num_threads || crew->forked())) {
+  with_crew(own_crew(), [&] { run_stages(*this, ctx); });
+}
+
+Crew* Simulation::own_crew() const {
+  if (!has_openmp() || threads.num_threads <= 1) return nullptr;  // a serial build stays serial
+  if (!crew || crew->size() != threads.num_threads || crew->forked()) {
     crew.reset();  // (a parent's crew is left alone in a fork's child: Crew::Deleter)
     crew.reset(new Crew(threads.num_threads));
   }
-  with_crew(crewed ? crew.get() : nullptr, [&] { run_stages(*this, ctx); });
+  return crew.get();
 }
 
 void commit_step(Simulation& sim, const StepContext& ctx) {
