@@ -102,8 +102,8 @@ inline void run_and_steal(std::vector<StealableRun>& runs, int tid, int threads,
 // after that does it sleep. Against a region per kernel, a stirring step takes 0.99 of
 // the time alone and 0.82 beside a second simulation, and a fork's child can step (it
 // makes a crew of its own; libgomp's regions never return in a child whose parent had
-// used them). The shims below hand their kernels to the crew when called from a step
-// (with_crew), and run them as OpenMP regions otherwise. Which thread runs which part of
+// used them). The shims below hand their kernels to the crew when called from a step or
+// a wall query (with_crew), and run them as OpenMP regions otherwise. Which thread runs which part of
 // a kernel never changes what it computes.
 class Crew {
  public:
