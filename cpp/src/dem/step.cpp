@@ -89,10 +89,8 @@ void Simulation::step(float step_dt) {
 
 Crew* Simulation::own_crew() const {
   if (!has_openmp() || threads.num_threads <= 1) return nullptr;  // a serial build stays serial
-  if (!crew || crew->size() != threads.num_threads || crew->forked()) {
-    crew.reset();  // (a parent's crew is left alone in a fork's child: Crew::Deleter)
-    crew.reset(new Crew(threads.num_threads));
-  }
+  // (the crew it replaces is joined, or in a fork's child left alone: Crew::Deleter)
+  if (!crew || crew->size() != threads.num_threads || crew->forked()) crew.reset(new Crew(threads.num_threads));
   return crew.get();
 }
 

@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <initializer_list>
 #include <vector>
 
 #include "peclet/core/simd.h"
@@ -260,8 +259,8 @@ void sweep_slabs(const Simulation& sim, int sweeps, F&& f) {
 }
 
 // Runs f(k) once for every slab k, for passes whose slabs share nothing they write (the
-// row build, copies of rows): each thread takes its own even and odd runs without a
-// barrier between them, then steals from the others' ends.
+// row build, copies of rows): the even and the odd runs as in sweep_slabs, but with runs
+// of their own, so no barrier comes between them.
 template <class F>
 void for_each_slab(const Simulation& sim, F&& f) {
   const int n_slabs = static_cast<int>(sim.s.slab_rows.size()) - 1;
@@ -270,13 +269,8 @@ void for_each_slab(const Simulation& sim, F&& f) {
     std::vector<StealableRun> even(static_cast<size_t>(sim.threads.num_threads)), odd(even.size());
     run_team(sim.threads, [&](int tid, int threads) {
       const OwnedSlabs own = owned_slabs(sim, tid, threads);
-      even[static_cast<size_t>(tid)].reset(own.even_lo, own.even_hi);
-      odd[static_cast<size_t>(tid)].reset(own.odd_lo, own.odd_hi);
-      for (auto* runs : {&even, &odd})
-        for (std::int32_t k; (k = (*runs)[static_cast<size_t>(tid)].take_front()) >= 0;) f(k);
-      for (int o = 1; o < threads; ++o)
-        for (auto* runs : {&even, &odd})
-          for (std::int32_t k; (k = (*runs)[static_cast<size_t>((tid + o) % threads)].take_back()) >= 0;) f(k);
+      run_and_steal(even, tid, threads, own.even_lo, own.even_hi, f);
+      run_and_steal(odd, tid, threads, own.odd_lo, own.odd_hi, f);
     });
     return;
   }

@@ -200,23 +200,23 @@ BlockGrid block_grid(Simulation& sim, std::uint8_t& still) {
 
 // Each grain's block, and per block of grains the largest cutoff r + reach of its grains
 // (-inf if empty). It needs only the positions, the reaches and the cell size, so the
-// broad phase runs it beside its serial counting sort (broad_phase.cpp).
+// broad phase runs it, serially, on a second thread beside its counting sort
+// (broad_phase.cpp).
 void bin_wall_blocks(Simulation& sim) {
   auto& s = sim.s;
   if (sim.parts.empty()) return;
   const BlockGrid grid = block_grid(sim, s.block_still);
   const std::int64_t n = sim.size();
-  const std::int64_t n_blocks = grid.count();
   s.wall_block.resize(static_cast<size_t>(n));
-  parallel_for(sim.threads, n, [&](std::int64_t i) { s.wall_block[i] = grid.block_of(s.pos[i].x); });
-  s.wall_block_cutoff.assign(static_cast<size_t>(n_blocks), -INFINITY);
-  {  // serial, through plain pointers (the vectors' own were reloaded after every store)
-    const std::int64_t* block = s.wall_block.data();
-    const PointRadius* pos = s.pos.data();
-    const float* reach = s.reach.data();
-    float* cutoff = s.wall_block_cutoff.data();
-    for (std::int64_t i = 0; i < n; ++i)
-      if (block[i] >= 0) cutoff[block[i]] = std::max(cutoff[block[i]], pos[i].radius + reach[i]);
+  s.wall_block_cutoff.assign(static_cast<size_t>(grid.count()), -INFINITY);
+  // through plain pointers (the vectors' own were reloaded after every store)
+  std::int64_t* block = s.wall_block.data();
+  const PointRadius* pos = s.pos.data();
+  const float* reach = s.reach.data();
+  float* cutoff = s.wall_block_cutoff.data();
+  for (std::int64_t i = 0; i < n; ++i) {
+    block[i] = grid.block_of(pos[i].x);
+    if (block[i] >= 0) cutoff[block[i]] = std::max(cutoff[block[i]], pos[i].radius + reach[i]);
   }
 }
 
