@@ -4,16 +4,14 @@
     tools/dev_build.sh mine                      # and a baseline, e.g. from a git worktree
     .venv/bin/python benchmarks/compare_builds.py /path/to/base/stage build/dev-mine/stage
     ... --threads 1 --repeats 6 --steps 100      # defaults: 2 threads, 5 repeats, 100 steps
-    ... build/dev-mine/stage:10000               # the same build with GOMP_SPINCOUNT=10000
 
-A build is a directory that holds an importable ``peclet`` (tools/dev_build.sh stages one);
-``DIR:N`` runs it with ``GOMP_SPINCOUNT=N``. Every repeat runs each build once, in turn,
-in a fresh interpreter: the page's column is settled (column.py's cached checkpoint, made
-here with the first build if missing), stirred 200 untimed steps, then ``--steps`` timed
-stirring steps with both wall calls before each, as on the page. Printed per build: the
-median and the minimum over repeats of the mean ms/step, the median of every stage's
-``stage_times()`` per step, and a hash of the positions, velocities and spins after the
-timed steps. Builds that claim to compute the same thing must print the same hash, at
+A build is a directory that holds an importable ``peclet`` (tools/dev_build.sh stages one).
+Every repeat runs each build once, in turn, in a fresh interpreter: the page's column is
+settled (column.py's cached checkpoint, made here with the first build if missing),
+stirred 200 untimed steps, then ``--steps`` timed stirring steps with both wall calls
+before each, as on the page. Printed per build: the median and the minimum over repeats
+of the mean ms/step, the median of every stage's ``stage_times()`` per step, and a hash of
+the positions, velocities and spins after the timed steps. Builds that claim to compute the same thing must print the same hash, at
 any thread count. Taking the builds in turn cancels slow drifts of a shared machine's
 load, not its noise: compare medians of several repeats.
 
@@ -118,10 +116,7 @@ def interleave(builds: list, threads: int, steps: int, k: int) -> int:
     run_one(builds[0], threads, 1)  # makes the cached checkpoint if it is missing
     workers = []
     for b in builds:
-        path, _, spins = b.partition(":")
-        env = dict(os.environ, PYTHONPATH=str(Path(path).resolve()))
-        if spins:
-            env["GOMP_SPINCOUNT"] = spins
+        env = dict(os.environ, PYTHONPATH=str(Path(b).resolve()))
         workers.append(subprocess.Popen(
             [sys.executable, __file__, "--lockstep-worker", "--threads", str(threads)], env=env, cwd=HERE,
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True))
@@ -160,10 +155,7 @@ def interleave(builds: list, threads: int, steps: int, k: int) -> int:
 
 
 def run_one(build: str, threads: int, steps: int) -> dict:
-    path, _, spins = build.partition(":")
-    env = dict(os.environ, PYTHONPATH=str(Path(path).resolve()))
-    if spins:
-        env["GOMP_SPINCOUNT"] = spins
+    env = dict(os.environ, PYTHONPATH=str(Path(build).resolve()))
     out = subprocess.run([sys.executable, __file__, "--worker", "--threads", str(threads), "--steps", str(steps)],
                          env=env, capture_output=True, text=True, cwd=HERE)
     if out.returncode != 0:
@@ -173,7 +165,7 @@ def run_one(build: str, threads: int, steps: int) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("builds", nargs="*", help="directories holding a peclet package, DIR or DIR:GOMP_SPINCOUNT")
+    ap.add_argument("builds", nargs="*", help="directories holding a peclet package")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--steps", type=int, default=100, help="timed stirring steps per run")

@@ -10,8 +10,10 @@
 //    partial sums are combined serially in block order: the rounding is the same for
 //    1, 2 or 64 threads. There is no `omp reduction` on floats and no float atomic.
 //  * Portability. Without OpenMP (PECLET_HAS_OPENMP undefined) the shims are plain
-//    loops and every test still passes. Steps run their kernels on threads a simulation
-//    keeps (Crew, below); everything else runs them as OpenMP regions.
+//    loops and every test still passes. With it, kernels run on crews of std::threads
+//    (Crew, below): a simulation's own for its steps, one shared by the process for the
+//    rest. OpenMP itself only tells how many cores there are and how many threads the
+//    user asked for (OMP_NUM_THREADS).
 //  * A future backend. The kernels take indices and views, not threads, so the same
 //    bodies could be launched by Kokkos or CUDA without rewriting the physics.
 #pragma once
@@ -23,6 +25,7 @@
 #include <exception>
 #include <memory>
 #include <mutex>
+#include <system_error>
 #include <thread>
 #include <utility>
 #include <vector>
@@ -82,17 +85,16 @@ inline void run_and_steal(std::vector<StealableRun>& runs, int tid, int threads,
     for (std::int32_t k; (k = runs[static_cast<size_t>((tid + o) % threads)].take_back()) >= 0;) f(k);
 }
 
-// Crews: threads kept by a simulation for its steps.
+// Crews: threads kept by a simulation for its steps, and by the process for the rest.
 //
 // A step runs about thirty kernels, and between two of them the calling thread often
 // works alone for a while (a counting sort, a prefix sum), as it does between two steps
 // (the Python loop, the wall controls). With each kernel an OpenMP region of its own, a
-// thread that waits longer than libgomp's spin count (kept short on purpose, see
-// peclet/__init__.py) goes to sleep; on a virtual machine its core then halts, is lent to
-// other guests, and comes back late and with cold caches. A long spin count avoids that
-// (a 2-thread stirring step 0.93x on this host) but makes a busy machine crawl: a spinning
-// thread holds on to the core that the thread it waits for needs (two simulations side by
-// side: 2x slower at 5 000 spins, 5x at 20 000).
+// thread that waits longer than libgomp's spin count goes to sleep; on a virtual machine
+// its core then halts, is lent to other guests, and comes back late and with cold
+// caches. A long spin count avoids that (a 2-thread stirring step 0.93x on this host) but
+// makes a busy machine crawl: a spinning thread holds on to the core that the thread it
+// waits for needs (two simulations side by side: 2x slower at 5 000 spins, 5x at 20 000).
 //
 // So a simulation stepping on several threads keeps a crew: threads of its own that run
 // the kernels of its steps. Between kernels, and for a couple of milliseconds after a
@@ -103,21 +105,24 @@ inline void run_and_steal(std::vector<StealableRun>& runs, int tid, int threads,
 // the time alone and 0.82 beside a second simulation, and a fork's child can step (it
 // makes a crew of its own; libgomp's regions never return in a child whose parent had
 // used them). The shims below hand their kernels to the crew when called from a step or
-// a wall query (with_crew), and run them as OpenMP regions otherwise. Which thread runs which part of
-// a kernel never changes what it computes.
+// a wall query (with_crew), and to the process's shared crew otherwise (CrewLease), so
+// nothing runs on libgomp's threads and a fork's child can do anything its parent did.
+// Which thread runs which part of a kernel never changes what it computes.
 class Crew {
  public:
-  // Starts size - 1 serving threads; thread 0 is the one that calls run().
+  // Starts size - 1 serving threads; thread 0 is the one that calls run(). Throws
+  // std::system_error, with none of them left running, if the system refuses a thread.
   explicit Crew(int size) : size_(size), pid_(current_pid()) {
-    for (int tid = 1; tid < size; ++tid) servers_.emplace_back([this, tid] { serve(tid); });
+    try {
+      for (int tid = 1; tid < size; ++tid) servers_.emplace_back([this, tid] { serve(tid); });
+    } catch (...) {
+      dismiss();
+      throw;
+    }
   }
   Crew(const Crew&) = delete;
   Crew& operator=(const Crew&) = delete;
-  ~Crew() {
-    dismissed_ = true;
-    post();
-    for (auto& t : servers_) t.join();
-  }
+  ~Crew() { dismiss(); }
   // Deletes a crew, except in a fork's child: the child has none of its threads to join,
   // and its copy of the crew's lock may record the parent's sleeping threads (destroying
   // it could wait for them forever), so there the crew is left alone.
@@ -169,6 +174,12 @@ class Crew {
 #else
     return static_cast<long>(getpid());
 #endif
+  }
+
+  void dismiss() {
+    dismissed_ = true;
+    post();
+    for (auto& t : servers_) t.join();
   }
 
   // run() without the kernel's type: one copy of this, not one per kernel (inlined into
@@ -265,6 +276,53 @@ class Crew {
 
 using OwnedCrew = std::unique_ptr<Crew, Crew::Deleter>;
 
+// Whether kernels may run on several threads (the build found OpenMP).
+inline bool has_openmp() {
+#ifdef PECLET_HAS_OPENMP
+  return true;
+#else
+  return false;
+#endif
+}
+
+// The process's shared crew, for kernels run outside a simulation's steps and wall
+// queries (the geometry module's evaluation, a simulation's other calls), held by one
+// caller at a time: a lease locks it, made on first use, remade larger when more threads
+// are asked for, and made anew in a fork's child (whose copy has no threads). A caller
+// that finds it held (in a fork's child: held by a parent's thread when it forked), or a
+// system that refuses threads, gets no crew and runs the kernel serially: the same
+// answer. It is never destroyed: its threads sleep at exit.
+class CrewLease {
+ public:
+  explicit CrewLease(int threads) : lock_(mutex(), std::try_to_lock) {
+    if (!lock_.owns_lock()) return;
+    Crew*& crew = shared();
+    if (crew == nullptr || crew->forked() || crew->size() < threads) {
+      if (crew != nullptr && !crew->forked()) delete crew;  // nobody else holds it
+      crew = nullptr;
+      try {
+        crew = new Crew(threads);
+      } catch (const std::system_error&) {
+        return;
+      }
+    }
+    crew_ = crew;
+  }
+  Crew* get() const { return crew_; }
+
+ private:
+  static std::mutex& mutex() {
+    static std::mutex m;
+    return m;
+  }
+  static Crew*& shared() {
+    static Crew* crew = nullptr;
+    return crew;
+  }
+  std::unique_lock<std::mutex> lock_;
+  Crew* crew_ = nullptr;
+};
+
 // Runs body() on the calling thread as thread 0 of `crew` (none: body() alone): the
 // shims it calls run their kernels on the crew.
 template <class F>
@@ -284,7 +342,8 @@ inline void with_crew(Crew* crew, F&& body) {
 
 // Runs f(tid, threads) on up to pol.num_threads threads at once and returns when all are
 // done; inside, team_barrier() waits for the others. On the step's crew when called from
-// its thread 0, as an OpenMP region otherwise, and serially (tid 0 of 1) inside a kernel.
+// its thread 0, on the shared crew otherwise, and serially (tid 0 of 1) inside a kernel or
+// without a crew.
 template <class F>
 inline void run_team(const ThreadPolicy& pol, F&& f) {
   auto& where = Crew::where();
@@ -293,13 +352,13 @@ inline void run_team(const ThreadPolicy& pol, F&& f) {
       crew->run(pol.num_threads < crew->size() ? pol.num_threads : crew->size(), f);
       return;
     }
-#ifdef PECLET_HAS_OPENMP
-    if (omp_in_parallel() == 0) {
-#pragma omp parallel num_threads(pol.num_threads)
-      f(omp_get_thread_num(), omp_get_num_threads());
-      return;
+    if (has_openmp()) {  // a serial build stays serial
+      const CrewLease lease(pol.num_threads);
+      if (Crew* crew = lease.get(); crew != nullptr) {
+        crew->run(pol.num_threads, f);
+        return;
+      }
     }
-#endif
   }
   ++where.serial;
   f(0, 1);
@@ -310,13 +369,7 @@ inline void run_team(const ThreadPolicy& pol, F&& f) {
 inline void team_barrier() {
   const auto& where = Crew::where();
   if (where.serial > 0) return;
-  if (where.kernel != nullptr) {
-    where.kernel->barrier();
-    return;
-  }
-#ifdef PECLET_HAS_OPENMP
-#pragma omp barrier
-#endif
+  if (where.kernel != nullptr) where.kernel->barrier();
 }
 
 // Runs f(block, begin, end) for fixed-size blocks of [0, n); block boundaries depend on
@@ -397,12 +450,5 @@ inline int max_hardware_threads() {
 #endif
 }
 
-inline bool has_openmp() {
-#ifdef PECLET_HAS_OPENMP
-  return true;
-#else
-  return false;
-#endif
-}
 
 }  // namespace peclet

@@ -1,0 +1,79 @@
+"""Threaded evaluation of a scene around what a user may do: fork, and call from threads.
+
+Outside a simulation's steps, kernels run on one crew of threads the process shares
+(cpp/include/peclet/core/parallel.h). A forked child must be able to evaluate as its
+parent did (libgomp's thread pool never came back in such a child), and two Python
+threads evaluating at once must both finish. Every answer is checked against the same
+evaluation on one thread.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import threading
+
+import numpy as np
+import pytest
+
+import peclet
+from peclet.core import geom
+
+pytestmark = pytest.mark.skipif(not peclet.has_openmp, reason="serial build: no threads")
+
+
+def _scene():
+    b = geom.SceneBuilder()
+    drum = b.add_leaf("cylinder", [4.0, 6.0])
+    ball = b.add_leaf("sphere", [1.5], translation=(0.0, 2.0, 0.0))
+    return b.compile(b.add_difference(drum, ball))
+
+
+def _points(n, seed):
+    return np.random.default_rng(seed).uniform(-8.0, 8.0, (n, 3)).astype(np.float32)
+
+
+def _child_evaluates(points, queue):
+    values, gradients = _scene().evaluate(points, threads=2)
+    queue.put(values.tobytes() + gradients.tobytes())
+
+
+@pytest.mark.skipif("fork" not in multiprocessing.get_all_start_methods(), reason="no fork on this platform")
+def test_a_forked_child_evaluates_on_several_threads():
+    points = _points(50_000, 3)
+    scene = _scene()
+    scene.evaluate(points, threads=2)  # the parent's threads exist now
+    expected = scene.evaluate(points, threads=1)
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    child = ctx.Process(target=_child_evaluates, args=(points, queue))
+    child.start()
+    try:  # read before joining: the child cannot exit until its 800 kB have left the pipe
+        got = queue.get(timeout=300)
+    except Exception:  # noqa: BLE001 - queue.Empty: nothing came back
+        child.kill()
+        pytest.fail("the forked child hung evaluating the scene")
+    child.join(timeout=60)
+    assert child.exitcode == 0
+    n = len(points)
+    assert np.array_equal(np.frombuffer(got[: 4 * n], np.float32), expected[0])
+    assert np.array_equal(np.frombuffer(got[4 * n :], np.float32).reshape(n, 3), expected[1])
+
+
+def test_threads_evaluating_at_once_all_finish_with_the_serial_answer():
+    scene = _scene()
+    batches = [_points(30_000, seed) for seed in range(4)]
+    expected = [scene.distance(p, threads=1) for p in batches]
+    got = [None] * len(batches)
+
+    def run(k):
+        for _ in range(5):
+            got[k] = scene.distance(batches[k], threads=2)
+
+    workers = [threading.Thread(target=run, args=(k,)) for k in range(len(batches))]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join(timeout=300)
+    assert not any(w.is_alive() for w in workers), "an evaluating thread hung"
+    for g, e in zip(got, expected):
+        assert np.array_equal(g, e)
