@@ -134,7 +134,7 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   // oriented for a. The pair list is CSR by the slot of a (contacts.cpp), which is the
   // new numbering; a grain's entries are its pairs in list order, then its wall contacts.
   // So the pairs are written in list order, grain by grain, each entry after the one
-  // before, reading each contact's row through contact_row, and each grain's first entry
+  // before, reading each contact's impulses (s.impulse), and each grain's first entry
   // is its first pair plus the wall contacts of the grains before it: counted serially
   // over the wall contacts (a few thousand) per grain and per task of kCommitChunk
   // grains, and summed by each task over its own grains, so no serial pass runs over the
@@ -157,11 +157,9 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   const bool rolling = !s.rolling.empty();
   sim.cache_rolling.resize(rolling ? contacts.size() : 0);
   const auto write_entry = [&](std::int64_t k, std::int32_t entry, std::int32_t partner) {
-    const std::int32_t row = s.contact_row[k];
-    const RowBlock& B = s.blocks[row / kLanes];
-    const std::int32_t l = row % kLanes;
-    sim.cache[entry] = {partner, B.lambda_n[l], {B.ltx[l], B.lty[l], B.ltz[l]}};
-    if (rolling) sim.cache_rolling[entry] = s.rolling[row].lambda_r;
+    const WarmStart& f = s.impulse[k];
+    sim.cache[entry] = {partner, f.lambda_n, f.lambda_t};
+    if (rolling) sim.cache_rolling[entry] = rolling_impulse(s, k);
   };
   sim.cache_start.resize(static_cast<size_t>(n) + 1);
   parallel_blocks(sim.threads, n, kCommitChunk, [&](std::int64_t task, std::int64_t lo, std::int64_t hi) {

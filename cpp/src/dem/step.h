@@ -51,9 +51,9 @@ inline Quat integrate_orientation(Quat q, Vec3 w, float dt) {
   return {inv * r.x, inv * r.y, inv * r.z, inv * r.w};
 }
 
-// The rolling-resistance impulse of row `row` (zero when the step keeps no rolling rows).
-inline Vec3 rolling_impulse(const Simulation::Scratch& s, std::int64_t row) {
-  return s.rolling.empty() ? Vec3{} : s.rolling[row].lambda_r;
+// The rolling-resistance impulse of contact k (zero when the step keeps no rolling rows).
+inline Vec3 rolling_impulse(const Simulation::Scratch& s, std::int64_t k) {
+  return s.rolling.empty() ? Vec3{} : s.rolling[s.contact_row[k]].lambda_r;
 }
 
 // The index of the lowest set bit of m != 0.

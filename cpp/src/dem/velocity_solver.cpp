@@ -175,8 +175,8 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
   std::fill(s.body.begin() + first_dummy, s.body.end(), BodyState{});
   s.blocks.resize(static_cast<size_t>(n_rows / kLanes));
   s.impacts.resize(s.blocks.size());
-  s.contact_row.resize(s.contacts.size());
   const bool rolling = sim.material.rolling_friction > 0.0f;
+  s.contact_row.resize(rolling ? s.contacts.size() : 0);
   s.rolling.resize(rolling ? static_cast<size_t>(n_rows) : 0);
   s.pblocks.resize(s.blocks.size());
   s.pos.resize(static_cast<size_t>(n) + s.slab_rows.size() - 1);  // a dummy slot per slab
@@ -209,7 +209,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
       }
       contact[l] = reinterpret_cast<const float*>(&s.contacts[k]);
       start[l] = reinterpret_cast<const float*>(warm ? &s.warm[k] : &kNoWarmStart);
-      s.contact_row[k] = static_cast<std::int32_t>(row);
+      if (rolling) s.contact_row[k] = static_cast<std::int32_t>(row);
       walls |= static_cast<unsigned>(k >= first_wall) << l;
     }
     // the contacts' fields in lanes: a, b, normal, gap, r_a, r_b (the padding's are zeros),
@@ -546,7 +546,11 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
           moved |= restitute_block(s, s.impact_blocks[blk], s.impact_iblocks[blk], threshold, beta, tol);
         return moved;
       });
-  // the impulses back to their rows
+  // the impulses back to their rows, then every row's to its contact, for the wall loads
+  // and the commit: a slab's rows hold a narrow range of the contacts, so these writes
+  // stay close together (read through each contact's row, the commit had jumped through
+  // the blocks)
+  s.impulse.resize(s.contacts.size());
   for_each_slab(sim, [&](int p) {
     for (std::int32_t i = impact_rows[p]; i < impact_rows[p + 1]; ++i) {
       const std::int32_t row = s.impact_rows[i];
@@ -555,6 +559,18 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
       RowBlock& B = s.blocks[row / kLanes];
       const std::int32_t l = i % kLanes, k = row % kLanes;
       B.lambda_n[k] = C.lambda_n[l], B.ltx[k] = C.ltx[l], B.lty[k] = C.lty[l], B.ltz[k] = C.ltz[l];
+    }
+    const std::int32_t* contact = s.packed[static_cast<size_t>(slab_at_position(s, p))].data() - rows[p];
+    WarmStart padding;  // the padding lanes' impulses go here
+    for (std::int64_t blk = rows[p] / kLanes; blk < rows[p + 1] / kLanes; ++blk) {
+      const RowBlock& B = s.blocks[blk];
+      float* to[kLanes];
+      for (int l = 0; l < kLanes; ++l) {
+        const std::int32_t k = contact[blk * kLanes + l];
+        to[l] = reinterpret_cast<float*>(k >= 0 ? &s.impulse[k] : &padding);
+      }
+      const F8 lanes[4] = {load8(B.lambda_n), load8(B.ltx), load8(B.lty), load8(B.ltz)};
+      untranspose8x4(lanes, to);
     }
   });
 }

@@ -382,14 +382,12 @@ void accumulate_wall_loads(Simulation& sim, const StepContext& ctx) {
     double* acc = &partial[static_cast<size_t>(blk) * n_walls * 6];
     for (std::int64_t k = first + lo; k < first + hi; ++k) {
       const ContactPoint& c = s.contacts[k];
-      const std::int32_t row = s.contact_row[k];
-      const RowBlock& B = s.blocks[row / kLanes];
-      const std::int32_t l = row % kLanes;
+      const WarmStart& impulse = s.impulse[k];
       const size_t wall = static_cast<size_t>(sim.parts[static_cast<size_t>(-1 - c.b)].wall);
       // the impulse on the grain, reversed: what the grain exerts on the wall
-      const Vec3 f = -inv_dt * (B.lambda_n[l] * c.n + Vec3{B.ltx[l], B.lty[l], B.ltz[l]});
+      const Vec3 f = -inv_dt * (impulse.lambda_n * c.n + impulse.lambda_t);
       const Vec3 p = sim.x[c.a] - c.ra * c.n;
-      const Vec3 m = cross(p, f) - inv_dt * rolling_impulse(s, row);
+      const Vec3 m = cross(p, f) - inv_dt * rolling_impulse(s, k);
       double* a = acc + wall * 6;
       a[0] += f.x; a[1] += f.y; a[2] += f.z;
       a[3] += m.x; a[4] += m.y; a[5] += m.z;

@@ -160,8 +160,9 @@ struct CacheEntry {  // warm-start memory of one contact (its rolling impulse: c
   Vec3 lambda_t;
 };
 
-// Last step's impulses of one of this step's contacts, zeros if it had none: 16 bytes,
-// so the row build reads a block's eight as one transpose (velocity_solver.cpp).
+// A contact's impulses: last step's, as this step's warm start (zeros if it had none),
+// or this step's, at the end of its velocity pass. 16 bytes, so the row build reads a
+// block's eight warm starts as one transpose (velocity_solver.cpp).
 struct alignas(16) WarmStart {
   float lambda_n;
   Vec3 lambda_t;
@@ -259,9 +260,10 @@ class Simulation {
     std::vector<std::int32_t> slab_layer;  // first cell layer (z) of each slab, and the end
     std::vector<std::int32_t> slab_rows;   // row range of each slab, in sweep order (kLanes multiples)
     std::int32_t n_even_slabs = 0;         // sweep order: even slabs, then odd slabs
-    std::vector<std::int32_t> contact_row; // the row of each contact (set by the row build)
+    std::vector<std::int32_t> contact_row; // the row of each contact, for rolling resistance (row build)
     std::vector<WarmStart> warm;           // each contact's warm start (warm_starts.cpp)
     std::vector<std::int32_t> warm_entry;  // and its CacheEntry (cache_rolling entry), or -1: none
+    std::vector<WarmStart> impulse;        // each contact's impulses after the velocity pass
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
     // commit_step's: each grain's new index, its number of wall contacts (by new index),
