@@ -111,11 +111,11 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
     for (std::int64_t k = n_pairs; k < n_contacts; ++k) walls[next[slab_of(k)]++] = static_cast<std::int32_t>(k);
   }
   // a slab's idle contacts come first (see the essay)
-  const bool warm = warm_starts_apply(sim, ctx);  // s.warm holds this step's warm starts
+  const bool warm = warm_starts_apply(sim, ctx);  // s.impulse holds this step's warm starts
   const auto idle = [&](std::int32_t k) -> bool {  // without branches: about one contact in four is not idle
     const bool apart = s.contacts[k].gap > 0.0f;
     if (!warm) return apart;
-    const WarmStart& w = s.warm[k];
+    const WarmStart& w = s.impulse[k];
     return apart & (w.lambda_n == 0.0f) & (w.lambda_t.x == 0.0f) & (w.lambda_t.y == 0.0f) & (w.lambda_t.z == 0.0f);
   };
   auto& by_slab = s.by_slab;

@@ -208,7 +208,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         continue;
       }
       contact[l] = reinterpret_cast<const float*>(&s.contacts[k]);
-      start[l] = reinterpret_cast<const float*>(warm ? &s.warm[k] : &kNoWarmStart);
+      start[l] = reinterpret_cast<const float*>(warm ? &s.impulse[k] : &kNoWarmStart);
       if (rolling) s.contact_row[k] = static_cast<std::int32_t>(row);
       walls |= static_cast<unsigned>(k >= first_wall) << l;
     }
@@ -263,7 +263,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         const std::int32_t entry = warm && k >= 0 ? s.warm_entry[k] : -1;
         if (entry >= 0) {
           const ContactPoint& c = s.contacts[k];
-          const float ln = warm_scale * s.warm[k].lambda_n;
+          const float ln = warm_scale * s.impulse[k].lambda_n;
           const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
           // kept for a when the entry's partner is b, else for b
           const float orient = sim.cache[entry].second == c.b ? 1.0f : -1.0f;
@@ -546,10 +546,10 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
           moved |= restitute_block(s, s.impact_blocks[blk], s.impact_iblocks[blk], threshold, beta, tol);
         return moved;
       });
-  // the impulses back to their rows, then every row's to its contact, for the wall loads
-  // and the commit: a slab's rows hold a narrow range of the contacts, so these writes
-  // stay close together (read through each contact's row, the commit had jumped through
-  // the blocks)
+  // the impulses back to their rows, then every row's to its contact, over its warm start
+  // (read by now), for the wall loads and the commit: a slab's rows hold a narrow range of
+  // the contacts, so these writes stay close together (read through each contact's row,
+  // the commit had jumped through the blocks)
   s.impulse.resize(s.contacts.size());
   for_each_slab(sim, [&](int p) {
     for (std::int32_t i = impact_rows[p]; i < impact_rows[p + 1]; ++i) {

@@ -25,10 +25,10 @@ void match_warm_starts(Simulation& sim, const StepContext& ctx) {
   auto& s = sim.s;
   const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
   if (!warm_starts_apply(sim, ctx)) {
-    s.warm.clear(), s.warm_entry.clear();
+    s.impulse.clear(), s.warm_entry.clear();
     return;
   }
-  s.warm.resize(static_cast<size_t>(n_contacts));
+  s.impulse.resize(static_cast<size_t>(n_contacts));
   s.warm_entry.resize(static_cast<size_t>(n_contacts));
   const auto find = [&](std::int32_t grain, std::int32_t partner) {
     for (std::int32_t e = sim.cache_start[grain]; e < sim.cache_start[grain + 1]; ++e)
@@ -43,7 +43,7 @@ void match_warm_starts(Simulation& sim, const StepContext& ctx) {
       e = find(c.b, c.a);
       orient = -1.0f;
     }
-    s.warm[k] = e < 0 ? WarmStart{0.0f, Vec3{}} : WarmStart{sim.cache[e].lambda_n, orient * sim.cache[e].lambda_t};
+    s.impulse[k] = e < 0 ? WarmStart{0.0f, Vec3{}} : WarmStart{sim.cache[e].lambda_n, orient * sim.cache[e].lambda_t};
     s.warm_entry[k] = e;
   });
 }
