@@ -11,9 +11,10 @@ settled (column.py's cached checkpoint, made here with the first build if missin
 stirred 200 untimed steps, then ``--steps`` timed stirring steps with both wall calls
 before each, as on the page. Printed per build: the median and the minimum over repeats
 of the mean ms/step, the median of every stage's ``stage_times()`` per step, and a hash of
-the positions, velocities and spins after the timed steps. Builds that claim to compute the same thing must print the same hash, at
-any thread count. Taking the builds in turn cancels slow drifts of a shared machine's
-load, not its noise: compare medians of several repeats.
+the positions, velocities and spins after the timed steps. Builds that claim to compute
+the same thing must print the same hash, at any thread count. Taking the builds in turn
+cancels slow drifts of a shared machine's load, not its noise: compare medians of several
+repeats.
 
     ... --interleave 2 BASE/stage build/dev-mine/stage   # two builds, in lockstep
 

@@ -18,7 +18,8 @@ import pytest
 import peclet
 from peclet.core import geom
 
-pytestmark = pytest.mark.skipif(not peclet.has_openmp, reason="serial build: no threads")
+pytestmark = pytest.mark.skipif(not peclet.has_openmp or peclet.max_threads() < 2,
+                                reason="evaluation runs on one thread here")
 
 
 def _scene():

@@ -560,13 +560,13 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
       const std::int32_t l = i % kLanes, k = row % kLanes;
       B.lambda_n[k] = C.lambda_n[l], B.ltx[k] = C.ltx[l], B.lty[k] = C.lty[l], B.ltz[k] = C.ltz[l];
     }
-    const std::int32_t* contact = s.packed[static_cast<size_t>(slab_at_position(s, p))].data() - rows[p];
+    const std::int32_t* contact = s.packed[static_cast<size_t>(slab_at_position(s, p))].data();
     WarmStart padding;  // the padding lanes' impulses go here
     for (std::int64_t blk = rows[p] / kLanes; blk < rows[p + 1] / kLanes; ++blk) {
       const RowBlock& B = s.blocks[blk];
       float* to[kLanes];
       for (int l = 0; l < kLanes; ++l) {
-        const std::int32_t k = contact[blk * kLanes + l];
+        const std::int32_t k = contact[blk * kLanes - rows[p] + l];
         to[l] = reinterpret_cast<float*>(k >= 0 ? &s.impulse[k] : &padding);
       }
       const F8 lanes[4] = {load8(B.lambda_n), load8(B.ltx), load8(B.lty), load8(B.ltz)};

@@ -12,8 +12,7 @@
 //  * Portability. Without OpenMP (PECLET_HAS_OPENMP undefined) the shims are plain
 //    loops and every test still passes. With it, kernels run on crews of std::threads
 //    (Crew, below): a simulation's own for its steps, one shared by the process for the
-//    rest. OpenMP itself only tells how many cores there are and how many threads the
-//    user asked for (OMP_NUM_THREADS).
+//    rest. OpenMP itself only tells how many cores there are.
 //  * A future backend. The kernels take indices and views, not threads, so the same
 //    bodies could be launched by Kokkos or CUDA without rewriting the physics.
 #pragma once
@@ -286,8 +285,7 @@ inline bool has_openmp() {
 }
 
 // The process's shared crew, for kernels run outside a simulation's steps and wall
-// queries (the geometry module's evaluation, a simulation's other calls), held by one
-// caller at a time: a lease locks it, made on first use, remade larger when more threads
+// queries (today the geometry module's evaluation), held by one caller at a time: a lease locks it, made on first use, remade larger when more threads
 // are asked for, and made anew in a fork's child (whose copy has no threads). A caller
 // that finds it held (in a fork's child: held by a parent's thread when it forked), or a
 // system that refuses threads, gets no crew and runs the kernel serially: the same
@@ -302,7 +300,7 @@ class CrewLease {
       crew = nullptr;
       try {
         crew = new Crew(threads);
-      } catch (const std::system_error&) {
+      } catch (const std::exception&) {  // refused a thread, or out of memory
         return;
       }
     }
@@ -360,9 +358,12 @@ inline void run_team(const ThreadPolicy& pol, F&& f) {
       }
     }
   }
-  ++where.serial;
+  struct Serial {  // undone however f leaves
+    Crew::Where& w;
+    explicit Serial(Crew::Where& where) : w(where) { ++w.serial; }
+    ~Serial() { --w.serial; }
+  } serial{where};
   f(0, 1);
-  --where.serial;
 }
 
 // Inside run_team's f: waits until every thread of the team has called it.

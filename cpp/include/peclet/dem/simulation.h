@@ -261,10 +261,10 @@ class Simulation {
     std::vector<std::int32_t> slab_rows;   // row range of each slab, in sweep order (kLanes multiples)
     std::int32_t n_even_slabs = 0;         // sweep order: even slabs, then odd slabs
     std::vector<std::int32_t> contact_row; // the row of each contact, for rolling resistance (row build)
-    std::vector<std::int32_t> warm_entry;  // and its CacheEntry (cache_rolling entry), or -1: none
     // each contact's impulses: its warm start (warm_starts.cpp), then, from the end of the
     // velocity pass, this step's (velocity_solver.cpp)
     std::vector<WarmStart> impulse;
+    std::vector<std::int32_t> warm_entry;  // each contact's warm-start CacheEntry (cache_rolling entry), or -1
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
     // commit_step's: each grain's new index, its number of wall contacts (by new index),
