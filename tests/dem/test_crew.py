@@ -2,8 +2,9 @@
 
 A simulation stepping on several threads keeps helper threads between steps. These tests
 hold it to what a user may do around them: step two simulations at once from two Python
-threads, step on in a forked child, and step on after a step was refused. In each case
-the state must be bit for bit what one thread computes, and nothing may hang.
+threads or beside a thread evaluating geometry, step on in a forked child, and step on
+after a step was refused. In each case the state must be bit for bit what one thread
+computes, and nothing may hang.
 """
 
 from __future__ import annotations
@@ -39,6 +40,31 @@ def test_two_simulations_stepping_at_once_from_two_threads():
         w.join(timeout=300)
     assert not any(w.is_alive() for w in workers), "a stepping thread hung"
     assert digests == [reference, reference]
+
+
+def test_a_simulation_steps_while_another_thread_evaluates_geometry():
+    from peclet.core import geom
+    b = geom.SceneBuilder()
+    scene = b.compile(b.add_difference(b.add_leaf("cylinder", [4.0, 6.0]), b.add_leaf("sphere", [1.5])))
+    points = np.random.default_rng(2).uniform(-8.0, 8.0, (40_000, 3)).astype(np.float32)
+    expected_values = scene.distance(points, threads=1)
+    reference = column_digest_run(1, 40, 40)
+    got = {}
+
+    def step():
+        got["digest"] = column_digest_run(2, 40, 40)  # on the simulation's own threads
+
+    def evaluate():
+        got["values"] = [scene.distance(points, threads=2) for _ in range(20)]  # on the shared ones
+
+    workers = [threading.Thread(target=f) for f in (step, evaluate)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join(timeout=300)
+    assert not any(w.is_alive() for w in workers), "a thread hung"
+    assert got["digest"] == reference
+    assert all(np.array_equal(v, expected_values) for v in got["values"])
 
 
 def _child_steps(sim, queue):
