@@ -34,7 +34,8 @@ void check_state(Simulation& sim, const StepContext& ctx);             // checks
 void commit_step(Simulation& sim, const StepContext& ctx);             // step.cpp
 
 // Whether last step's impulses warm-start this step: a dynamic step after a dynamic step
-// whose memory is in this numbering (match_warm_starts fills s.impulse with warm starts then, and only then).
+// whose memory is in this numbering (match_warm_starts fills s.impulse with warm starts
+// then, and only then).
 inline bool warm_starts_apply(const Simulation& sim, const StepContext& ctx) {
   return ctx.dynamics && sim.cache_dt > 0.0f && sim.cache_start.size() == static_cast<size_t>(sim.size()) + 1;
 }
