@@ -256,14 +256,11 @@ void bind_dem(py::module_& m) {
              float* o = out.mutable_data();
              {
                py::gil_scoped_release release;
-               // on the simulation's crew, as a step's kernels (core/parallel.h)
-               peclet::with_crew(s.own_crew(), [&] {
-                 peclet::parallel_blocks(s.threads, n, 1024, [&](std::int64_t, std::int64_t lo, std::int64_t hi) {
-                   peclet::geom::EvalScratch es;
-                   s.walls[wall].full.make_scratch(es);
-                   for (std::int64_t i = lo; i < hi; ++i)
-                     o[i] = s.wall_sdf(wall, {in[3 * i], in[3 * i + 1], in[3 * i + 2]}, es);
-                 });
+               peclet::parallel_blocks(s.threads, n, 1024, [&](std::int64_t, std::int64_t lo, std::int64_t hi) {
+                 peclet::geom::EvalScratch es;
+                 s.walls[wall].full.make_scratch(es);
+                 for (std::int64_t i = lo; i < hi; ++i)
+                   o[i] = s.wall_sdf(wall, {in[3 * i], in[3 * i + 1], in[3 * i + 2]}, es);
                });
              }
              return out;

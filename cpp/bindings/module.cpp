@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: MIT
 // peclet._peclet: one extension, two submodules (geom, dem). One module means one shared
-// crew of threads (core/parallel.h) and one set of type registrations; the public names are re-exported by the
-// pure-Python packages peclet.core.geom and peclet.dem.
+// crew of threads (core/parallel.h) and one set of type registrations; the public names
+// are re-exported by the pure-Python packages peclet.core.geom and peclet.dem.
 #include <pybind11/pybind11.h>
 
 #include "peclet/core/parallel.h"

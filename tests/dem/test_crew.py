@@ -105,23 +105,12 @@ def test_a_forked_child_steps_on_with_its_own_threads():
     assert state_digest(sim) == state_digest(expected)
 
 
-@pytest.mark.skipif("fork" not in multiprocessing.get_all_start_methods(), reason="no fork on this platform")
-def test_a_forked_child_queries_a_wall_on_many_points():
+def test_a_forked_child_queries_a_wall_on_many_points(forked_result):
     from dem_scenes import column_scene
     sim, _, w_imp = column_scene(2)
     points = np.random.default_rng(5).uniform(-10.0, 10.0, (20_000, 3)).astype(np.float32)
     expected = sim.wall_sdf_at(0, points)  # on several threads in the parent first
-    ctx = multiprocessing.get_context("fork")
-    queue = ctx.Queue()
-    child = ctx.Process(target=_child_queries, args=(sim, points, queue))
-    child.start()
-    try:  # read before joining: the child cannot exit until its 80 kB have left the pipe
-        got = queue.get(timeout=300)
-    except Exception:  # noqa: BLE001 - queue.Empty: nothing came back
-        child.kill()
-        pytest.fail("the forked child hung evaluating the wall")
-    child.join(timeout=60)
-    assert child.exitcode == 0
+    got = forked_result(_child_queries, sim, points, what="the forked child evaluating the wall")
     assert np.array_equal(np.frombuffer(got, np.float32), expected)
 
 

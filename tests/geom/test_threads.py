@@ -9,7 +9,6 @@ evaluation on one thread.
 
 from __future__ import annotations
 
-import multiprocessing
 import threading
 
 import numpy as np
@@ -38,23 +37,12 @@ def _child_evaluates(points, queue):
     queue.put(values.tobytes() + gradients.tobytes())
 
 
-@pytest.mark.skipif("fork" not in multiprocessing.get_all_start_methods(), reason="no fork on this platform")
-def test_a_forked_child_evaluates_on_several_threads():
+def test_a_forked_child_evaluates_on_several_threads(forked_result):
     points = _points(50_000, 3)
     scene = _scene()
     scene.evaluate(points, threads=2)  # the parent's threads exist now
     expected = scene.evaluate(points, threads=1)
-    ctx = multiprocessing.get_context("fork")
-    queue = ctx.Queue()
-    child = ctx.Process(target=_child_evaluates, args=(points, queue))
-    child.start()
-    try:  # read before joining: the child cannot exit until its 800 kB have left the pipe
-        got = queue.get(timeout=300)
-    except Exception:  # noqa: BLE001 - queue.Empty: nothing came back
-        child.kill()
-        pytest.fail("the forked child hung evaluating the scene")
-    child.join(timeout=60)
-    assert child.exitcode == 0
+    got = forked_result(_child_evaluates, points, what="the forked child evaluating the scene")
     n = len(points)
     assert np.array_equal(np.frombuffer(got[: 4 * n], np.float32), expected[0])
     assert np.array_equal(np.frombuffer(got[4 * n :], np.float32).reshape(n, 3), expected[1])

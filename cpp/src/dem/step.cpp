@@ -87,7 +87,7 @@ void Simulation::step(float step_dt) {
   with_crew(own_crew(), [&] { run_stages(*this, ctx); });
 }
 
-Crew* Simulation::own_crew() const {
+Crew* Simulation::own_crew() {
   if (!has_openmp() || threads.num_threads <= 1) return nullptr;  // a serial build stays serial
   // (the crew it replaces is joined, or in a fork's child left alone: Crew::Deleter)
   if (!crew || crew->size() != threads.num_threads || crew->forked()) crew.reset(new Crew(threads.num_threads));

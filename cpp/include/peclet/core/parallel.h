@@ -103,8 +103,8 @@ inline void run_and_steal(std::vector<StealableRun>& runs, int tid, int threads,
 // after that does it sleep. Against a region per kernel, a stirring step takes 0.99 of
 // the time alone and 0.82 beside a second simulation, and a fork's child can step (it
 // makes a crew of its own; libgomp's regions never return in a child whose parent had
-// used them). The shims below hand their kernels to the crew when called from a step or
-// a wall query (with_crew), and to the process's shared crew otherwise (CrewLease), so
+// used them). The shims below hand their kernels to the crew when called from a step
+// (with_crew), and to the process's shared crew otherwise (CrewLease), so
 // nothing runs on libgomp's threads and a fork's child can do anything its parent did.
 // Which thread runs which part of a kernel never changes what it computes.
 class Crew {
@@ -284,19 +284,20 @@ inline bool has_openmp() {
 #endif
 }
 
-// The process's shared crew, for kernels run outside a simulation's steps and wall
-// queries (today the geometry module's evaluation), held by one caller at a time: a lease locks it, made on first use, remade larger when more threads
-// are asked for, and made anew in a fork's child (whose copy has no threads). A caller
-// that finds it held (in a fork's child: held by a parent's thread when it forked), or a
-// system that refuses threads, gets no crew and runs the kernel serially: the same
-// answer. It is never destroyed: its threads sleep at exit.
+// The process's shared crew, for kernels run outside a simulation's steps (today the
+// geometry module's evaluation and wall_sdf_at), held by one caller at a time: a
+// lease locks it, made on first use, remade larger when more threads are asked for, and
+// made anew in a fork's child (whose copy has no threads). A caller that finds it held
+// (in a fork's child: held by a parent's thread when it forked), or a system that refuses
+// threads, gets no crew and runs the kernel serially: the same answer. It is never
+// destroyed: its threads sleep at exit.
 class CrewLease {
  public:
   explicit CrewLease(int threads) : lock_(mutex(), std::try_to_lock) {
     if (!lock_.owns_lock()) return;
     Crew*& crew = shared();
     if (crew == nullptr || crew->forked() || crew->size() < threads) {
-      if (crew != nullptr && !crew->forked()) delete crew;  // nobody else holds it
+      if (crew != nullptr) Crew::Deleter{}(crew);  // nobody else holds it
       crew = nullptr;
       try {
         crew = new Crew(threads);
@@ -450,6 +451,5 @@ inline int max_hardware_threads() {
   return 1;
 #endif
 }
-
 
 }  // namespace peclet

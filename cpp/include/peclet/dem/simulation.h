@@ -208,9 +208,8 @@ class Simulation {
   int position_iterations = 4, velocity_iterations = 4;
   float dt = 0.0f;  // set_dt: the default for run()
   ThreadPolicy threads;
-  // the threads of its steps and of wall_sdf_at (core/parallel.h), made by own_crew();
-  // mutable: a const query may start them
-  mutable OwnedCrew crew;
+  // the threads of its steps (core/parallel.h), made by own_crew()
+  OwnedCrew crew;
   std::vector<Wall> walls;
   std::vector<WallPart> parts;
   std::uint64_t placements = 0;  // the last WallPart::placement handed out
@@ -318,7 +317,7 @@ class Simulation {
   void step(float step_dt);
   // The crew for this simulation's thread count, made or remade as needed (none at one
   // thread or without OpenMP).
-  Crew* own_crew() const;
+  Crew* own_crew();
   void resize(std::int64_t n);
   std::int32_t add_wall(const std::int32_t* ints, const float* reals, std::int64_t n_nodes,
                         std::int64_t root, bool invert, float restitution, float friction);
