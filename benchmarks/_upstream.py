@@ -4,8 +4,9 @@
 
 ``column.py --upstream PYTHON`` starts this script once per thread count (upstream's
 Kokkos fixes its thread count when it initialises, so one process cannot time both) and
-reads back one line ``RESULT {json}``; ``lockstep.py`` starts it with ``"serve": true``
-in the spec and hands it stirring steps a few at a time. The scene and the timed loops are those of
+reads back one line ``RESULT {json}``; ``lockstep.py`` starts it with ``"serve": "stir"``
+(or ``"settle"``) in the spec and hands it stirring steps (or settling steps from the fill)
+a few at a time. The scene and the timed loops are those of
 ``_scene.py``, unchanged; ``UpstreamSimulation`` translates this project's spellings
 into upstream's:
 
@@ -115,7 +116,8 @@ def main(argv=None):
         sim, _, w_imp = _scene.build_column(UpstreamSimulation, SceneBuilder, col)
         return sim, w_imp
 
-    if "settle" in phases or not os.path.exists(state):
+    serve = spec.get("serve")  # lockstep.py's: "stir" (or true) or "settle"
+    if serve != "settle" and ("settle" in phases or not os.path.exists(state)):
         reps = spec["repeats"] if "settle" in phases else 1
         for rep in range(reps):
             sim, w_imp = new_sim()
@@ -128,16 +130,24 @@ def main(argv=None):
             del sim
         if "settle" not in phases:
             out["settle"] = []          # settled only to make the state; not a measurement
-    if spec.get("serve"):
-        # lockstep.py: stir on request, K steps per line read, until an empty line
+    if serve:
+        # lockstep.py: K steps per line read, until an empty line: stirring from the
+        # settled state after the warm-up, or settling from the fill
         sim, w_imp = new_sim()
-        sim.load_state(state)
-        _, theta = _scene.stir_steps(sim, w_imp, col, spec["warmup"])
+        theta = 0.0
+        if serve == "settle":
+            _scene.place_grains(sim, np.ascontiguousarray(fill, np.float32))
+        else:
+            sim.load_state(state)
+            _, theta = _scene.stir_steps(sim, w_imp, col, spec["warmup"])
         print("READY", flush=True)
         for line in sys.stdin:
             if not line.strip():
                 break
-            per_step, theta = _scene.stir_steps(sim, w_imp, col, int(line), theta)
+            if serve == "settle":
+                per_step = _scene.time_steps(sim, col.dt, int(line))
+            else:
+                per_step, theta = _scene.stir_steps(sim, w_imp, col, int(line), theta)
             print(json.dumps(per_step.tolist()), flush=True)
         return
     if "stir" in phases:

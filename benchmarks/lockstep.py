@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
-"""Benchmark: peclet and upstream stirring the page's column in turn, for a ratio that holds.
+"""Benchmark: peclet and upstream stepping the page's column in turn, for a ratio that holds.
 
     .venv/bin/python benchmarks/lockstep.py --upstream /tmp/upstream-venv/bin/python
     ... --threads 2 --rounds 40 --peclet-steps 20
+    ... --phase settle                     # the 700 settling steps from the fill
 
 On a shared VM the host's load moves a step's time by 20-40 % within minutes, and
 ``column.py --upstream`` times the two codes minutes apart, so one run's ratio can be off
@@ -14,6 +15,16 @@ rounds and the median of the rounds' ratios. Both start from their own settled c
 (column.py's caches, made here if missing) and stir ``--warmup`` untimed steps first;
 peclet stirs more steps than upstream in the same rounds, so the two drift apart in
 impeller angle, which the stirring cost does not depend on once the blades have cut in.
+
+Settling (``--phase settle``) cannot drift apart like that: a step's cost changes along the
+settle (the lattice fill, then a compacting bed), so both codes must time the same steps.
+Upstream settles from the fill ``--segment`` steps a round; peclet keeps ``--copies``
+identical simulations of the same fill, and each round steps every copy through the same
+segment, so the round's ratio is upstream's mean step over peclet's on the same steps of
+the settle. The copies stay identical (peclet is deterministic), which is checked at the
+end. Printed besides the rounds' median: the whole settle's time, upstream's over the
+mean of peclet's copies. Switching between copies costs peclet some cache warmth, which
+only lowers its ratio.
 """
 
 from __future__ import annotations
@@ -37,13 +48,14 @@ import _scene  # noqa: E402
 from column import Peclet, upstream_env, upstream_spec, upstream_state  # noqa: E402
 
 
-def upstream_server(python, col, fill, threads, warmup, tmp):
-    """Upstream in its own process, settled (cached) and warmed up, waiting for requests."""
+def upstream_server(python, col, fill, threads, warmup, tmp, phase="stir"):
+    """Upstream in its own process, waiting for requests: settled (cached) and warmed up to
+    stir, or at the fill to settle."""
     fill_path = Path(tmp) / "fill.npy"
     np.save(fill_path, fill)
     state = upstream_state(_machine.CACHE, fill, 700, threads)
     state.parent.mkdir(parents=True, exist_ok=True)
-    spec = upstream_spec(col, fill_path, state, ["stir"], 700, 0, warmup, 1, serve=True)
+    spec = upstream_spec(col, fill_path, state, [phase], 700, 0, warmup, 1, serve=phase)
     spec_path = Path(tmp) / f"spec{threads}.json"
     spec_path.write_text(json.dumps(spec))
     proc = subprocess.Popen([python, str(HERE / "_upstream.py"), "--spec", str(spec_path)], env=upstream_env(threads),
@@ -52,6 +64,19 @@ def upstream_server(python, col, fill, threads, warmup, tmp):
         if line.strip() == "READY":
             return proc
     raise RuntimeError(f"upstream at {threads} threads did not start (exit {proc.wait()})")
+
+
+def upstream_mean_step(up, steps):
+    """Has the upstream server run `steps` steps; their mean wall-clock seconds."""
+    up.stdin.write(f"{steps}\n")
+    up.stdin.flush()
+    return float(np.mean(json.loads(up.stdout.readline())))
+
+
+def stop_server(up):
+    up.stdin.write("\n")
+    up.stdin.flush()
+    up.wait()
 
 
 def main(argv=None) -> int:
@@ -63,9 +88,18 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=40, help="turns per thread count (40)")
     ap.add_argument("--peclet-steps", type=int, default=20, help="peclet's steps per turn (20)")
     ap.add_argument("--warmup", type=int, default=10, help="untimed stirring steps first (10)")
+    ap.add_argument("--phase", choices=("stir", "settle"), default="stir", help="stir (default) or settle")
+    ap.add_argument("--settle-steps", type=int, default=700, help="settle: steps from the fill (700)")
+    ap.add_argument("--segment", type=int, default=10, help="settle: upstream's steps per round (10)")
+    ap.add_argument("--copies", type=int, default=8, help="settle: peclet's simulations per round (8)")
     args = ap.parse_args(argv)
+    for name in ("rounds", "peclet_steps", "settle_steps", "segment", "copies"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')} must be at least 1")
     col = _scene.Column()
     pc = Peclet(col, _machine.CACHE)
+    if args.phase == "settle":
+        return settle_in_lockstep(args, col, pc)
     ckpt = pc.checkpoint(700)
     if not ckpt.exists():
         sim, _ = pc.settle(2, 700)
@@ -82,22 +116,58 @@ def main(argv=None) -> int:
             ours, theirs, ratios = [], [], []
             load0, t0 = _machine.load(), time.time()
             for _ in range(args.rounds):
-                up.stdin.write("1\n")
-                up.stdin.flush()
-                u = float(np.mean(json.loads(up.stdout.readline())))
+                u = upstream_mean_step(up, 1)
                 secs, theta = _scene.stir_steps(sim, pc.w_imp, col, args.peclet_steps, theta)
                 p = float(np.mean(secs))
                 ours.append(p)
                 theirs.append(u)
                 ratios.append(u / p)
-            up.stdin.write("\n")
-            up.stdin.flush()
-            up.wait()
+            stop_server(up)
             med = statistics.median
             print(f"threads {threads}: peclet {1e3 * med(ours):.2f} ms/step, upstream {1e3 * med(theirs):.2f}; "
                   f"upstream / peclet, median of rounds {med(ratios):.1f}x "
                   f"(quartiles {np.percentile(ratios, 25):.1f}..{np.percentile(ratios, 75):.1f}); "
                   f"{time.time() - t0:.0f} s, load {load0[0]} -> {_machine.load()[0]}", flush=True)
+    return 0
+
+
+def settle_in_lockstep(args, col, pc):
+    """Both codes settle the fill, the same segment of steps each round (see the docstring)."""
+    rounds = (args.settle_steps + args.segment - 1) // args.segment
+    print(f"stirred column: {len(pc.fill)} grains, {_machine.cpu_model()}, nproc {os.cpu_count()}; "
+          f"settling {rounds * args.segment} steps from the fill, {args.segment} a round: "
+          f"upstream once, peclet on {args.copies} identical copies")
+    with tempfile.TemporaryDirectory() as tmp:
+        for threads in (int(t) for t in args.threads.split(",")):
+            up = upstream_server(args.upstream, col, pc.fill, threads, 0, tmp, phase="settle")
+            copies = []
+            for _ in range(args.copies):
+                sim, _, _ = pc.new()
+                _scene.place_grains(sim, pc.fill)
+                sim.set_num_threads(threads)
+                copies.append(sim)
+            theirs, ours, ratios = [], [], []  # per round: mean step
+            load0, t0 = _machine.load(), time.time()
+            for _ in range(rounds):
+                u = upstream_mean_step(up, args.segment)
+                p = float(np.mean([_scene.time_steps(sim, col.dt, args.segment) for sim in copies]))
+                theirs.append(u)
+                ours.append(p)
+                ratios.append(u / p)
+            stop_server(up)
+            first = np.asarray(copies[0].get_positions())
+            same = all(np.array_equal(first, np.asarray(sim.get_positions())) for sim in copies[1:])
+            med = statistics.median
+            third = max(1, rounds // 3)
+            print(f"threads {threads}: settle {1e3 * float(np.mean(ours)):.2f} ms/step, upstream "
+                  f"{1e3 * float(np.mean(theirs)):.2f}; upstream / peclet, whole settle "
+                  f"{sum(theirs) / sum(ours):.1f}x (first third {sum(theirs[:third]) / sum(ours[:third]):.1f}x, "
+                  f"last {sum(theirs[-third:]) / sum(ours[-third:]):.1f}x), median of rounds {med(ratios):.1f}x "
+                  f"(quartiles {np.percentile(ratios, 25):.1f}..{np.percentile(ratios, 75):.1f}); "
+                  f"copies {'identical' if same else 'DIFFER'}; {time.time() - t0:.0f} s, "
+                  f"load {load0[0]} -> {_machine.load()[0]}", flush=True)
+            if not same:
+                return 1
     return 0
 
 
