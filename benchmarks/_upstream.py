@@ -106,7 +106,7 @@ def main(argv=None):
     from peclet.geom import SceneBuilder
 
     col = _scene.Column(**spec["column"])
-    fill = np.load(spec["fill"])
+    fill = np.ascontiguousarray(np.load(spec["fill"]), np.float32)
     phases = spec["phases"]
     out = {"threads": int(os.environ.get("OMP_NUM_THREADS", "0")), "versions": _version(),
            "settle": [], "stir": []}
@@ -121,7 +121,7 @@ def main(argv=None):
         reps = spec["repeats"] if "settle" in phases else 1
         for rep in range(reps):
             sim, w_imp = new_sim()
-            _scene.place_grains(sim, np.ascontiguousarray(fill, np.float32))
+            _scene.place_grains(sim, fill)
             per_step = _scene.time_steps(sim, col.dt, spec["settle_steps"])
             out["settle"].append({"seconds": per_step.tolist(), "num_contacts": int(sim.num_contacts),
                                   "max_overlap": sim.max_overlap()})
@@ -136,7 +136,7 @@ def main(argv=None):
         sim, w_imp = new_sim()
         theta = 0.0
         if serve == "settle":
-            _scene.place_grains(sim, np.ascontiguousarray(fill, np.float32))
+            _scene.place_grains(sim, fill)
         else:
             sim.load_state(state)
             _, theta = _scene.stir_steps(sim, w_imp, col, spec["warmup"])
