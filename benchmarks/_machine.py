@@ -116,6 +116,36 @@ def wait_for_load(limit: float | None, poll: float = 60.0, give_up: float = 3 * 
         time.sleep(poll)
 
 
+def _running_threads(pid: int, skip: int | None) -> int:
+    """Threads of process `pid` the kernel has running or runnable (state R), but `skip`."""
+    count = 0
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        if skip is not None and int(tid) == skip:
+            continue
+        try:
+            with open(f"/proc/{pid}/task/{tid}/stat") as fh:
+                state = fh.read().rpartition(")")[2].split()[0]
+        except OSError:  # the thread ended meanwhile
+            continue
+        count += state == "R"
+    return count
+
+
+def wait_until_idle(pid: int, skip: int | None = None, give_up: float = 0.1, poll: float = 5e-4) -> float:
+    """Blocks until no thread of process `pid` (but thread `skip`) is running, at most
+    `give_up` seconds; returns the seconds waited.
+
+    A code's worker threads may spin after its call returns (upstream's libgomp waits up
+    to 300 000 pauses, about 10 ms here; peclet's crew yields for up to 2 ms), taking a
+    core from whatever runs next. Programs that take turns on the cores wait for this
+    before each turn, so neither code's spin is charged to the other.
+    """
+    t0 = time.perf_counter()
+    while _running_threads(pid, skip) and time.perf_counter() - t0 < give_up:
+        time.sleep(poll)
+    return time.perf_counter() - t0
+
+
 def rss_kib(field: str = "VmRSS") -> int:
     """A VmRSS / VmHWM line of /proc/self/status, in KiB."""
     for line in open("/proc/self/status"):

@@ -21,11 +21,11 @@ repeats.
 On a shared VM the same build's step time swings by 20-30 % within a minute, so runs of
 100 steps cannot resolve a change of 1-3 %. ``--interleave K`` keeps one worker per
 build alive, both at the same stirred state, and hands them K steps in turn until each
-has run ``--steps``: only one works at a time, and the noise of any moment falls on both
-builds alike. Printed: each build's median step, the median of B / A over neighbouring
-steps (the i-th step of A with the i-th of B), the same per stage, and the hashes (which
-must agree). On the page's column it
-resolves about 1 % (two runs of a build against itself gave 0.992-1.001).
+has run ``--steps``, each turn once the other's crew has stopped spinning: only one works
+at a time, and the noise of any moment falls on both builds alike. Printed: each build's
+median step, the median of B / A over neighbouring steps (the i-th step of A with the
+i-th of B), the same per stage, and the hashes (which must agree). On the page's column
+it resolves about 1 % (two runs of a build against itself gave 0.992-1.001).
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+import _machine  # noqa: E402
 
 WARM_STIR_STEPS = 200  # untimed stirring before the window: the impeller has cut into the bed
 
@@ -65,7 +66,6 @@ def worker(threads: int, steps: int) -> dict:
 def stirred_sim(threads: int):
     """The page's column, settled and stirred WARM_STIR_STEPS (cached in benchmarks/.cache,
     made with the current build if missing), at `threads`."""
-    import _machine
     import _scene
     from column import Peclet
 
@@ -130,6 +130,7 @@ def interleave(builds: list, threads: int, steps: int, k: int) -> int:
             if not line:
                 raise SystemExit("a worker died")
             r.extend(json.loads(line))
+            _machine.wait_until_idle(w.pid)  # its crew's spin is not charged to the next
     hashes = []
     for w in workers:
         w.stdin.write("\n")

@@ -10,7 +10,10 @@ On a shared VM the host's load moves a step's time by 20-40 % within minutes, an
 by a third. Here both stir at once in separate processes that take turns: each round,
 upstream runs one stirring step and peclet ``--peclet-steps`` (about as long), and the
 round's ratio is upstream's step over peclet's mean step. Whatever the host does during a
-round falls on both. Printed per thread count: the median step of each code over the
+round falls on both. A turn starts only once the other code's threads are idle: after a
+2-thread step upstream's libgomp thread keeps spinning for about 7 ms, which had slowed
+the start of peclet's turn (about 10 % of its time at 2 threads), and peclet's crew yields
+for up to 2 ms. Printed per thread count: the median step of each code over the
 rounds and the median of the rounds' ratios. Both start from their own settled column
 (column.py's caches, made here if missing) and stir ``--warmup`` untimed steps first;
 peclet stirs more steps than upstream in the same rounds, so the two drift apart in
@@ -36,6 +39,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -66,11 +70,22 @@ def upstream_server(python, col, fill, threads, warmup, tmp, phase="stir"):
     raise RuntimeError(f"upstream at {threads} threads did not start (exit {proc.wait()})")
 
 
-def upstream_mean_step(up, steps):
-    """Has the upstream server run `steps` steps; their mean wall-clock seconds."""
+def upstream_mean_step(up, steps, spins):
+    """Has the upstream server run `steps` steps; their mean wall-clock seconds. Each code's
+    turn starts once the other's threads are idle (_machine.wait_until_idle); the seconds
+    waited for peclet's crew, then for upstream's threads, are appended to `spins`."""
+    ours = _machine.wait_until_idle(os.getpid(), skip=threading.get_native_id())
     up.stdin.write(f"{steps}\n")
     up.stdin.flush()
-    return float(np.mean(json.loads(up.stdout.readline())))
+    mean = float(np.mean(json.loads(up.stdout.readline())))
+    spins.append((ours, _machine.wait_until_idle(up.pid)))
+    return mean
+
+
+def spin_note(spins):
+    """The median waits of a run, for its summary line."""
+    ours, theirs = (1e3 * statistics.median(w) for w in zip(*spins))
+    return f"waits for idle threads, median: peclet's {ours:.1f} ms, upstream's {theirs:.1f} ms"
 
 
 def stop_server(up):
@@ -113,10 +128,10 @@ def main(argv=None) -> int:
             sim = pc.dem.Simulation.load_checkpoint(ckpt)
             sim.set_num_threads(threads)
             _, theta = _scene.stir_steps(sim, pc.w_imp, col, args.warmup)
-            ours, theirs, ratios = [], [], []
+            ours, theirs, ratios, spins = [], [], [], []
             load0, t0 = _machine.load(), time.time()
             for _ in range(args.rounds):
-                u = upstream_mean_step(up, 1)
+                u = upstream_mean_step(up, 1, spins)
                 secs, theta = _scene.stir_steps(sim, pc.w_imp, col, args.peclet_steps, theta)
                 p = float(np.mean(secs))
                 ours.append(p)
@@ -127,7 +142,7 @@ def main(argv=None) -> int:
             print(f"threads {threads}: peclet {1e3 * med(ours):.2f} ms/step, upstream {1e3 * med(theirs):.2f}; "
                   f"upstream / peclet, median of rounds {med(ratios):.1f}x "
                   f"(quartiles {np.percentile(ratios, 25):.1f}..{np.percentile(ratios, 75):.1f}); "
-                  f"{time.time() - t0:.0f} s, load {load0[0]} -> {_machine.load()[0]}", flush=True)
+                  f"{time.time() - t0:.0f} s, load {load0[0]} -> {_machine.load()[0]}; {spin_note(spins)}", flush=True)
     return 0
 
 
@@ -146,10 +161,10 @@ def settle_in_lockstep(args, col, pc):
                 _scene.place_grains(sim, pc.fill)
                 sim.set_num_threads(threads)
                 copies.append(sim)
-            theirs, ours, ratios = [], [], []  # per round: mean step
+            theirs, ours, ratios, spins = [], [], [], []  # per round: mean step
             load0, t0 = _machine.load(), time.time()
             for _ in range(rounds):
-                u = upstream_mean_step(up, args.segment)
+                u = upstream_mean_step(up, args.segment, spins)
                 p = float(np.mean([_scene.time_steps(sim, col.dt, args.segment) for sim in copies]))
                 theirs.append(u)
                 ours.append(p)
@@ -165,7 +180,7 @@ def settle_in_lockstep(args, col, pc):
                   f"last {sum(theirs[-third:]) / sum(ours[-third:]):.1f}x), median of rounds {med(ratios):.1f}x "
                   f"(quartiles {np.percentile(ratios, 25):.1f}..{np.percentile(ratios, 75):.1f}); "
                   f"copies {'identical' if same else 'DIFFER'}; {time.time() - t0:.0f} s, "
-                  f"load {load0[0]} -> {_machine.load()[0]}", flush=True)
+                  f"load {load0[0]} -> {_machine.load()[0]}; {spin_note(spins)}", flush=True)
             if not same:
                 return 1
     return 0
