@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import multiprocessing
+import threading
 
 import pytest
 
@@ -28,5 +29,21 @@ def forked_result():
         child.join(timeout=60)
         assert child.exitcode == 0
         return got
+
+    return run
+
+
+@pytest.fixture
+def run_in_threads():
+    """run(*functions, what=...) calls each function on a Python thread of its own, all at
+    once, and waits for them; the test fails if one is still running after 300 s."""
+    def run(*functions, what="a thread"):
+        workers = [threading.Thread(target=f) for f in functions]
+        for w in workers:
+            w.start()
+        for w in workers:
+            w.join(timeout=300)
+        if any(w.is_alive() for w in workers):
+            pytest.fail(f"{what} hung")
 
     return run

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import gc
 import multiprocessing
-import threading
 import time
 
 import numpy as np
@@ -26,23 +25,18 @@ DT = 2e-3
 pytestmark = pytest.mark.skipif(not peclet.has_openmp, reason="serial build: no threads to keep")
 
 
-def test_two_simulations_stepping_at_once_from_two_threads():
+def test_two_simulations_stepping_at_once_from_two_threads(run_in_threads):
     reference = column_digest_run(1, 40, 40)
-    digests = [None, None]
+    digests = []
 
-    def run(k):
-        digests[k] = column_digest_run(2, 40, 40)
+    def run():
+        digests.append(column_digest_run(2, 40, 40))
 
-    workers = [threading.Thread(target=run, args=(k,)) for k in range(2)]
-    for w in workers:
-        w.start()
-    for w in workers:
-        w.join(timeout=300)
-    assert not any(w.is_alive() for w in workers), "a stepping thread hung"
+    run_in_threads(run, run, what="a stepping thread")
     assert digests == [reference, reference]
 
 
-def test_a_simulation_steps_while_another_thread_evaluates_geometry():
+def test_a_simulation_steps_while_another_thread_evaluates_geometry(run_in_threads):
     from peclet.core import geom
     b = geom.SceneBuilder()
     scene = b.compile(b.add_difference(b.add_leaf("cylinder", [4.0, 6.0]), b.add_leaf("sphere", [1.5])))
@@ -57,12 +51,7 @@ def test_a_simulation_steps_while_another_thread_evaluates_geometry():
     def evaluate():
         got["values"] = [scene.distance(points, threads=2) for _ in range(20)]  # on the shared ones
 
-    workers = [threading.Thread(target=f) for f in (step, evaluate)]
-    for w in workers:
-        w.start()
-    for w in workers:
-        w.join(timeout=300)
-    assert not any(w.is_alive() for w in workers), "a thread hung"
+    run_in_threads(step, evaluate)
     assert got["digest"] == reference
     assert all(np.array_equal(v, expected_values) for v in got["values"])
 

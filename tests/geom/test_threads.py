@@ -9,7 +9,7 @@ evaluation on one thread.
 
 from __future__ import annotations
 
-import threading
+import functools
 
 import numpy as np
 import pytest
@@ -48,7 +48,7 @@ def test_a_forked_child_evaluates_on_several_threads(forked_result):
     assert np.array_equal(np.frombuffer(got[4 * n :], np.float32).reshape(n, 3), expected[1])
 
 
-def test_threads_evaluating_at_once_all_finish_with_the_serial_answer():
+def test_threads_evaluating_at_once_all_finish_with_the_serial_answer(run_in_threads):
     scene = _scene()
     batches = [_points(30_000, seed) for seed in range(4)]
     expected = [scene.distance(p, threads=1) for p in batches]
@@ -58,11 +58,6 @@ def test_threads_evaluating_at_once_all_finish_with_the_serial_answer():
         for _ in range(5):
             got[k] = scene.distance(batches[k], threads=2)
 
-    workers = [threading.Thread(target=run, args=(k,)) for k in range(len(batches))]
-    for w in workers:
-        w.start()
-    for w in workers:
-        w.join(timeout=300)
-    assert not any(w.is_alive() for w in workers), "an evaluating thread hung"
+    run_in_threads(*(functools.partial(run, k) for k in range(len(batches))), what="an evaluating thread")
     for g, e in zip(got, expected):
         assert np.array_equal(g, e)
