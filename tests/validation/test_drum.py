@@ -3,6 +3,7 @@ for the published ranges, the set-up and the rules). Reduced size: a drum of rad
 6 d long with periodic ends (about 1 100 grains); the docs page runs a larger drum and a
 finer sweep."""
 
+import numpy as np
 import pytest
 
 from peclet.validation import drum as Dr
@@ -52,9 +53,25 @@ def test_centrifuges_well_above_critical_with_rolling_resistance():
     assert s.regime == "centrifuging", s
 
 
-def test_dynamic_angle_rises_with_froude(states):
-    assert states[1e-2].angle_deg - states[1e-3].angle_deg >= Dr.MIN_RISE_DEG, (
-        states[1e-3].angle_deg, states[1e-2].angle_deg)
+# The rise across the rolling decade is about the size of one drum's scatter: over windows
+# of 40 time units six fills (seeds 11-16) rose by -0.34, 1.43, 1.78, 2.50, 0.16 and 1.28
+# degrees, so a single drum passed or failed by the luck of its trajectory (seed 11 rose
+# on one CPU and fell on another, the solver's bits unchanged). Over 120 the Fr = 1e-2 flow
+# is established (seed 11: 29.4 -> 30.5 deg) and the same fills rose by 1.01, 1.37, 1.30,
+# 3.05, 0.78 and 1.94; their mean is what the check reads, with its standard error.
+RISE_SEEDS = range(11, 17)
+RISE_WINDOW = 120.0
+
+
+def test_dynamic_angle_rises_with_froude():
+    rises = []
+    for seed in RISE_SEEDS:
+        fast, slow = Dr.sweep((1e-2, 1e-3), drum=Dr.Drum(seed=seed, **DRUM), min_time=RISE_WINDOW)
+        rises.append(fast.angle_deg - slow.angle_deg)
+    mean = float(np.mean(rises))
+    standard_error = float(np.std(rises, ddof=1)) / np.sqrt(len(rises))
+    assert mean >= Dr.MIN_RISE_DEG, rises
+    assert mean >= 2.0 * standard_error, rises  # a rise, not scatter
 
 
 def test_dynamic_angle_converged_in_dt(states):
