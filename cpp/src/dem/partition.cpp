@@ -120,6 +120,8 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
   };
   auto& by_slab = s.by_slab;
   by_slab.resize(static_cast<size_t>(n_contacts));
+  auto& slab_grains = s.slab_grains;
+  slab_grains.resize(static_cast<size_t>(n_contacts));
   // pack each slab into blocks, even slabs together, then odd slabs. Each step's packings
   // (these, then the velocity pass's impact rows) take stamps of their own, two per slab,
   // so the marks of earlier steps never match and need no reset, until the stamps run out.
@@ -139,24 +141,28 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
     parallel_tasks(sim.threads, count, [&](std::int64_t t) {
       const int k = parity + 2 * static_cast<int>(t);
       // the slab's idle contacts forward from its start, the others backward from its end
-      // (then reversed): one pass, in order
-      std::int32_t* contact = by_slab.data() + pair_start[k] + wall_start[k];
+      // (then reversed): one pass, in order. Each contact's grains are copied beside it as
+      // it is placed, so the packer reads them in sweep order from one array instead of
+      // through the contact list (partition 0.80-0.82 of its time, the step 0.97-0.98)
+      const std::int64_t offset = pair_start[k] + wall_start[k];
+      std::int32_t* contact = by_slab.data() + offset;
+      std::pair<std::int32_t, std::int32_t>* grains = slab_grains.data() + offset;
       const std::int64_t size = (pair_start[k + 1] - pair_start[k]) + (wall_start[k + 1] - wall_start[k]);
       std::int64_t front = 0, back = size;
       const auto place = [&](std::int32_t c) {
         const bool first = idle(c);
-        contact[first ? front : back - 1] = c;
+        const std::int64_t at = first ? front : back - 1;
+        contact[at] = c;
+        grains[at] = {s.contacts[c].a, s.contacts[c].b};
         front += first;
         back -= !first;
       };
       for (std::int64_t i = pair_start[k]; i < pair_start[k + 1]; ++i) place(static_cast<std::int32_t>(i));
       for (std::int64_t i = wall_start[k]; i < wall_start[k + 1]; ++i) place(walls[i]);
       std::reverse(contact + front, contact + size);
+      std::reverse(grains + front, grains + size);
       pack_blocks(
-          size,
-          [&](std::int64_t i) {  // b < 0: a wall, no grain
-            return std::pair{s.contacts[contact[i]].a, s.contacts[contact[i]].b};
-          },
+          size, [&](std::int64_t i) { return grains[i]; },  // b < 0: a wall, no grain
           [&](std::int64_t i) { return contact[i]; }, s.first_stamp + k, s.grain_marks, packed[k]);
     });
   }

@@ -280,6 +280,7 @@ class Simulation {
     float margin = 0.0f;  // the largest per-grain reach
     // partition_contacts' working arrays: each slab's contacts in sweep order, its wall contacts
     std::vector<std::int32_t> by_slab, walls_by_slab;
+    std::vector<std::pair<std::int32_t, std::int32_t>> slab_grains;  // by_slab's grains, as the packer reads them
     std::vector<GrainMark> grain_marks;  // pack_blocks' (step.h): a grain's latest block
     std::int32_t first_stamp = 0, next_stamp = 0;  // this step's first packing stamp, the next step's
     std::vector<std::vector<std::int32_t>> packed;  // per slab, the canonical contact of each row (-1: padding)
