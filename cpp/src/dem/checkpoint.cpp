@@ -228,13 +228,13 @@ std::string save_checkpoint(const Simulation& sim) {
   w.begin("WARM");
   w.put(sim.cache_dt);
   w.put_array(sim.cache_start);
-  w.put(static_cast<std::uint64_t>(sim.cache.size()));
-  // CacheEntry is read by position (key, lambda_n, lambda_t), not by member name, so a
-  // renamed field does not break this file; a changed layout does not compile. Each entry
-  // is followed by its rolling impulse, zero when the memory keeps none.
-  for (size_t i = 0; i < sim.cache.size(); ++i) {
-    const auto& [key, lambda_n, lambda_t] = sim.cache[i];
-    w.put(key), w.put(lambda_n), w.put(lambda_t), w.put(sim.cached_rolling(static_cast<std::int32_t>(i)));
+  w.put(static_cast<std::uint64_t>(sim.cache_impulse.size()));
+  // each entry as its key (the partner), its normal and tangential impulses and its
+  // rolling impulse, zero when the memory keeps none
+  for (size_t i = 0; i < sim.cache_impulse.size(); ++i) {
+    const WarmStart& f = sim.cache_impulse[i];
+    w.put(sim.cache_partner[i]), w.put(f.lambda_n), w.put(f.lambda_t);
+    w.put(sim.cached_rolling(static_cast<std::int32_t>(i)));
   }
   w.end();
 
@@ -369,11 +369,13 @@ std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) 
     c.fail("warm-start time step " + std::to_string(sim->cache_dt) + " is not a finite number >= 0");
   sim->cache_start = c.array<std::int32_t>("warm-start rows");
   const auto n_cache = c.count(32, "warm-start entries");
-  sim->cache.resize(static_cast<std::size_t>(n_cache));
+  sim->size_warm_memory(static_cast<std::size_t>(n_cache));
   sim->cache_rolling.resize(static_cast<std::size_t>(n_cache));
   const auto n_parts = static_cast<std::int64_t>(sim->parts.size());
-  for (size_t i = 0; i < sim->cache.size(); ++i) {
-    auto& [key, lambda_n, lambda_t] = sim->cache[i];
+  for (size_t i = 0; i < sim->cache_impulse.size(); ++i) {
+    std::int32_t& key = sim->cache_partner[i];
+    float& lambda_n = sim->cache_impulse[i].lambda_n;
+    Vec3& lambda_t = sim->cache_impulse[i].lambda_t;
     key = c.get<std::int32_t>();
     lambda_n = c.get<float>();
     lambda_t = c.vec();

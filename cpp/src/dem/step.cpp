@@ -153,12 +153,12 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
     ++walls_before[grain / kCommitChunk + 1];
   }
   for (std::int64_t b = 0; b < n_tasks; ++b) walls_before[b + 1] += walls_before[b];
-  sim.cache.resize(contacts.size());
+  sim.size_warm_memory(contacts.size());
   const bool rolling = !s.rolling.empty();
   sim.cache_rolling.resize(rolling ? contacts.size() : 0);
   const auto write_entry = [&](std::int64_t k, std::int32_t entry, std::int32_t partner) {
-    const WarmStart& f = s.impulse[k];
-    sim.cache[entry] = {partner, f.lambda_n, f.lambda_t};
+    sim.cache_partner[entry] = partner;
+    sim.cache_impulse[entry] = s.impulse[k];
     if (rolling) sim.cache_rolling[entry] = rolling_impulse(s, k);
   };
   sim.cache_start.resize(static_cast<size_t>(n) + 1);

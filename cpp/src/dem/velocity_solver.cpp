@@ -266,7 +266,7 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
           const float ln = warm_scale * s.impulse[k].lambda_n;
           const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
           // kept for a when the entry's partner is b, else for b
-          const float orient = sim.cache[entry].second == c.b ? 1.0f : -1.0f;
+          const float orient = sim.cache_partner[entry] == c.b ? 1.0f : -1.0f;
           const Vec3 cached_r = sim.cached_rolling(entry);
           lr = clamp_length((orient * warm_scale) * tangential(cached_r, c.n), mat.rolling_friction * r_eff * ln);
         }

@@ -30,9 +30,19 @@ void match_warm_starts(Simulation& sim, const StepContext& ctx) {
   }
   s.impulse.resize(static_cast<size_t>(n_contacts));
   s.warm_entry.resize(static_cast<size_t>(n_contacts));
+  // A grain's first kWarmGroup entries are tested at once (a padded group of lanes),
+  // without a branch on where the partner is: the loop's exit had missed about once a
+  // contact. The lowest hit is the first match, as the scan in order finds it.
+  constexpr int group = Simulation::kWarmGroup;
+  const std::int32_t* partners = sim.cache_partner.data();
   const auto find = [&](std::int32_t grain, std::int32_t partner) {
-    for (std::int32_t e = sim.cache_start[grain]; e < sim.cache_start[grain + 1]; ++e)
-      if (sim.cache[e].second == partner) return e;
+    const std::int32_t first = sim.cache_start[grain], count = sim.cache_start[grain + 1] - first;
+    std::uint32_t hit = 0;
+    for (int l = 0; l < group; ++l) hit |= std::uint32_t{partners[first + l] == partner} << l;
+    if (count < group) hit &= (std::uint32_t{1} << count) - 1;
+    if (hit != 0) return first + lowest_set_bit(hit);
+    for (std::int32_t e = first + group; e < first + count; ++e)
+      if (partners[e] == partner) return e;
     return std::int32_t{-1};
   };
   parallel_for(sim.threads, n_contacts, [&](std::int64_t k) {
@@ -43,7 +53,8 @@ void match_warm_starts(Simulation& sim, const StepContext& ctx) {
       e = find(c.b, c.a);
       orient = -1.0f;
     }
-    s.impulse[k] = e < 0 ? WarmStart{0.0f, Vec3{}} : WarmStart{sim.cache[e].lambda_n, orient * sim.cache[e].lambda_t};
+    s.impulse[k] = e < 0 ? WarmStart{0.0f, Vec3{}}
+                         : WarmStart{sim.cache_impulse[e].lambda_n, orient * sim.cache_impulse[e].lambda_t};
     s.warm_entry[k] = e;
   });
 }

@@ -14,6 +14,7 @@
 // nothing is written to the state until check_state() has accepted the result.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <stdexcept>
@@ -154,12 +155,6 @@ struct PartnerGroup {
 // two in one 64-bit word (grain_mark in step.h).
 using GrainMark = std::uint64_t;
 
-struct CacheEntry {  // warm-start memory of one contact (its rolling impulse: cache_rolling)
-  std::int32_t second;  // the other grain, or -(1 + part)
-  float lambda_n;
-  Vec3 lambda_t;
-};
-
 // A contact's impulses: last step's, as this step's warm start (zeros if it had none),
 // or this step's, at the end of its velocity pass. 16 bytes, so the row build reads a
 // block's eight warm starts as one transpose (velocity_solver.cpp).
@@ -223,9 +218,20 @@ class Simulation {
   double time = 0.0;
 
   // warm-start memory, CSR by grain (storage indices): an entry per contact of the last
-  // step, under one of its grains, oriented for that grain (step.cpp)
+  // step, under one of its grains, oriented for that grain (step.cpp). An entry is its
+  // partner (the other grain, or -(1 + part)) and its impulses, in two arrays, so that the
+  // match tests a grain's partners as one group (warm_starts.cpp); past the last partner
+  // come kWarmGroup that match none.
+  static constexpr int kWarmGroup = 8;
+  static constexpr std::int32_t kNoPartner = INT32_MIN;
   std::vector<std::int32_t> cache_start;
-  std::vector<CacheEntry> cache;
+  std::vector<std::int32_t> cache_partner;
+  std::vector<WarmStart> cache_impulse;
+  void size_warm_memory(std::size_t entries) {
+    cache_partner.resize(entries + kWarmGroup);
+    std::fill(cache_partner.end() - kWarmGroup, cache_partner.end(), kNoPartner);
+    cache_impulse.resize(entries);
+  }
   // each entry's rolling impulse, or empty when all are zero: a step without rolling rows
   // leaves it empty (12 bytes a contact that a simulation without rolling resistance does
   // not write), and so does a checkpoint that holds only zeros
