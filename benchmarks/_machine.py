@@ -136,7 +136,7 @@ def wait_until_idle(pid: int, skip: int | None = None, give_up: float = 0.1, pol
     `give_up` seconds; returns the seconds waited.
 
     A code's worker threads may spin after its call returns (upstream's libgomp waits up
-    to 300 000 pauses, about 10 ms here; peclet's crew yields for up to 2 ms), taking a
+    to 300 000 pauses, about 7 ms here; peclet's crew yields for up to 2 ms), taking a
     core from whatever runs next. Programs that take turns on the cores wait for this
     before each turn, so neither code's spin is charged to the other.
     """

@@ -57,8 +57,9 @@ def test_centrifuges_well_above_critical_with_rolling_resistance():
 # of 40 time units six fills (seeds 11-16) rose by -0.34, 1.43, 1.78, 2.50, 0.16 and 1.28
 # degrees, so a single drum passed or failed by the luck of its trajectory (seed 11 rose
 # on one CPU and fell on another, the solver's bits unchanged). Over 120 the Fr = 1e-2 flow
-# is established (seed 11: 29.4 -> 30.5 deg) and the same fills rose by 1.01, 1.37, 1.30,
-# 3.05, 0.78 and 1.94; their mean is what the check reads, with its standard error.
+# is established (seed 11's angle there: 29.4 deg over 40, 30.5 over 120) and the same fills
+# rose by 1.01, 1.37, 1.30, 3.05, 0.78 and 1.94; their mean is what the check reads, with
+# its standard error.
 RISE_SEEDS = range(11, 17)
 RISE_WINDOW = 120.0
 

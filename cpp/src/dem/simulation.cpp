@@ -35,6 +35,7 @@ const char* stage_name(int stage) {
 Simulation::Simulation(std::int64_t cap) : capacity(cap) {
   if (cap <= 0) throw InputError("capacity must be a positive number of grains, got " + std::to_string(cap));
   threads.num_threads = default_threads();
+  size_warm_memory(0);
 }
 
 void Simulation::forget_warm_starts() {

@@ -269,7 +269,7 @@ class Simulation {
     // each contact's impulses: its warm start (warm_starts.cpp), then, from the end of the
     // velocity pass, this step's (velocity_solver.cpp)
     std::vector<WarmStart> impulse;
-    std::vector<std::int32_t> warm_entry;  // each contact's warm-start CacheEntry (cache_rolling entry), or -1
+    std::vector<std::int32_t> warm_entry;  // each contact's warm-start entry (in cache_partner, cache_impulse, cache_rolling), or -1
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
     // commit_step's: each grain's new index, its number of wall contacts (by new index),
