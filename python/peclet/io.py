@@ -18,8 +18,9 @@ the *Point Gaussian* representation (scale by ``radius``) or a *Glyph* filter of
 Walls are meshed from ``Simulation.wall_sdf_at`` (the distance the solver itself reads)
 by marching cubes (scikit-image) over a box: the one you give, else the wall tree's bounds
 in its current pose, clipped to the domain. A wall is re-meshed only when its transform
-has changed since the last frame; otherwise the .pvd points at the previous file. Wall
-meshes carry ``surface_velocity``, the velocity field grains in contact feel.
+or its surface velocity has changed since the last frame (the mesh carries the velocity);
+otherwise the .pvd points at the previous file. Wall meshes carry ``surface_velocity``,
+the velocity field grains in contact feel.
 
 The datasets are written by meshio (no VTK build needed: design brief, peers §4.5); the
 .pvd index is a few lines of XML, rewritten after every frame, so a run that dies still

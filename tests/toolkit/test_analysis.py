@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -265,3 +267,10 @@ def test_binning_reproduces_the_pages_lacey_function():
         got = binning.index(Q)
         assert got.M == pytest.approx(want[0], rel=1e-12, abs=1e-12)
         assert (got.bins, got.mean_count) == (want[1], pytest.approx(want[2]))
+
+
+def test_analysis_is_an_attribute_of_peclet_dem():
+    # in a fresh interpreter: here other tests have imported the submodule already
+    code = "import peclet.dem as d; print(d.analysis.__name__)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "peclet.dem.analysis"

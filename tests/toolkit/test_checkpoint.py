@@ -381,3 +381,13 @@ def test_warm_start_memory_holds_each_contact_of_the_step_once():
     assert {frozenset((int(a), int(b))) for a, b in zip(*np.nonzero(must))} <= pairs
     assert len(pairs) > 100
     assert np.abs(dv - dv_solver).max() < 1e-5 * np.abs(dv_solver).max()
+
+
+def test_a_save_that_cannot_be_written_names_the_path_asked_for(tmp_path):
+    sim = dem.Simulation(4)
+    sim.set_positions([[0.0, 0.0, 0.0]])
+    path = tmp_path / "missing" / "state.ckpt"
+    with pytest.raises(FileNotFoundError) as err:
+        sim.save_checkpoint(path)
+    assert err.value.filename == str(path) and ".tmp" not in str(err.value)
+    assert not (tmp_path / "missing").exists() and os.listdir(tmp_path) == []

@@ -59,3 +59,24 @@ def test_progress_bar_and_bad_arguments(capsys):
         dem.run(sim, 3, callback=5)
     with pytest.raises(ValueError):
         dem.run(sim, 3, every=0)
+
+
+@pytest.mark.parametrize("hook", [None, lambda s, i: None], ids=["chunks", "before_step"])
+def test_a_refused_step_is_numbered_within_the_run(hook):
+    # One grain falls from rest at y = 0 toward the domain's floor at y = -1. Each step
+    # adds g dt to the speed and then moves by it, so after m steps the grain is at
+    # -g dt^2 m (m + 1) / 2, and the step that would take it below -1 is refused.
+    g, dt = 9.81, 2e-3
+    refused = next(m for m in range(10**6) if g * dt * dt * (m + 1) * (m + 2) / 2 > 1.0)
+    assert 100 < refused < 1000 and refused % 100 != 0   # inside a chunk, not at its start
+    sim = dem.Simulation(4)
+    sim.set_domain((-1, -1, -1), (1, 1, 1))
+    sim.set_sphere_shape(0.1)
+    sim.set_gravity(0.0, -g, 0.0)
+    sim.set_positions([[0.0, 0.0, 0.0]])
+    with pytest.raises(dem.StepError) as err:
+        dem.run(sim, 1000, dt, every=100, before_step=hook, progress=False)
+    assert str(err.value).startswith(
+        f"run(): step {refused} of 1000 refused (the {refused} before it are committed): ")
+    assert "outside the domain" in str(err.value) and str(err.value).count("run():") == 1
+    assert round(sim.time / dt) == refused

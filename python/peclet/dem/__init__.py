@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
+from peclet.dem import analysis
 from peclet.dem._simulation import Simulation, StepError
 from peclet.dem.runner import RunStats, run
 
-__all__ = ["Simulation", "StepError", "run", "RunStats"]
+__all__ = ["Simulation", "StepError", "run", "RunStats", "analysis"]

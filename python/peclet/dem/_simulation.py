@@ -383,9 +383,12 @@ class Simulation:
         path = os.fspath(path)
         tmp = f"{path}.tmp{os.getpid()}"
         try:
-            with open(tmp, "wb") as fh:
-                fh.write(data)
-            os.replace(tmp, path)
+            try:
+                with open(tmp, "wb") as fh:
+                    fh.write(data)
+                os.replace(tmp, path)
+            except OSError as e:  # name the path asked for, not the temporary file
+                raise OSError(e.errno, f"cannot write the checkpoint: {e.strerror}", path) from e
         finally:
             if os.path.exists(tmp):
                 os.remove(tmp)

@@ -14,12 +14,17 @@ revolution turning in place (a drum) needs no hook: give it a velocity once.
 
 from __future__ import annotations
 
+import re
 import time
 from typing import Callable, NamedTuple
 
 from peclet._validate import finite_float, whole_number
+from peclet.dem._simulation import StepError
 
 __all__ = ["run", "RunStats"]
+
+# how Simulation.run names the refused step of its own call (cpp/bindings/bind_dem.cpp)
+_CHUNK_STEP = re.compile(r"run\(\): step \d+ of \d+ refused \(the \d+ before it are committed\): ")
 
 
 class RunStats(NamedTuple):
@@ -75,16 +80,25 @@ def run(sim, n_steps: int, dt: float | None = None, every: int = 100,
     bar = _progress_bar(n, bool(progress), desc)
     done = 0
     stopped = False
+    committed_before = sim.stats()["steps"]
     t0 = time.perf_counter()
     try:
         while done < n:
             chunk = min(k - done % k, n - done)
-            if before_step is None:
-                sim.run(chunk, d)
-            else:
-                for j in range(chunk):
-                    before_step(sim, done + j)
-                    sim.run(1, d)
+            try:
+                if before_step is None:
+                    sim.run(chunk, d)
+                else:
+                    for j in range(chunk):
+                        before_step(sim, done + j)
+                        sim.run(1, d)
+            except StepError as e:  # renumbered: the step of this run, not of its chunk
+                refused = sim.stats()["steps"] - committed_before
+                if bar is not None:
+                    bar.update(refused - done)
+                reason = _CHUNK_STEP.sub("", str(e), count=1)
+                raise StepError(f"run(): step {refused} of {n} refused (the {refused} before it "
+                                f"are committed): {reason}") from None
             done += chunk
             if bar is not None:
                 bar.update(chunk)
