@@ -1,4 +1,5 @@
-"""docs/toolkit.md's examples run as written (with the step counts scaled down)."""
+"""README.md's and docs/toolkit.md's examples run as written (toolkit.md's with the step
+counts scaled down)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-DOC = Path(__file__).resolve().parents[2] / "docs" / "toolkit.md"
+ROOT = Path(__file__).resolve().parents[2]
+DOC = ROOT / "docs" / "toolkit.md"
 
 
 def test_toolkit_doc_examples_run(tmp_path, monkeypatch):
@@ -33,3 +35,10 @@ def test_toolkit_doc_examples_run(tmp_path, monkeypatch):
     assert ns["later"].num_particles == ns["sim"].num_particles
     assert (tmp_path / "out" / "run.pvd").exists()
     assert len(ns["rec"]) > 0 and len(ns["peaks"]) > 0
+
+
+def test_readme_example_prints_what_its_comment_says(capsys):
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+    assert len(blocks) == 1
+    exec(compile(blocks[0], "README.md", "exec"), {})   # noqa: S102 - our own documentation
+    assert capsys.readouterr().out.strip() == "1.000"
