@@ -164,15 +164,36 @@ def test_no_step_changes_the_number_or_order_of_grains():
     assert np.abs(x[:, 0] - ids).max() < 4.0
 
 
-def test_wall_added_around_grains_keeps_them():
-    """Adding a wall that a grain starts inside is allowed; the grain is pushed out, not lost."""
+def test_a_grain_starting_inside_a_wall_is_refused_until_it_is_kinematic():
+    """A grain whose centre starts inside a wall's solid would be moved to the nearest
+    surface, so the next step refuses it and changes nothing; made kinematic (a rough
+    floor under a wall's rim), it may stay there."""
     sim, _ = box_sim()
     sim.set_positions([[0.0, 0.0, 0.0], [2.0, 2.0, 2.0]])
     b = geom.SceneBuilder()
     root = b.add_leaf("sphere", [0.5])
-    inner = sim.add_analytic_wall(*encode(b), root, False, 0.0, 0.0)
+    sim.add_analytic_wall(*encode(b), root, False, 0.0, 0.0)   # a solid ball around grain 0
+    before = _peclet.dem.checkpoint_dumps(sim._sim)
+    with pytest.raises(dem.StepError, match=r"1 grain centre\(s\) inside the solid of wall 1, first grain 0 "
+                                            r".*wall SDF -0\.5\b"):
+        sim.step(5e-3)
+    assert _peclet.dem.checkpoint_dumps(sim._sim) == before
+    sim.set_inv_mass([0.0, 1.0])
     for _ in range(50):
         sim.step(5e-3)
-    assert sim.num_particles == 2
-    assert np.isfinite(sim.get_positions()).all()
-    assert sim.wall_sdf_at(inner, sim.get_positions()).min() > 0.0
+    assert sim.get_positions()[0].tolist() == [0.0, 0.0, 0.0] and sim.num_particles == 2
+
+
+def test_a_grain_overlapping_a_wall_is_pushed_out_not_lost():
+    """Overlap without the centre inside is a contact: the position pass pushes the grain
+    out along the wall's normal."""
+    sim, _ = box_sim(radius=0.3)
+    sim.set_gravity(0.0, 0.0, 0.0)
+    sim.set_positions([[0.7, 0.0, 0.0]])                       # 0.1 deep in a ball of radius 0.5
+    b = geom.SceneBuilder()
+    root = b.add_leaf("sphere", [0.5])
+    ball = sim.add_analytic_wall(*encode(b), root, False, 0.0, 0.0)
+    sim.step(5e-3)
+    x = sim.get_positions()
+    assert sim.num_particles == 1 and x[0, 0] == pytest.approx(0.8, abs=1e-6)
+    assert np.abs(x[0, 1:]).max() == 0.0 and sim.wall_sdf_at(ball, x)[0] == pytest.approx(0.3, abs=1e-6)

@@ -15,6 +15,8 @@ MAX_ITERATIONS = 10_000
 MAX_THREADS = 1024
 
 _core = _peclet.dem
+
+
 StepError = _core.StepError
 
 
@@ -63,11 +65,15 @@ class Simulation:
 
     def __init__(self, capacity: int):
         self._sim = _core.Simulation(whole_number("capacity", capacity, minimum=1, maximum=MAX_CAPACITY))
+        self._placement_checked = True  # see _check_placement
 
     # -- domain and global settings -------------------------------------------------------
 
     def set_domain(self, lo, hi) -> None:
-        """Axis-aligned box the grains must stay in (periodic axes wrap instead)."""
+        """Axis-aligned box the grains must stay in (periodic axes wrap instead).
+
+        A new simulation's domain is the cube [-1000, 1000]^3. A step that would move a
+        grain centre outside it on a non-periodic axis is refused (StepError)."""
         lo_, hi_ = float_vector("lo", lo, 3), float_vector("hi", hi, 3)
         lo32, hi32 = np.array(lo_, np.float32), np.array(hi_, np.float32)  # what the core holds
         if not (lo32 < hi32).all():
@@ -187,7 +193,11 @@ class Simulation:
         return self._sim.time
 
     def set_positions(self, positions) -> None:
-        """Grain centres (N, 3). A new N resets every per-grain value to its default."""
+        """Grain centres (N, 3). A new N resets every per-grain value to its default.
+
+        Refused (ValueError): more grains than the capacity, a centre outside the domain.
+        A grain that can move and starts inside a wall's solid (wall_sdf_at < 0 there) is
+        refused by the next step (StepError), when its mass is known."""
         pos = float_array("positions", positions, (None, 3))
         if len(pos) > self._sim.capacity:
             raise ValueError(f"{len(pos)} grains exceed the capacity of {self._sim.capacity} "
@@ -195,6 +205,7 @@ class Simulation:
         lo, hi = self._sim.get_domain()
         self._check_inside(pos, lo, hi, "positions put")
         self._sim.set_positions(pos)
+        self._placement_checked = False
 
     def _per_grain(self, name: str, value, cols: int | None = None) -> np.ndarray:
         n = self._sim.num_particles
@@ -221,10 +232,15 @@ class Simulation:
         return self._sim.get_orientations()
 
     def set_inv_mass(self, inv_mass) -> None:
-        """Inverse masses (N,); 0 makes a grain kinematic (it keeps its velocity)."""
+        """Inverse masses (N,); 0 makes a grain kinematic (it keeps its velocity).
+
+        Every grain has unit mass until this is called, whatever its radius: for a
+        material of density rho give ``1 / (rho * 4/3 * pi * r**3)``. The moment of inertia
+        follows the mass and radius as a solid sphere's unless set_inv_inertia is called."""
         im = self._per_grain("inv_mass", inv_mass)
         _refuse_below("inv_mass", im, 0.0, strict=False)
         self._sim.set_inv_mass(im)
+        self._placement_checked = False
 
     def get_inv_mass(self) -> np.ndarray:
         return self._sim.get_inv_mass()
@@ -252,7 +268,10 @@ class Simulation:
         return self._sim.get_scales()
 
     def set_radii(self, radii) -> None:
-        """Per-grain radii (N,) (polydisperse beds); stored as scales of the base radius."""
+        """Per-grain radii (N,) (polydisperse beds); stored as scales of the base radius.
+
+        A later set_sphere_shape or set_global_scale rescales every radius set here (the
+        scales stay). Masses do not follow the radii: see set_inv_mass."""
         r = self._per_grain("radii", radii)
         _refuse_below("radii", r, 0.0, strict=True)
         base = float(self._sim.base_radius) * float(self._sim.global_scale)
@@ -271,6 +290,29 @@ class Simulation:
 
     # -- stepping ---------------------------------------------------------------------------
 
+    def _check_placement(self) -> None:
+        """Before the first step after grains, walls or masses change: no grain that can move
+        starts with its centre inside a wall's solid (the wall's SDF < 0 there). The
+        position pass would move such a grain to the nearest surface, which may be a side
+        nobody chose (a grain outside a container is pulled in). Kinematic grains
+        (inverse mass 0) may sit in a wall: a rough floor under a tube's rim. A grain that
+        only overlaps a wall (0 <= SDF < radius) is a contact. Walls moved by
+        set_wall_transform are not checked: that is called every step, and evaluating a
+        wall at every grain would cost a large share of one."""
+        pos = self._sim.get_positions()
+        if len(pos) and self._sim.num_walls:
+            mobile = np.flatnonzero(np.asarray(self._sim.get_inv_mass()) > 0)
+            for w in range(self._sim.num_walls):
+                sdf = np.asarray(self._sim.wall_sdf_at(w, pos[mobile]))
+                inside = np.flatnonzero(sdf < 0)
+                if len(inside):
+                    i, k = int(mobile[inside[0]]), int(inside[0])
+                    raise StepError(f"the step would start with {len(inside)} grain centre(s) inside the solid "
+                                    f"of wall {w}, first grain {i} at {tuple(float(c) for c in pos[i])} "
+                                    f"(wall SDF {float(sdf[k]):.6g}); the state is unchanged (place grains "
+                                    "where every wall's SDF is >= 0, or make them kinematic with inv_mass 0)")
+        self._placement_checked = True
+
     def step(self, dt: float = 0.0) -> None:
         """Advance one step of ``dt``. ``step()`` with no argument advances nothing: it is a
         dynamics-free relaxation step (overlaps projected out, velocities untouched)."""
@@ -278,6 +320,8 @@ class Simulation:
         if d > 0 and np.float32(d) == 0:
             raise ValueError(f"dt = {d} rounds to 0 in float32, which would make a dynamics-free step; "
                              "pass dt = 0 for that, or a dt the core can represent")
+        if not self._placement_checked:
+            self._check_placement()
         self._sim.step(d)
 
     def run(self, n_steps: int, dt: float | None = None) -> None:
@@ -286,6 +330,8 @@ class Simulation:
         d = self._sim.dt if dt is None else finite_float("dt", dt, minimum=0.0, strict_minimum=True)
         if not d > 0:
             raise ValueError("run() needs a time step: pass dt or call set_dt first")
+        if n and not self._placement_checked:
+            self._check_placement()
         self._sim.run(n, d)
 
     def max_overlap(self) -> float:
@@ -327,9 +373,12 @@ class Simulation:
         Returns the wall index.
         """
         ni, nr = _node_arrays(node_ints, node_reals)  # the geometry layer's checks and messages
-        return self._sim.add_analytic_wall(ni, nr, _root(root, ni.size // 3), _flag("invert", invert),
-                                           finite_float("restitution", restitution, minimum=0.0, maximum=1.0),
-                                           finite_float("friction", friction, minimum=0.0))
+        args = (_root(root, ni.size // 3), _flag("invert", invert),
+                finite_float("restitution", restitution, minimum=0.0, maximum=1.0),
+                finite_float("friction", friction, minimum=0.0))
+        wall = self._sim.add_analytic_wall(ni, nr, *args)
+        self._placement_checked = False
+        return wall
 
     def set_wall_material(self, wall: int, restitution: float, friction: float) -> None:
         self._sim.set_wall_material(self._wall(wall),
