@@ -8,6 +8,7 @@
 #include <array>
 #include <cstring>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "arrays.h"
@@ -16,6 +17,7 @@
 namespace py = pybind11;
 using peclet::Quat;
 using peclet::Vec3;
+using peclet::dem::ContactReport;
 using peclet::dem::Simulation;
 
 namespace {
@@ -50,6 +52,21 @@ void set_rows3(Simulation& sim, std::vector<Vec3>& dst, const CArray<float>& a, 
 }
 
 CArray<float> column(const Simulation& sim, const std::vector<float>& v) { return to_user(sim, v, 0); }
+
+// A vector as a new numpy array: (N,) of T, or (N, 3) of float for Vec3.
+static_assert(sizeof(Vec3) == 3 * sizeof(float), "a Vec3 is three packed floats");
+template <class T>
+py::array as_array(const std::vector<T>& v) {
+  if constexpr (std::is_same_v<T, Vec3>) {
+    CArray<float> out({static_cast<py::ssize_t>(v.size()), py::ssize_t{3}});
+    if (!v.empty()) std::memcpy(out.mutable_data(), v.data(), v.size() * sizeof(Vec3));
+    return std::move(out);
+  } else {
+    CArray<T> out(static_cast<py::ssize_t>(v.size()));
+    if (!v.empty()) std::memcpy(out.mutable_data(), v.data(), v.size() * sizeof(T));
+    return std::move(out);
+  }
+}
 
 // step() is transactional for the grain state, but the wall loads (and the per-step
 // contact counts) are written before check_state() decides; a refused step puts them
@@ -264,6 +281,23 @@ void bind_dem(py::module_& m) {
                });
              }
              return out;
+           })
+      .def("get_contacts",
+           [](const Simulation& s) {
+             if (!s.contacts_committed)
+               throw std::runtime_error(
+                   s.stats.steps == 0 ? "no contacts yet: take a step of dt > 0 first"
+                                      : "no contacts of the last step: it was refused or of dt = 0, or grains or "
+                                        "walls were replaced since, or the state was loaded from a checkpoint; "
+                                        "take a step of dt > 0");
+             const ContactReport r = s.last_contacts();
+             py::dict d;
+             d["i"] = as_array(r.i), d["j"] = as_array(r.j), d["wall"] = as_array(r.wall);
+             d["wall_node"] = as_array(r.node);
+             d["normal"] = as_array(r.normal), d["point"] = as_array(r.point);
+             d["force_normal"] = as_array(r.force_n), d["force_tangential"] = as_array(r.force_t);
+             d["torque_rolling"] = as_array(r.torque_r);
+             return d;
            })
       .def("get_wall_force",
            [](const Simulation& s, int wall) {

@@ -39,6 +39,7 @@ Simulation::Simulation(std::int64_t cap) : capacity(cap) {
 }
 
 void Simulation::forget_warm_starts() {
+  contacts_committed = false;
   cache_start.assign(x.size() + 1, 0);
   size_warm_memory(0);
   cache_rolling.clear();

@@ -83,6 +83,7 @@ void Simulation::step(float step_dt) {
   if (!(step_dt >= 0.0f) || !std::isfinite(step_dt))
     throw InputError("dt must be a finite number >= 0, got " + std::to_string(step_dt));
   const StepContext ctx{step_dt, step_dt > 0.0f, 2.0f * step_dt * length(gravity)};
+  contacts_committed = false;  // the scratch is about to hold this step's, committed or not
   // the stages' kernels run on the simulation's crew (core/parallel.h)
   with_crew(own_crew(), [&] { run_stages(*this, ctx); });
 }
@@ -191,6 +192,36 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   sim.cache_dt = ctx.dt;
   sim.time += ctx.dt;
   sim.stats.steps += 1;
+  sim.contacts_committed = true;
+}
+
+ContactReport Simulation::last_contacts() const {
+  ContactReport r;
+  if (!contacts_committed) return r;
+  const float inv_dt = 1.0f / cache_dt;
+  const auto n_pairs = s.n_particle_contacts;
+  for (std::int64_t k = 0; k < static_cast<std::int64_t>(s.contacts.size()); ++k) {
+    const ContactPoint& c = s.contacts[k];
+    const WarmStart& impulse = s.impulse[k];
+    const Vec3 rolling = rolling_impulse(s, k);
+    const Vec3& t = impulse.lambda_t;
+    if (impulse.lambda_n == 0.0f && t.x == 0.0f && t.y == 0.0f && t.z == 0.0f && rolling.x == 0.0f &&
+        rolling.y == 0.0f && rolling.z == 0.0f)
+      continue;  // a speculative contact that stayed apart
+    const std::int32_t a = s.rank[c.a];  // contacts hold last step's storage indices
+    const bool pair = k < n_pairs;
+    r.i.push_back(ids[a]);
+    r.j.push_back(pair ? ids[s.rank[c.b]] : -1);
+    const WallPart* part = pair ? nullptr : &parts[static_cast<size_t>(-1 - c.b)];
+    r.wall.push_back(part ? part->wall : -1);
+    r.node.push_back(part ? part->node : -1);
+    r.normal.push_back(c.n);
+    r.point.push_back(x[a] - c.ra * c.n);
+    r.force_n.push_back(inv_dt * impulse.lambda_n);
+    r.force_t.push_back(inv_dt * t);
+    r.torque_r.push_back(inv_dt * rolling);
+  }
+  return r;
 }
 
 }  // namespace peclet::dem

@@ -88,6 +88,7 @@ std::vector<WallPart> split_wall(const Wall& wall, std::int32_t id) {
     part.program = geom::CsgProgram::compile(ints, reals, n_nodes, r.node, r.ancestors);
     part.sign = r.sign;
     part.wall = id;
+    part.node = r.node;
     part.cull_by_box = r.sign > 0 && part.program.all_leaves_exact() && part.program.bounds().bounded;
     out.push_back(std::move(part));
   }

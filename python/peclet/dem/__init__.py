@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from peclet.dem import analysis
-from peclet.dem._simulation import Simulation, StepError
+from peclet.dem._simulation import Contacts, Simulation, StepError
 from peclet.dem.runner import RunStats, run
 
-__all__ = ["Simulation", "StepError", "run", "RunStats", "analysis"]
+__all__ = ["Simulation", "StepError", "Contacts", "run", "RunStats", "analysis"]

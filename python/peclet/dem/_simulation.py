@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from peclet import _peclet
@@ -18,6 +20,36 @@ _core = _peclet.dem
 
 
 StepError = _core.StepError
+
+
+class Contacts(NamedTuple):
+    """The contacts of the last step that carried a force (:meth:`Simulation.get_contacts`).
+
+    One row per contact, M in all: grain ``i`` against grain ``j`` or wall ``wall`` (the
+    other is -1), both user indices. A wall is split into parts at its tree's minimum
+    nodes (a column into its side and its floor), and ``wall_node`` is the node of the
+    wall's tree (the index SceneBuilder returned) that the touched part is rooted at, -1
+    for a pair: summing ``-force`` over one node gives that part's load. ``normal`` (M, 3) is a unit vector from ``j`` or the
+    wall toward ``i``; ``point`` (M, 3) is ``i``'s committed centre less its radius along
+    the normal. The forces act on ``i`` and ``j`` feels their opposite: ``force_normal``
+    (M,) >= 0 along the normal, ``force_tangential`` (M, 3) in the contact plane at the
+    point, ``torque_rolling`` (M, 3) the rolling-resistance torque (zeros without it).
+    Each is the step's impulse divided by dt, as get_wall_force is.
+    """
+    i: np.ndarray
+    j: np.ndarray
+    wall: np.ndarray
+    wall_node: np.ndarray
+    normal: np.ndarray
+    point: np.ndarray
+    force_normal: np.ndarray
+    force_tangential: np.ndarray
+    torque_rolling: np.ndarray
+
+    @property
+    def force(self) -> np.ndarray:
+        """The whole contact force on ``i`` (M, 3): normal and tangential."""
+        return self.force_normal[:, None] * self.normal + self.force_tangential
 
 
 def _flag(name, value) -> bool:
@@ -408,6 +440,17 @@ class Simulation:
     def wall_sdf_at(self, wall: int, points) -> np.ndarray:
         """The wall SDF (positive where grains live) at points (M, 3): what the narrow phase reads."""
         return self._sim.wall_sdf_at(self._wall(wall), float_array("points", points, (None, 3)))
+
+    def get_contacts(self) -> Contacts:
+        """The contacts of the last step that carried a force: the force network.
+
+        Contacts that stayed apart (the speculative ones) are left out; their order is
+        the solver's, the same at every thread count. Raises RuntimeError when the last
+        step's contacts are not at hand: before the first step of dt > 0, after a refused
+        or dt = 0 step, after grains or walls were replaced, and on a simulation loaded
+        from a checkpoint until it steps. See :class:`Contacts` for the conventions.
+        """
+        return Contacts(**self._sim.get_contacts())
 
     def get_wall_force(self, wall: int) -> np.ndarray:
         """Force (3,) the grains exerted on the wall over the last step (impulse / dt)."""

@@ -51,6 +51,7 @@ struct WallPart {
   geom::CsgProgram program;
   float sign = 1.0f;
   std::int32_t wall = 0;
+  std::int64_t node = 0;  // the node of the wall's tree the part is rooted at
   bool cull_by_box = false;  // solid, exact and bounded: its box distance bounds its value
   std::uint64_t placement = 0;  // new whenever the part is made or moved: keys values cached of it
 };
@@ -189,6 +190,19 @@ struct StepStats {
   std::int32_t relax_sweeps = 0, restitution_sweeps = 0;  // run in the last step (early exit)
 };
 
+// The contacts of the last committed step that carried an impulse (Simulation.get_contacts),
+// in user indices: grain i against grain j or wall `wall` (the other is -1), and for a wall
+// the node of its tree that the touched part is rooted at (walls.cpp splits walls; -1 for
+// a pair).
+// Forces and the rolling torque act on i (j feels their opposite); the normal points from
+// j or the wall to i, and the point is i's committed centre less its radius along it.
+struct ContactReport {
+  std::vector<std::int32_t> i, j, wall;
+  std::vector<std::int64_t> node;
+  std::vector<Vec3> normal, point, force_t, torque_r;
+  std::vector<float> force_n;
+};
+
 class Simulation {
  public:
   explicit Simulation(std::int64_t capacity);
@@ -243,6 +257,10 @@ class Simulation {
   // committed-state diagnostics
   float max_overlap = 0.0f;
   StepStats stats;
+  // whether the scratch's contacts and impulses are the last committed step's: set by a
+  // step of dt > 0, cleared when a step starts and when grains or wall parts are replaced
+  bool contacts_committed = false;
+  ContactReport last_contacts() const;  // step.cpp
 
   // per-step scratch (kept to avoid reallocation)
   struct Scratch {
