@@ -153,6 +153,22 @@ void bind_dem(py::module_& m) {
              else s.forget_warm_starts();
              from_user(s, s.x, a.data());
            })
+      .def("add_grains",
+           [](Simulation& s, const CArray<float>& x, const CArray<float>& v, const CArray<float>& w,
+              const CArray<float>& scales, const CArray<float>& inv_mass) {
+             require_shape(x, "positions", -1, 3);
+             const std::int64_t k = x.shape(0);
+             require_shape(v, "velocities", k, 3);
+             require_shape(w, "angular velocities", k, 3);
+             require_shape(scales, "scales", k, -1);
+             require_shape(inv_mass, "inv_mass", k, -1);
+             s.append_grains(k, x.data(), v.data(), w.data(), scales.data(), inv_mass.data());
+           })
+      .def("remove_grains",
+           [](Simulation& s, const CArray<std::uint8_t>& gone) {
+             require_shape(gone, "removed", s.size(), -1);
+             s.remove_grains(gone.data());
+           })
       .def("get_positions", [](const Simulation& s) { return rows3(s, s.x); })
       .def("get_velocities", [](const Simulation& s) { return rows3(s, s.v); })
       .def("get_angular_velocities", [](const Simulation& s) { return rows3(s, s.w); })

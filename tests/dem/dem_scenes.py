@@ -78,6 +78,13 @@ def flat_cylinder_tree(radius: float, height: float):
     return b, b.add_intersection(side, slab)
 
 
+def box_container_tree(half_width: float, height: float):
+    """A closed box of half width `half_width` and height `height` standing on y = 0 (add
+    it inverted: a container)."""
+    b = geom.SceneBuilder()
+    return b, b.add_leaf("box", [half_width, 0.5 * height, half_width], translation=[0.0, 0.5 * height, 0.0])
+
+
 def new_sim(capacity, lo, hi, radius, gravity=(0.0, -G, 0.0), threads=1, iterations=(4, 4)):
     sim = dem.Simulation(capacity)
     sim.set_num_threads(threads)

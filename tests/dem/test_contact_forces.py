@@ -14,24 +14,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dem_scenes import G
+from dem_scenes import G, add_wall, box_container_tree, encoded, flat_cylinder_tree, new_sim
 from peclet import dem
-from peclet.core import geom
 
 DT = 2e-3
 
 
 def _pile(threads=1, rolling=0.05):
     rng = np.random.default_rng(1)
-    sim = dem.Simulation(400)
-    sim.set_num_threads(threads)
-    sim.set_domain((-3, -1, -3), (3, 12, 3))
-    sim.set_gravity(0.0, -G, 0.0)
-    sim.set_sphere_shape(0.2)
-    b = geom.SceneBuilder()
-    root = b.add_leaf("box", [2.0, 5.0, 2.0], translation=[0, 5, 0])
-    ni, nr, _, _ = b.encode()
-    box = sim.add_analytic_wall(ni.astype(np.int32), nr.astype(np.float32), root, True, 0.3, 0.4)
+    sim = new_sim(400, (-3, -1, -3), (3, 12, 3), 0.2, threads=threads)
+    box = add_wall(sim, *box_container_tree(2.0, 10.0), True, 0.3, 0.4)
     g = np.arange(-1.6, 1.61, 0.42)
     X, Y, Z = np.meshgrid(g, 0.3 + 0.42 * np.arange(5), g, indexing="ij")
     p = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()]) + rng.uniform(-0.02, 0.02, (X.size, 3))
@@ -113,18 +105,13 @@ def test_contacts_are_only_given_for_a_committed_step_of_dt_above_zero(tmp_path)
 
 
 def test_wall_contacts_name_the_part_of_the_tree_they_touch():
-    # a flat-bottomed column, the README's tree: its side and its floor become two parts,
-    # rooted at the nodes SceneBuilder returned for them
-    b = geom.SceneBuilder()
-    side = b.add_leaf("capsule", [2.0, 24.0], translation=[0, 12, 0])
-    floor = b.add_leaf("box", [30.0, 12.0, 30.0], translation=[0, 12, 0])
-    root = b.add_intersection(side, floor)
-    ni, nr, _, _ = b.encode()
-    sim = dem.Simulation(400)
-    sim.set_domain((-4, -2, -4), (4, 20, 4))
-    sim.set_gravity(0.0, -G, 0.0)
-    sim.set_sphere_shape(0.2)
-    col = sim.add_analytic_wall(ni.astype(np.int32), nr.astype(np.float32), root, True, 0.2, 0.5)
+    # a flat-bottomed column, the page's tree: its side and its floor become two parts,
+    # rooted at the nodes SceneBuilder returned for them (the intersection's children)
+    b, root = flat_cylinder_tree(2.0, 24.0)
+    ints, _ = encoded(b)
+    side, floor = int(ints[3 * root + 1]), int(ints[3 * root + 2])
+    sim = new_sim(400, (-4, -2, -4), (4, 26, 4), 0.2)
+    col = add_wall(sim, b, root, True, 0.2, 0.5)
     sim.set_material_params(0.2, 0.0, 0.5)
     g = np.arange(-1.68, 1.69, 0.42)
     X, Y, Z = np.meshgrid(g, 0.25 + 0.42 * np.arange(6), g, indexing="ij")

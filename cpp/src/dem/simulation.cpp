@@ -67,6 +67,77 @@ void Simulation::resize(std::int64_t n) {
   max_overlap = 0.0f;
 }
 
+void Simulation::append_grains(std::int64_t k, const float* x3, const float* v3, const float* w3,
+                               const float* scales, const float* inv_masses) {
+  const std::int64_t n = size();
+  if (k < 0 || n + k > capacity)
+    throw InputError(std::to_string(n + k) + " grains exceed the capacity of " + std::to_string(capacity) +
+                     " given to Simulation(capacity)");
+  const auto m = static_cast<size_t>(n + k);
+  x.resize(m), v.resize(m), w.resize(m), q.resize(m, Quat{}), inv_mass.resize(m), scale.resize(m), ids.resize(m);
+  for (std::int64_t a = 0; a < k; ++a) {
+    const auto i = static_cast<size_t>(n + a);
+    x[i] = {x3[3 * a], x3[3 * a + 1], x3[3 * a + 2]};
+    v[i] = {v3[3 * a], v3[3 * a + 1], v3[3 * a + 2]};
+    w[i] = {w3[3 * a], w3[3 * a + 1], w3[3 * a + 2]};
+    scale[i] = scales[a];
+    inv_mass[i] = inv_masses[a];
+    ids[i] = static_cast<std::int32_t>(i);
+  }
+  if (!inv_inertia.empty()) {  // explicit values for the others: solid spheres for these
+    inv_inertia.resize(m);
+    for (size_t i = static_cast<size_t>(n); i < m; ++i) {
+      const float r = radius_of(static_cast<std::int64_t>(i));
+      inv_inertia[i] = 2.5f * inv_mass[i] / (r * r);
+    }
+  }
+  if (cache_start.size() != static_cast<size_t>(n) + 1) cache_start.assign(static_cast<size_t>(n) + 1, 0);  // none kept
+  cache_start.resize(m + 1, cache_start.back());  // no entries of their own
+  contacts_committed = false;
+}
+
+void Simulation::remove_grains(const std::uint8_t* gone) {
+  const size_t n = x.size();
+  if (cache_start.size() != n + 1) cache_start.assign(n + 1, 0);  // a memory with no entries
+  std::vector<std::int32_t> user(n), slot(n);  // new user index, new storage index (-1: removed)
+  std::int32_t kept = 0;
+  for (size_t u = 0; u < n; ++u) user[u] = gone[u] ? -1 : kept++;
+  kept = 0;
+  for (size_t i = 0; i < n; ++i) slot[i] = gone[ids[i]] ? -1 : kept++;
+  // the warm-start memory without the removed grains' entries, partners renumbered
+  std::vector<std::int32_t> start(static_cast<size_t>(kept) + 1, 0), partner;
+  std::vector<WarmStart> impulse;
+  std::vector<Vec3> rolling;
+  for (size_t i = 0; i < n; ++i) {
+    if (slot[i] < 0) continue;
+    start[static_cast<size_t>(slot[i])] = static_cast<std::int32_t>(partner.size());
+    for (std::int32_t e = cache_start[i]; e < cache_start[i + 1]; ++e) {
+      std::int32_t p = cache_partner[e];
+      if (p >= 0 && (p = slot[static_cast<size_t>(p)]) < 0) continue;  // a wall's (p < 0) stays as it is
+      partner.push_back(p);
+      impulse.push_back(cache_impulse[e]);
+      if (!cache_rolling.empty()) rolling.push_back(cache_rolling[e]);
+    }
+  }
+  start.back() = static_cast<std::int32_t>(partner.size());
+  cache_start = std::move(start);
+  size_warm_memory(partner.size());
+  std::copy(partner.begin(), partner.end(), cache_partner.begin());
+  cache_impulse = std::move(impulse);
+  cache_rolling = std::move(rolling);
+  const auto compact = [&](auto& a) {
+    if (a.empty()) return;
+    for (size_t i = 0; i < n; ++i)
+      if (slot[i] >= 0) a[static_cast<size_t>(slot[i])] = a[i];
+    a.resize(static_cast<size_t>(kept));
+  };
+  compact(x), compact(v), compact(w), compact(q), compact(inv_mass), compact(scale), compact(inv_inertia);
+  for (size_t i = 0; i < n; ++i)
+    if (slot[i] >= 0) ids[static_cast<size_t>(slot[i])] = user[static_cast<size_t>(ids[i])];
+  ids.resize(static_cast<size_t>(kept));
+  contacts_committed = false;
+}
+
 std::int32_t Simulation::add_wall(const std::int32_t* ints, const float* reals, std::int64_t n_nodes,
                                   std::int64_t root, bool invert, float restitution, float friction) {
   Wall wall;

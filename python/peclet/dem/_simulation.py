@@ -7,7 +7,8 @@ from typing import NamedTuple
 import numpy as np
 
 from peclet import _peclet
-from peclet._validate import (F32_MAX, finite_float, float_array, float_vector, unit_quaternion, whole_number)
+from peclet._validate import (F32_MAX, finite_float, float_array, float_vector, int_array, unit_quaternion,
+                              whole_number)
 from peclet.core.geom import _node_arrays, _root
 
 # Limits of the compiled core: grains are indexed by int32; sweeps and threads are plain
@@ -239,6 +240,45 @@ class Simulation:
         self._sim.set_positions(pos)
         self._placement_checked = False
 
+    def add_grains(self, positions, velocities=None, radii=None, inv_mass=None) -> np.ndarray:
+        """Append grains (K, 3) and return their indices, ``num_particles`` on.
+
+        ``velocities`` (K, 3) default to zero, ``radii`` (K,) to the base radius times the
+        global scale, ``inv_mass`` (K,) to 1; spins start at zero. Every grain already there
+        keeps its state and its warm starts, so a resting bed stays at rest (set_positions
+        with a new count would reset them all). Refused like set_positions: over the
+        capacity, or outside the domain.
+        """
+        pos = float_array("positions", positions, (None, 3))
+        k, n = len(pos), self._sim.num_particles
+        if n + k > self._sim.capacity:
+            raise ValueError(f"{n + k} grains exceed the capacity of {self._sim.capacity} "
+                             "given to Simulation(capacity)")
+        lo, hi = self._sim.get_domain()
+        self._check_inside(pos, lo, hi, "add_grains would put")
+        vel = np.zeros((k, 3), np.float32) if velocities is None else float_array("velocities", velocities, (k, 3))
+        scales = (np.ones(k, np.float32) if radii is None
+                  else self._scales_of("radii", float_array("radii", radii, (k,))))
+        im = np.ones(k, np.float32) if inv_mass is None else float_array("inv_mass", inv_mass, (k,))
+        _refuse_below("inv_mass", im, 0.0, strict=False)
+        self._sim.add_grains(pos, vel, np.zeros((k, 3), np.float32), scales, im)
+        self._placement_checked = False
+        return np.arange(n, n + k)
+
+    def remove_grains(self, indices) -> None:
+        """Remove the grains with these indices. The others keep their state and their warm
+        starts; their indices close up in order (grain 5 becomes 4 if grain 2 leaves)."""
+        n = self._sim.num_particles
+        idx = int_array("indices", indices, (None,))
+        if idx.size and (idx.min() < 0 or idx.max() >= n):
+            bad = int(idx[(idx < 0) | (idx >= n)][0])
+            raise IndexError(f"grain {bad} does not exist ({n} grains)")
+        gone = np.zeros(n, np.uint8)
+        gone[idx] = 1
+        if int(gone.sum()) != idx.size:
+            raise ValueError("indices must not repeat a grain")
+        self._sim.remove_grains(gone)
+
     def _per_grain(self, name: str, value, cols: int | None = None) -> np.ndarray:
         n = self._sim.num_particles
         return float_array(name, value, (n,) if cols is None else (n, cols),
@@ -304,18 +344,22 @@ class Simulation:
 
         A later set_sphere_shape or set_global_scale rescales every radius set here (the
         scales stay). Masses do not follow the radii: see set_inv_mass."""
-        r = self._per_grain("radii", radii)
-        _refuse_below("radii", r, 0.0, strict=True)
+        self._sim.set_scales(self._scales_of("radii", self._per_grain("radii", radii)))
+
+    def _scales_of(self, name: str, r: np.ndarray) -> np.ndarray:
+        """Radii as the scales of the base radius the core keeps, refused if not positive or
+        if float32 cannot hold them."""
+        _refuse_below(name, r, 0.0, strict=True)
         base = float(self._sim.base_radius) * float(self._sim.global_scale)
         sc = r.astype(np.float64) / base
         with np.errstate(over="ignore", under="ignore"):
             ok = (sc <= F32_MAX) & (sc.astype(np.float32) > 0)
         if not ok.all():
-            raise ValueError(f"radii / (sphere shape * global scale = {base:g}) must be a positive float32 "
+            raise ValueError(f"{name} / (sphere shape * global scale = {base:g}) must be a positive float32 "
                              f"scale, got a range {float(sc.min()):g} .. {float(sc.max()):g}")
         sc = np.ascontiguousarray(sc, dtype=np.float32)
         _check_radii(self._sim.base_radius, self._sim.global_scale, sc)
-        self._sim.set_scales(sc)
+        return sc
 
     def get_radii(self) -> np.ndarray:
         return self._sim.get_radii()

@@ -344,6 +344,15 @@ class Simulation {
   // thread or without OpenMP).
   Crew* own_crew();
   void resize(std::int64_t n);
+  // k more grains (user indices n .. n + k - 1) from user arrays: positions, velocities
+  // and spins (3 floats each), scales and inverse masses; every other grain keeps its
+  // state and its warm starts (simulation.cpp)
+  void append_grains(std::int64_t k, const float* x3, const float* v3, const float* w3, const float* scales,
+                     const float* inv_masses);
+  // the grains whose user index i has gone[i] != 0 leave; the others keep their state,
+  // their storage order and their warm starts with each other and with the walls, and
+  // their user indices close up in order
+  void remove_grains(const std::uint8_t* gone);
   std::int32_t add_wall(const std::int32_t* ints, const float* reals, std::int64_t n_nodes,
                         std::int64_t root, bool invert, float restitution, float friction);
   void set_wall_transform(std::int32_t wall, Vec3 t, Quat q);
