@@ -67,17 +67,17 @@ def _summary(per_rep_seconds, steps):
             "ms_step_p10": float(np.percentile(pooled, 10)), "repeats": len(means), "steps": steps}
 
 
-def _print_stage_scaling(phase, one, two):
-    """Each stage's 1-thread time over its 2-thread time (medians of the repeats): 2.00
-    where two threads halve a stage, less where they fall short."""
-    if not (one and two):
-        return
+def _stage_scaling(phase, one, two):
+    """Each stage's 1-thread time over its 2-thread time (medians of the repeats), printed
+    and returned: 2.00 where two threads halve a stage, less where they fall short."""
     print(f"\nstage by stage, {phase}, ms/step:   1 thread  2 threads  1 / 2")
     rows = sorted(one["stages_ms"].items(), key=lambda kv: -kv[1])
+    ratios = {}
     for name, ms in rows + [("solver", one["solver_ms"])]:
         other = two["solver_ms"] if name == "solver" else two["stages_ms"][name]
-        ratio = f"{ms / other:6.2f}" if other > 0 else "     -"
-        print(f"  {name:28s} {ms:8.3f} {other:10.3f}  {ratio}")
+        ratios[name] = ms / other if other > 0 else None
+        print(f"  {name:28s} {ms:8.3f} {other:10.3f}  " + (f"{ratios[name]:6.2f}" if other > 0 else "     -"))
+    return ratios
 
 
 def _stage_summary(per_rep_stages, steps):
@@ -343,7 +343,9 @@ def main(argv=None):
         print(f"  {'(wall calls, Python)':18s} {s['outside_solver_ms']:8.3f}  "
               f"{100 * s['outside_solver_ms'] / tot:5.1f} %")
     for phase in args.phases:
-        _print_stage_scaling(phase, summary.get(f"{phase}/1"), summary.get(f"{phase}/2"))
+        one, two = summary.get(f"{phase}/1"), summary.get(f"{phase}/2")
+        if one and two:
+            derived[f"{phase}_stage_1t_over_2t"] = _stage_scaling(phase, one, two)
     if page:
         checks = []
         s2 = summary.get("stir/2")

@@ -303,9 +303,9 @@ void bind_dem(py::module_& m) {
              if (!s.contacts_committed)
                throw std::runtime_error(
                    s.stats.steps == 0 ? "no contacts yet: take a step of dt > 0 first"
-                                      : "no contacts of the last step: it was refused or of dt = 0, or grains or "
-                                        "walls were replaced since, or the state was loaded from a checkpoint; "
-                                        "take a step of dt > 0");
+                                      : "no contacts of the last step: it was refused or of dt = 0, or grains were "
+                                        "replaced or removed or a wall added since, or the state was loaded from "
+                                        "a checkpoint; take a step of dt > 0");
              const ContactReport r = s.last_contacts();
              py::dict d;
              d["i"] = as_array(r.i), d["j"] = as_array(r.j), d["wall"] = as_array(r.wall);

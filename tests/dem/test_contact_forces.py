@@ -80,28 +80,45 @@ def test_contacts_are_only_given_for_a_committed_step_of_dt_above_zero(tmp_path)
     sim, _ = _pile(rolling=0.0)
     assert len(sim.get_contacts().i) > 0
     sim.step()                                                             # dt = 0: a relaxation
-    with pytest.raises(RuntimeError, match="refused or of dt = 0"):
+    with pytest.raises(RuntimeError, match="no contacts of the last step"):
         sim.get_contacts()
     sim.step(DT)
     path = tmp_path / "pile.ckpt"
     sim.save_checkpoint(path)
     loaded = dem.Simulation.load_checkpoint(path)
-    with pytest.raises(RuntimeError, match="loaded from a checkpoint"):
+    with pytest.raises(RuntimeError, match="no contacts of the last step"):
         loaded.get_contacts()
     loaded.step(DT)
     sim.step(DT)
     for a, b in zip(sim.get_contacts(), loaded.get_contacts()):
         assert a.tobytes() == b.tobytes()
-    v = sim.get_velocities()
-    v[0] = (1e30, 0.0, 0.0)                                                # a step that is refused
-    sim.set_velocities(v)
-    with pytest.raises(dem.StepError):
+    # adding grains keeps them: the old indices still name the same grains
+    before = sim.get_contacts()
+    sim.add_grains([[0.0, 9.0, 0.0]])
+    for a, b in zip(before, sim.get_contacts()):
+        assert a.tobytes() == b.tobytes()
+    # each of these makes them stale, each after a good step
+    def refused_step(s):
+        v = s.get_velocities()
+        v[0] = (1e30, 0.0, 0.0)
+        s.set_velocities(v)
+        with pytest.raises(dem.StepError):
+            s.step(DT)
+
+    container = encoded(box_container_tree(2.5, 11.0)[0])
+    for spoil in (refused_step,
+                  lambda s: s.set_positions(s.get_positions()),          # grains replaced
+                  lambda s: s.remove_grains([3]),
+                  lambda s: s.add_analytic_wall(*container, 0, True, 0.3, 0.4)):
+        sim.set_velocities(np.zeros((sim.num_particles, 3)))
         sim.step(DT)
-    with pytest.raises(RuntimeError, match="refused"):
-        sim.get_contacts()
-    sim.set_positions(sim.get_positions()[:10])                            # grains replaced
-    with pytest.raises(RuntimeError, match="replaced"):
-        sim.get_contacts()
+        assert len(sim.get_contacts().i) > 0
+        spoil(sim)
+        with pytest.raises(RuntimeError, match="no contacts of the last step"):
+            sim.get_contacts()
+    sim.step(DT)
+    sim.remove_grains([])                                                  # removing nothing changes nothing
+    assert len(sim.get_contacts().i) > 0
 
 
 def test_wall_contacts_name_the_part_of_the_tree_they_touch():

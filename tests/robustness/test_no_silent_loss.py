@@ -184,6 +184,30 @@ def test_a_grain_starting_inside_a_wall_is_refused_until_it_is_kinematic():
     assert sim.get_positions()[0].tolist() == [0.0, 0.0, 0.0] and sim.num_particles == 2
 
 
+def test_every_way_into_a_wall_is_checked(tmp_path):
+    """The check runs again after each call that can put a grain that can move inside a
+    wall's solid: set_inv_mass, add_grains, and a checkpoint saved before any step."""
+    sim, _ = box_sim()
+    b = geom.SceneBuilder()
+    root = b.add_leaf("sphere", [0.5])
+    sim.add_analytic_wall(*encode(b), root, False, 0.0, 0.0)   # a solid ball at the origin
+    sim.set_positions([[0.0, 0.0, 0.0], [2.0, 2.0, 2.0]])
+    sim.set_inv_mass([0.0, 1.0])
+    sim.step(5e-3)                                             # kinematic in the ball: allowed
+    path = tmp_path / "in.ckpt"
+    sim.set_inv_mass([1.0, 1.0])
+    sim.save_checkpoint(path)
+    with pytest.raises(dem.StepError, match=r"first grain 0 "):
+        sim.step(5e-3)                                         # made mobile: refused
+    loaded = dem.Simulation.load_checkpoint(path)
+    with pytest.raises(dem.StepError, match=r"first grain 0 "):
+        loaded.run(3, 5e-3)                                    # the same, resumed
+    sim.set_inv_mass([0.0, 1.0])
+    sim.add_grains([[0.1, 0.0, 0.0]])
+    with pytest.raises(dem.StepError, match=r"1 grain centre\(s\) .*first grain 2 "):
+        sim.step(5e-3)                                         # added into the ball
+
+
 def test_a_grain_overlapping_a_wall_is_pushed_out_not_lost():
     """Overlap without the centre inside is a contact: the position pass pushes the grain
     out along the wall's normal."""

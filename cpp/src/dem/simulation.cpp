@@ -93,7 +93,6 @@ void Simulation::append_grains(std::int64_t k, const float* x3, const float* v3,
   }
   if (cache_start.size() != static_cast<size_t>(n) + 1) cache_start.assign(static_cast<size_t>(n) + 1, 0);  // none kept
   cache_start.resize(m + 1, cache_start.back());  // no entries of their own
-  contacts_committed = false;
 }
 
 void Simulation::remove_grains(const std::uint8_t* gone) {

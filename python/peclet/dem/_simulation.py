@@ -18,8 +18,6 @@ MAX_ITERATIONS = 10_000
 MAX_THREADS = 1024
 
 _core = _peclet.dem
-
-
 StepError = _core.StepError
 
 
@@ -30,12 +28,14 @@ class Contacts(NamedTuple):
     other is -1), both user indices. A wall is split into parts at its tree's minimum
     nodes (a column into its side and its floor), and ``wall_node`` is the node of the
     wall's tree (the index SceneBuilder returned) that the touched part is rooted at, -1
-    for a pair: summing ``-force`` over one node gives that part's load. ``normal`` (M, 3) is a unit vector from ``j`` or the
-    wall toward ``i``; ``point`` (M, 3) is ``i``'s committed centre less its radius along
-    the normal. The forces act on ``i`` and ``j`` feels their opposite: ``force_normal``
-    (M,) >= 0 along the normal, ``force_tangential`` (M, 3) in the contact plane at the
-    point, ``torque_rolling`` (M, 3) the rolling-resistance torque (zeros without it).
-    Each is the step's impulse divided by dt, as get_wall_force is.
+    for a pair: summing ``-force`` over one node gives that part's load. ``normal`` (M, 3)
+    is a unit vector from ``j`` or the wall toward ``i``. ``point`` (M, 3) is ``i``'s
+    committed centre less its radius along the normal (get_wall_torque takes moments
+    about the contact points at the start of the step, so the two differ by the step's
+    motion). The forces act on ``i`` and ``j`` feels their opposite: ``force_normal``
+    (M,) >= 0 along the normal, ``force_tangential`` (M, 3) in the contact plane,
+    ``torque_rolling`` (M, 3) the rolling-resistance torque (zeros without it). Each is
+    the step's impulse divided by dt, as get_wall_force is.
     """
     i: np.ndarray
     j: np.ndarray
@@ -269,6 +269,8 @@ class Simulation:
         """Remove the grains with these indices. The others keep their state and their warm
         starts; their indices close up in order (grain 5 becomes 4 if grain 2 leaves)."""
         n = self._sim.num_particles
+        if np.size(indices) == 0:
+            return  # nothing leaves, and the last step's contacts stay at hand
         idx = int_array("indices", indices, (None,))
         if idx.size and (idx.min() < 0 or idx.max() >= n):
             bad = int(idx[(idx < 0) | (idx >= n)][0])
@@ -490,9 +492,11 @@ class Simulation:
 
         Contacts that stayed apart (the speculative ones) are left out; their order is
         the solver's, the same at every thread count. Raises RuntimeError when the last
-        step's contacts are not at hand: before the first step of dt > 0, after a refused
-        or dt = 0 step, after grains or walls were replaced, and on a simulation loaded
-        from a checkpoint until it steps. See :class:`Contacts` for the conventions.
+        committed step's contacts are not at hand: before the first step of dt > 0, after a
+        dt = 0 step or one the solver refused (it computed over them), after set_positions,
+        remove_grains or add_analytic_wall, and on a simulation loaded from a checkpoint
+        until it steps. add_grains keeps them (the new grains touched nothing yet). See
+        :class:`Contacts` for the conventions.
         """
         return Contacts(**self._sim.get_contacts())
 
@@ -541,4 +545,5 @@ class Simulation:
             core = _core.checkpoint_loads(fh.read())
         sim = cls(core.capacity)
         sim._sim = core
+        sim._placement_checked = False  # it may have been saved before the check ran
         return sim

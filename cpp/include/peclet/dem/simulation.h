@@ -290,8 +290,8 @@ class Simulation {
     std::vector<std::int32_t> warm_entry;  // each contact's warm-start entry (in cache_partner, cache_impulse, cache_rolling), or -1
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
-    // commit_step's: each grain's new index, its number of wall contacts (by new index),
-    // and each wall contact's warm-start entry
+    // commit_step's: each grain's new index (which last_contacts reads after the step),
+    // its number of wall contacts (by new index), and each wall contact's warm-start entry
     std::vector<std::int32_t> rank, wall_count, wall_entry;
     std::vector<RowRolling> rolling;       // empty without rolling resistance
     std::vector<PositionBlock> pblocks;
@@ -346,7 +346,7 @@ class Simulation {
   void resize(std::int64_t n);
   // k more grains (user indices n .. n + k - 1) from user arrays: positions, velocities
   // and spins (3 floats each), scales and inverse masses; every other grain keeps its
-  // state and its warm starts (simulation.cpp)
+  // state and its warm starts, and the last step's contacts stay valid (simulation.cpp)
   void append_grains(std::int64_t k, const float* x3, const float* v3, const float* w3, const float* scales,
                      const float* inv_masses);
   // the grains whose user index i has gone[i] != 0 leave; the others keep their state,
