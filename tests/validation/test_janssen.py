@@ -33,10 +33,10 @@ def test_saturation_length_scales_as_inverse_wall_friction():
 
 @pytest.mark.parametrize("mu_w", [
     pytest.param(0.2, marks=pytest.mark.xfail(strict=True, reason=(
-        "mu_w = 0.2: measured lambda = 45 d, K = D / (4 mu_w lambda) = 0.22 vs the band 0.4-0.9; the "
-        "first 1.5 column diameters of fill rest almost wholly on the floor (M_a = 0.98-1.01 M)"))),
+        "mu_w = 0.2: measured lambda = 37 d, K = D / (4 mu_w lambda) = 0.27 vs the band 0.4-0.9; the "
+        "first 1.4 column diameters of fill rest almost wholly on the floor (M_a = 0.98-1.00 M)"))),
     pytest.param(0.5, marks=pytest.mark.xfail(strict=True, reason=(
-        "mu_w = 0.5: measured lambda = 15.4 d, K = 0.26 vs the band 0.4-0.9"))),
+        "mu_w = 0.5: measured lambda = 16.0 d, K = 0.25 vs the band 0.4-0.9"))),
 ])
 def test_janssen_ratio_in_band(mu_w):
     r = column(mu_w)
@@ -47,7 +47,7 @@ def test_janssen_ratio_in_band(mu_w):
     0.2,
     pytest.param(0.5, marks=pytest.mark.xfail(strict=True, reason=(
         "mu_w = 0.5: the base load follows the floor's share hydrostatically to M ~ 400, then "
-        "saturates more sharply than an exponential: rms residual 7.9 % of M_sat vs 5 %"))),
+        "saturates more sharply than an exponential: rms residual 9.5 % of M_sat vs 5 %"))),
 ])
 def test_base_load_follows_the_saturating_law(mu_w):
     r = column(mu_w)
@@ -63,7 +63,8 @@ def test_settled_column_presses_with_its_weight():
 
 @pytest.mark.xfail(strict=True, reason=(
     "a settled column does not stay at rest: mu_w = 0.2, (8, 8), max overlap 1e-6 d, yet the "
-    "fastest grain over the next 2 time units reaches 0.79 sqrt(g d) (tolerance 0.05). Grains "
+    "fastest grain over the next 2 time units reaches 0.36 d / unit time, 0.12 sqrt(g d) "
+    "(tolerance 0.05). Grains "
     "in pockets gain velocity at about g for tens of steps while the position pass holds them "
     "in place, then release it as a kick"))
 def test_settled_column_stays_at_rest():

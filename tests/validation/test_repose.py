@@ -18,8 +18,8 @@ def heap(mu, mu_r, dt=DT, seed=3):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "mu = 0.5, mu_r = 0: measured 17.7 +- 2.3 deg at dt and 16.0 +- 3.1 at dt/2 (mean +- sector "
-    "std) vs the published 20-25 deg (band with the fit uncertainty: 18-27)"))
+    "mu = 0.5, mu_r = 0: measured 16.9 +- 2.5 deg at dt and 17.3 +- 2.4 at dt/2 (mean +- sector "
+    "std, 1 962 grains) vs the published 20-25 deg (band with the fit uncertainty: 18-27)"))
 def test_no_rolling_resistance_gives_a_low_angle():
     h = heap(0.5, 0.0)
     lo, hi = R.NO_ROLLING_BAND
