@@ -71,7 +71,7 @@ def test_a_false_lid_stops_the_flow():
 @pytest.mark.xfail(strict=True, reason=(
     "the inverted union of void regions (overlap 2 d, no lid) still under-reads the orifice: "
     "max(-a, -b) squares off the rim, so a grain within a radius of the edge is held up as "
-    "if the floor went on. D0 = 6 d: measured W = 17.1 vs 23.7 through the exact silo (-28 %), "
+    "if the floor went on. D0 = 6 d: measured W = 16.4 vs 24.4 through the exact silo (-33 %), "
     "tolerance 10 %"))
 def test_void_union_silo_flows_like_the_exact_silo(beverloo_runs):
     r = H.discharge(6.0, silo_radius=SILO_RADIUS, fill_height=FILL, construction="void", overlap=2.0, **TIMES)

@@ -57,8 +57,9 @@ FILL_ORIFICE = 6.0
 FILL_HEIGHTS = (15.0, 25.0)
 FILL_TIMES = dict(t_transient=3.0, t_measure=30.0)
 #: convergence: W at dt and dt/2 agree within this, each measured over 30 time units (over
-#: 12, a 6 d orifice's rate at seeds 1-4 scattered by -14 % to +7 % between dt and dt/2;
-#: over 30, within 5 % at seeds 1-3)
+#: 12, a 6 d orifice's rate at seeds 1-4 scattered by -14 % to +7 % between dt and dt/2,
+#: when recycling still cleared the warm starts; over 30, by -2.7 %, +6.1 % and -0.7 % at
+#: seeds 1-3 with them kept)
 DT_TOL = 0.10
 DT_TIMES = dict(t_transient=3.0, t_measure=30.0)
 
@@ -206,7 +207,7 @@ def discharge(orifice: float, *, silo_radius: float = 8.0, fill_height: float = 
         sim.run(every, dt)
         t += every * dt
         q = np.asarray(sim.get_positions())
-        gone = (q[:, 1] < y_out) & (q[:, 1] > lo[1] + 2.0)
+        gone = q[:, 1] < y_out
         if gone.any():
             idx = np.flatnonzero(gone)
             out_mass += float(mass[idx].sum())
@@ -218,27 +219,15 @@ def discharge(orifice: float, *, silo_radius: float = 8.0, fill_height: float = 
                 for j in range(len(idx)):
                     s = slots[j % per]
                     new[j] = (s[0], y_insert + 1.15 * D * (j // per), s[1])
-                q = q.copy()
-                q[idx] = new
-                v = np.asarray(sim.get_velocities()).copy()
-                v[idx] = 0.0
-                w = np.asarray(sim.get_angular_velocities()).copy()
-                w[idx] = 0.0
-                sim.set_positions(q.astype(np.float32))
-                sim.set_velocities(v.astype(np.float32))
-                sim.set_angular_velocities(w.astype(np.float32))
+                # the same grains, at rest on top; the bed keeps its warm starts
+                radii, inv_mass = np.asarray(sim.get_radii())[idx], np.asarray(sim.get_inv_mass())[idx]
+                sim.remove_grains(idx)
+                sim.add_grains(new, radii=radii, inv_mass=inv_mass)
+                mass = np.concatenate([np.delete(mass, idx), mass[idx]])
             else:
-                # park drained grains far below, kinematic and at rest (two kinematic
-                # grains never interact, so they may overlap there)
-                q = q.copy()
-                q[idx, 1] = lo[1] + 1.0
-                v = np.asarray(sim.get_velocities()).copy()
-                v[idx] = 0.0
-                im = np.asarray(sim.get_inv_mass()).copy()
-                im[idx] = 0.0
-                sim.set_positions(q.astype(np.float32))
-                sim.set_velocities(v.astype(np.float32))
-                sim.set_inv_mass(im.astype(np.float32))
+                sim.remove_grains(idx)
+                mass = np.delete(mass, idx)
+            q = np.asarray(sim.get_positions())
         times.append(t)
         cum.append(out_mass)
         tops.append(_bed_top(q, q[:, 1] > 0, per_slice))
