@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dem_scenes import G, add_wall, flat_cylinder_tree, kinetic_energy, largest_pair_overlap
+from dem_scenes import G, add_wall, flat_cylinder_tree, kinetic_energy, largest_pair_overlap, new_sim
 from peclet import dem
 
 RP = 0.4
@@ -90,3 +90,28 @@ def test_settled_bed_overlap_and_containment(settled_bed):
     assert sdf.min() >= 0.0, f"{int((sdf < 0).sum())} grain centres outside the container"
     wall_overlap = float(np.max(r - sdf))
     assert wall_overlap < 0.01 * RP, f"a grain is {wall_overlap:.3e} = {wall_overlap / RP:.2%} of r into the wall"
+
+
+def test_density_gives_solid_sphere_masses_and_the_bed_weighs_them():
+    """set_density: m = rho 4/3 pi r^3 for each grain, and a settled polydisperse bed of
+    them presses on its floor with sum m g."""
+    sim = new_sim(400, (-4, -1, -4), (4, 12, 4), 0.2)
+    b, root = flat_cylinder_tree(3.0, 10.0)
+    wall = add_wall(sim, b, root, True, 0.2, 0.5)
+    sim.set_material_params(0.2, 0.0, 0.5)
+    g = np.arange(-2.0, 2.01, 0.5)
+    X, Y, Z = np.meshgrid(g, 0.3 + 0.5 * np.arange(4), g, indexing="ij")
+    p = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
+    sim.set_positions(p[np.hypot(p[:, 0], p[:, 2]) < 2.6])
+    r = np.random.default_rng(4).uniform(0.15, 0.24, sim.num_particles)
+    sim.set_radii(r)
+    sim.set_density(2500.0)
+    m = 2500.0 * 4.0 / 3.0 * np.pi * r.astype(np.float32).astype(float) ** 3
+    assert np.allclose(1.0 / sim.get_inv_mass().astype(float), m, rtol=1e-6)
+    for _ in range(2000):
+        sim.step(2e-3)
+    assert -sim.get_wall_force(wall)[1] == pytest.approx(G * m.sum(), rel=1e-3)
+    with pytest.raises(ValueError, match="density must be > 0"):
+        sim.set_density(0.0)
+    with pytest.raises(ValueError, match="float32 cannot hold"):
+        sim.set_density(1e-40)                # masses so small their inverses overflow float32

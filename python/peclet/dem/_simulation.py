@@ -308,13 +308,28 @@ class Simulation:
     def set_inv_mass(self, inv_mass) -> None:
         """Inverse masses (N,); 0 makes a grain kinematic (it keeps its velocity).
 
-        Every grain has unit mass until this is called, whatever its radius: for a
-        material of density rho give ``1 / (rho * 4/3 * pi * r**3)``. The moment of inertia
+        Every grain has unit mass until this is called, whatever its radius;
+        set_density gives a material's masses. The moment of inertia
         follows the mass and radius as a solid sphere's unless set_inv_inertia is called."""
         im = self._per_grain("inv_mass", inv_mass)
         _refuse_below("inv_mass", im, 0.0, strict=False)
         self._sim.set_inv_mass(im)
         self._placement_checked = False
+
+    def set_density(self, density: float) -> None:
+        """Inverse masses of solid spheres of this material density at the current radii:
+        1 / (density * 4/3 pi r^3) for every grain. Radii changed later do not change the
+        masses; call it again after set_radii or add_grains."""
+        rho = finite_float("density", density, minimum=0.0, strict_minimum=True)
+        r = self._sim.get_radii().astype(np.float64)
+        with np.errstate(over="ignore", under="ignore", divide="ignore"):
+            im = 1.0 / (rho * (4.0 / 3.0) * np.pi * r ** 3)
+            held = (im <= F32_MAX) & (im.astype(np.float32) > 0)   # 0 would make a grain kinematic
+        if not held.all():
+            i = int(np.flatnonzero(~held)[0])
+            raise ValueError(f"density {rho:g} gives grain {i} (radius {float(r[i]):g}) an inverse mass of "
+                             f"{float(im[i]):g}, which float32 cannot hold as a positive number")
+        self.set_inv_mass(im.astype(np.float32))
 
     def get_inv_mass(self) -> np.ndarray:
         return self._sim.get_inv_mass()
