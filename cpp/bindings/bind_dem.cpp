@@ -220,17 +220,9 @@ void bind_dem(py::module_& m) {
         step_or_restore(s, dt);
       })
       .def("run",
-           [](Simulation& s, std::int64_t n, float dt) {
+           [](Simulation& s, std::int64_t n, float dt) {  // a refused step leaves the ones before it committed
              py::gil_scoped_release release;
-             for (std::int64_t i = 0; i < n; ++i) {
-               try {
-                 step_or_restore(s, dt);
-               } catch (const peclet::dem::StepError& e) {  // steps before i stay committed
-                 throw peclet::dem::StepError("run(): step " + std::to_string(i) + " of " + std::to_string(n) +
-                                              " refused (the " + std::to_string(i) +
-                                              " before it are committed): " + e.what());
-               }
-             }
+             for (std::int64_t i = 0; i < n; ++i) step_or_restore(s, dt);
            })
       .def("add_analytic_wall",
            [](Simulation& s, const CArray<std::int32_t>& ints, const CArray<float>& reals, std::int64_t root,

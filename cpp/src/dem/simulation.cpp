@@ -49,10 +49,14 @@ std::int64_t Simulation::warm_started_contacts() const {
   return std::count_if(s.warm_entry.begin(), s.warm_entry.end(), [](std::int32_t e) { return e >= 0; });
 }
 
-void Simulation::resize(std::int64_t n) {
+void Simulation::require_capacity(std::int64_t n) const {
   if (n > capacity)
     throw InputError(std::to_string(n) + " grains exceed the capacity of " + std::to_string(capacity) +
                      " given to Simulation(capacity)");
+}
+
+void Simulation::resize(std::int64_t n) {
+  require_capacity(n);
   const auto un = static_cast<size_t>(n);
   x.assign(un, Vec3{});
   v.assign(un, Vec3{});
@@ -70,9 +74,8 @@ void Simulation::resize(std::int64_t n) {
 void Simulation::append_grains(std::int64_t k, const float* x3, const float* v3, const float* w3,
                                const float* scales, const float* inv_masses) {
   const std::int64_t n = size();
-  if (k < 0 || n + k > capacity)
-    throw InputError(std::to_string(n + k) + " grains exceed the capacity of " + std::to_string(capacity) +
-                     " given to Simulation(capacity)");
+  if (k < 0) throw InputError("a negative number of grains to add: " + std::to_string(k));
+  require_capacity(n + k);
   const auto m = static_cast<size_t>(n + k);
   x.resize(m), v.resize(m), w.resize(m), q.resize(m, Quat{}), inv_mass.resize(m), scale.resize(m), ids.resize(m);
   for (std::int64_t a = 0; a < k; ++a) {

@@ -21,6 +21,12 @@ _core = _peclet.dem
 StepError = _core.StepError
 
 
+def refused_in_run(step: int, of: int, reason) -> StepError:
+    """The StepError of a run of `of` steps whose step `step` was refused, the steps before
+    it committed (Simulation.run and peclet.dem.run)."""
+    return StepError(f"run(): step {step} of {of} refused (the {step} before it are committed): {reason}")
+
+
 class Contacts(NamedTuple):
     """The contacts of the last step that carried a force (:meth:`Simulation.get_contacts`).
 
@@ -129,6 +135,10 @@ class Simulation:
                              f"[{tuple(float(c) for c in lo)}, {tuple(float(c) for c in hi)}], first grain {i} "
                              f"at {tuple(float(c) for c in pos[i])}; every centre must lie inside set_domain's box")
 
+    def _check_capacity(self, n: int) -> None:
+        if n > self._sim.capacity:
+            raise ValueError(f"{n} grains exceed the capacity of {self._sim.capacity} given to Simulation(capacity)")
+
     def get_domain(self):
         return self._sim.get_domain()
 
@@ -232,9 +242,7 @@ class Simulation:
         A grain that can move and starts inside a wall's solid (wall_sdf_at < 0 there) is
         refused by the next step (StepError), when its mass is known."""
         pos = float_array("positions", positions, (None, 3))
-        if len(pos) > self._sim.capacity:
-            raise ValueError(f"{len(pos)} grains exceed the capacity of {self._sim.capacity} "
-                             "given to Simulation(capacity)")
+        self._check_capacity(len(pos))
         lo, hi = self._sim.get_domain()
         self._check_inside(pos, lo, hi, "positions put")
         self._sim.set_positions(pos)
@@ -251,9 +259,7 @@ class Simulation:
         """
         pos = float_array("positions", positions, (None, 3))
         k, n = len(pos), self._sim.num_particles
-        if n + k > self._sim.capacity:
-            raise ValueError(f"{n + k} grains exceed the capacity of {self._sim.capacity} "
-                             "given to Simulation(capacity)")
+        self._check_capacity(n + k)
         lo, hi = self._sim.get_domain()
         self._check_inside(pos, lo, hi, "add_grains would put")
         vel = np.zeros((k, 3), np.float32) if velocities is None else float_array("velocities", velocities, (k, 3))
@@ -425,7 +431,18 @@ class Simulation:
             raise ValueError("run() needs a time step: pass dt or call set_dt first")
         if n and not self._placement_checked:
             self._check_placement()
-        self._sim.run(n, d)
+        before = self._sim.stats()["steps"]
+        try:
+            self._sim.run(n, d)
+        except StepError as e:
+            raise refused_in_run(self._sim.stats()["steps"] - before, n, e) from None
+
+    def _run_steps(self, n: int, dt: float) -> None:
+        """`n` steps of a checked `dt` for peclet.dem.run, which names a refused step itself:
+        the StepError says only why."""
+        if n and not self._placement_checked:
+            self._check_placement()
+        self._sim.run(n, dt)
 
     def max_overlap(self) -> float:
         """Largest grain-grain or grain-wall overlap of the committed state (over contact rows)."""
@@ -466,10 +483,9 @@ class Simulation:
         Returns the wall index.
         """
         ni, nr = _node_arrays(node_ints, node_reals)  # the geometry layer's checks and messages
-        args = (_root(root, ni.size // 3), _flag("invert", invert),
-                finite_float("restitution", restitution, minimum=0.0, maximum=1.0),
-                finite_float("friction", friction, minimum=0.0))
-        wall = self._sim.add_analytic_wall(ni, nr, *args)
+        wall = self._sim.add_analytic_wall(ni, nr, _root(root, ni.size // 3), _flag("invert", invert),
+                                           finite_float("restitution", restitution, minimum=0.0, maximum=1.0),
+                                           finite_float("friction", friction, minimum=0.0))
         self._placement_checked = False
         return wall
 

@@ -14,17 +14,13 @@ revolution turning in place (a drum) needs no hook: give it a velocity once.
 
 from __future__ import annotations
 
-import re
 import time
 from typing import Callable, NamedTuple
 
 from peclet._validate import finite_float, whole_number
-from peclet.dem._simulation import StepError
+from peclet.dem._simulation import StepError, refused_in_run
 
 __all__ = ["run", "RunStats"]
-
-# how Simulation.run names the refused step of its own call (cpp/bindings/bind_dem.cpp)
-_CHUNK_STEP = re.compile(r"run\(\): step \d+ of \d+ refused \(the \d+ before it are committed\): ")
 
 
 class RunStats(NamedTuple):
@@ -87,18 +83,16 @@ def run(sim, n_steps: int, dt: float | None = None, every: int = 100,
             chunk = min(k - done % k, n - done)
             try:
                 if before_step is None:
-                    sim.run(chunk, d)
+                    sim._run_steps(chunk, d)
                 else:
                     for j in range(chunk):
                         before_step(sim, done + j)
-                        sim.run(1, d)
-            except StepError as e:  # renumbered: the step of this run, not of its chunk
+                        sim._run_steps(1, d)
+            except StepError as e:  # numbered within this run
                 refused = sim.stats()["steps"] - committed_before
                 if bar is not None:
                     bar.update(refused - done)
-                reason = _CHUNK_STEP.sub("", str(e), count=1)
-                raise StepError(f"run(): step {refused} of {n} refused (the {refused} before it "
-                                f"are committed): {reason}") from None
+                raise refused_in_run(refused, n, e) from None
             done += chunk
             if bar is not None:
                 bar.update(chunk)

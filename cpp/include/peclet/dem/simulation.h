@@ -343,6 +343,7 @@ class Simulation {
   // The crew for this simulation's thread count, made or remade as needed (none at one
   // thread or without OpenMP).
   Crew* own_crew();
+  void require_capacity(std::int64_t n) const;  // InputError if n grains would not fit
   void resize(std::int64_t n);
   // k more grains (user indices n .. n + k - 1) from user arrays: positions, velocities
   // and spins (3 floats each), scales and inverse masses; every other grain keeps its
