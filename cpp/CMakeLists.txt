@@ -5,7 +5,9 @@ add_library(peclet_core STATIC
   src/geom/mesh_sdf.cpp
   src/geom/grid_sdf.cpp
   src/dem/simulation.cpp
+  src/dem/model.cpp
   src/dem/step.cpp
+  src/dem/commit.cpp
   src/dem/integrate.cpp
   src/dem/broad_phase.cpp
   src/dem/contacts.cpp

@@ -40,9 +40,9 @@ void bind_checkpoint(py::module_& m) {
   m.def(
       "wall_tree",
       [](const Simulation& sim, int wall) {
-        if (wall < 0 || wall >= static_cast<int>(sim.walls.size()))
+        if (wall < 0 || wall >= static_cast<int>(sim.model.walls.size()))
           throw py::index_error("wall " + std::to_string(wall) + " does not exist");
-        const auto& w = sim.walls[static_cast<std::size_t>(wall)];
+        const auto& w = sim.model.walls[static_cast<std::size_t>(wall)];
         py::array_t<std::int32_t> ints(static_cast<py::ssize_t>(w.node_ints.size()));
         py::array_t<float> reals(static_cast<py::ssize_t>(w.node_reals.size()));
         std::copy(w.node_ints.begin(), w.node_ints.end(), ints.mutable_data());

@@ -17,7 +17,7 @@
 #include <initializer_list>
 #include <string>
 
-#include "step.h"
+#include "stages.h"
 
 namespace peclet::dem {
 
@@ -31,12 +31,14 @@ constexpr double kMinCellBudget = 65536.0;
 }  // namespace
 
 void build_cell_grid(Simulation& sim, const StepContext& ctx) {
-  auto& s = sim.s;
+  const Model& model = sim.model;
+  const auto& grains = sim.scratch().grains;
+  auto& grid = sim.scratch().grid;
   const std::int64_t n = sim.size();
   // each grain's reach: how far its surface may travel this step (1.5 |v*| dt, plus a
   // sliver of its radius for what the solve adds), capped at its radius. A pair is a
   // contact candidate when its gap is below the sum of the two reaches.
-  s.reach.resize(static_cast<size_t>(n));
+  grid.reach.resize(static_cast<size_t>(n));
   const float travel = ctx.dynamics ? 1.5f * ctx.dt : 0.0f;
   // per fixed block of grains the largest radius and reach (a maximum is the same in any order)
   constexpr std::int64_t kBlock = 4096;
@@ -44,9 +46,9 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
   parallel_blocks(sim.threads, n, kBlock, [&](std::int64_t b, std::int64_t lo, std::int64_t hi) {
     float r_max = 0.0f, m_max = 0.0f;
     for (std::int64_t i = lo; i < hi; ++i) {
-      const float r = s.radius[i];
-      const float m = std::min(travel * length(s.body[i].v) + 0.025f * r, r);
-      s.reach[i] = m;
+      const float r = grains.radius[i];
+      const float m = std::min(travel * length(grains.body[i].v) + 0.025f * r, r);
+      grid.reach[i] = m;
       r_max = std::max(r_max, r);
       m_max = std::max(m_max, m);
     }
@@ -58,14 +60,14 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
     r_max = std::max(r_max, block_r[b]);
     m_max = std::max(m_max, block_m[b]);
   }
-  s.margin = m_max > 0.0f ? m_max : 1e-6f;
-  const float range_pad = 2.0f * s.margin;
+  grid.margin = m_max > 0.0f ? m_max : 1e-6f;
+  const float range_pad = 2.0f * grid.margin;
 
-  const Vec3 ext = sim.domain_hi - sim.domain_lo;
+  const Vec3 ext = model.domain_hi - model.domain_lo;
   const float range = 2.0f * r_max + range_pad;
   const float extents[3] = {ext.x, ext.y, ext.z};
   for (int d = 0; d < 3; ++d)
-    if (sim.periodic[d] && extents[d] < 2.0f * range)
+    if (model.periodic[d] && extents[d] < 2.0f * range)
       throw StepError("a periodic axis of the domain is shorter than two interaction ranges (" +
                       std::to_string(2.0f * range) + "): grains would meet their own images");
   float cell = range;
@@ -76,33 +78,33 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
     if (cells <= budget) break;
     cell *= 1.25f;
   }
-  s.cell = cell;
-  s.grid_lo = sim.domain_lo;
+  grid.cell = cell;
+  grid.lo = model.domain_lo;
   for (int d = 0; d < 3; ++d) {
-    const int cells = static_cast<int>(sim.periodic[d] ? std::floor(extents[d] / cell) : std::ceil(extents[d] / cell));
-    s.dims[d] = std::max(1, cells);
+    const int cells = static_cast<int>(model.periodic[d] ? std::floor(extents[d] / cell) : std::ceil(extents[d] / cell));
+    grid.dims[d] = std::max(1, cells);
   }
   // periodic axes: cells tile the period exactly (slightly wider than `cell`)
   float cs[3];
-  for (int d = 0; d < 3; ++d) cs[d] = sim.periodic[d] ? extents[d] / s.dims[d] : cell;
+  for (int d = 0; d < 3; ++d) cs[d] = model.periodic[d] ? extents[d] / grid.dims[d] : cell;
 
-  const std::int64_t n_cells = static_cast<std::int64_t>(s.dims[0]) * s.dims[1] * s.dims[2];
-  s.cell_of.resize(static_cast<size_t>(n));
+  const std::int64_t n_cells = static_cast<std::int64_t>(grid.dims[0]) * grid.dims[1] * grid.dims[2];
+  grid.cell_of.resize(static_cast<size_t>(n));
   parallel_for(sim.threads, n, [&](std::int64_t i) {
-    const Vec3 p = s.pos[i].x - s.grid_lo;
+    const Vec3 p = grains.pos[i].x - grid.lo;
     const float c[3] = {p.x / cs[0], p.y / cs[1], p.z / cs[2]};
     int idx[3];
     for (int d = 0; d < 3; ++d) {
       int k = static_cast<int>(std::floor(c[d]));
-      if (sim.periodic[d]) {
-        k %= s.dims[d];
-        if (k < 0) k += s.dims[d];
+      if (model.periodic[d]) {
+        k %= grid.dims[d];
+        if (k < 0) k += grid.dims[d];
       } else {
-        k = std::min(std::max(k, 0), s.dims[d] - 1);
+        k = std::min(std::max(k, 0), grid.dims[d] - 1);
       }
       idx[d] = k;
     }
-    s.cell_of[i] = static_cast<std::int32_t>(idx[0] + s.dims[0] * (idx[1] + static_cast<std::int64_t>(s.dims[1]) * idx[2]));
+    grid.cell_of[i] = static_cast<std::int32_t>(idx[0] + grid.dims[0] * (idx[1] + static_cast<std::int64_t>(grid.dims[1]) * idx[2]));
   });
   // The counting sort without a copy of the offsets: counted two places up and summed,
   // cell_start[c + 1] is cell c's first slot, the cursor that the fill advances to its
@@ -111,28 +113,28 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
   // wall search's binning of grains into blocks, which needs only the positions, reaches
   // and cell size, runs beside it on another thread (walls.cpp).
   const auto counting_sort = [&] {
-    auto& start = s.cell_start;
+    auto& start = grid.cell_start;
     start.assign(static_cast<size_t>(n_cells) + 2, 0);
-    for (std::int64_t i = 0; i < n; ++i) ++start[s.cell_of[i] + 2];
+    for (std::int64_t i = 0; i < n; ++i) ++start[grid.cell_of[i] + 2];
     for (std::int64_t c = 2; c <= n_cells; ++c) start[c] += start[c - 1];
-    s.sorted.resize(static_cast<size_t>(n));
-    for (std::int64_t i = 0; i < n; ++i) s.sorted[start[s.cell_of[i] + 1]++] = static_cast<std::int32_t>(i);
+    grid.sorted.resize(static_cast<size_t>(n));
+    for (std::int64_t i = 0; i < n; ++i) grid.sorted[start[grid.cell_of[i] + 1]++] = static_cast<std::int32_t>(i);
     start.pop_back();
   };
   parallel_tasks(sim.threads, 2, [&](std::int64_t task) {
     if (task == 0) counting_sort();
     else bin_wall_blocks(sim);
   });
-  for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach})
+  for (auto* v : {&grid.sorted_x, &grid.sorted_y, &grid.sorted_z, &grid.sorted_radius, &grid.sorted_reach})
     v->resize(static_cast<size_t>(n));
   // the copies are gathered in parallel: the serial pass above writes one index a grain
   parallel_for(sim.threads, n, [&](std::int64_t slot) {
-    const std::int32_t i = s.sorted[slot];
-    s.sorted_x[slot] = s.pos[i].x.x;
-    s.sorted_y[slot] = s.pos[i].x.y;
-    s.sorted_z[slot] = s.pos[i].x.z;
-    s.sorted_radius[slot] = s.pos[i].radius;
-    s.sorted_reach[slot] = s.reach[i];
+    const std::int32_t i = grid.sorted[slot];
+    grid.sorted_x[slot] = grains.pos[i].x.x;
+    grid.sorted_y[slot] = grains.pos[i].x.y;
+    grid.sorted_z[slot] = grains.pos[i].x.z;
+    grid.sorted_radius[slot] = grains.pos[i].radius;
+    grid.sorted_reach[slot] = grid.reach[i];
   });
   partition_slabs(sim);
 }

@@ -28,7 +28,7 @@
 //
 // Version 1 files (before spatial storage, so without user indices) load with every grain
 // stored at its user index. Version 2 files kept each pair's warm start under its smaller
-// grain; version 3 keeps it under either grain, oriented for that one (step.cpp), and
+// grain; version 3 keeps it under either grain, oriented for that one (commit.cpp), and
 // the look-up searches both, so version 2 memory reads the same. A version 2 reader would
 // miss the entries kept under the larger grain, hence the new number.
 //
@@ -191,20 +191,20 @@ std::string save_checkpoint(const Simulation& sim) {
   Writer w;
 
   w.begin("MODL");
-  w.put(sim.capacity);
-  w.put(sim.domain_lo), w.put(sim.domain_hi);
-  for (bool p : sim.periodic) w.put(static_cast<std::uint8_t>(p));
-  w.put(sim.gravity);
-  w.put(sim.base_radius), w.put(sim.global_scale);
-  w.put(sim.material.restitution), w.put(sim.material.tangential_restitution);
-  w.put(sim.material.friction), w.put(sim.material.rolling_friction);
-  w.put(static_cast<std::int32_t>(sim.position_iterations));
-  w.put(static_cast<std::int32_t>(sim.velocity_iterations));
-  w.put(sim.dt);
-  w.put(static_cast<std::uint64_t>(sim.walls.size()));
+  w.put(sim.model.capacity);
+  w.put(sim.model.domain_lo), w.put(sim.model.domain_hi);
+  for (bool p : sim.model.periodic) w.put(static_cast<std::uint8_t>(p));
+  w.put(sim.model.gravity);
+  w.put(sim.model.base_radius), w.put(sim.model.global_scale);
+  w.put(sim.model.material.restitution), w.put(sim.model.material.tangential_restitution);
+  w.put(sim.model.material.friction), w.put(sim.model.material.rolling_friction);
+  w.put(static_cast<std::int32_t>(sim.model.position_iterations));
+  w.put(static_cast<std::int32_t>(sim.model.velocity_iterations));
+  w.put(sim.model.dt);
+  w.put(static_cast<std::uint64_t>(sim.model.walls.size()));
   w.end();
 
-  for (const Wall& wall : sim.walls) {
+  for (const Wall& wall : sim.model.walls) {
     w.begin("WALL");
     w.put_array(wall.node_ints);
     w.put_array(wall.node_reals);
@@ -213,33 +213,34 @@ std::string save_checkpoint(const Simulation& sim) {
     w.put(wall.restitution), w.put(wall.friction);
     w.put(wall.translation), w.put(wall.rotation);
     w.put(wall.lin_vel), w.put(wall.ang_vel), w.put(wall.center);
-    for (double f : wall.force) w.put(f);
-    for (double m : wall.moment) w.put(m);
+    const WallLoad& load = sim.results.wall_loads[static_cast<size_t>(&wall - sim.model.walls.data())];
+    for (double f : load.force) w.put(f);
+    for (double m : load.moment) w.put(m);
     w.end();
   }
 
   w.begin("GRNS");
-  w.put(sim.time);
-  w.put_array(sim.x), w.put_array(sim.v), w.put_array(sim.w), w.put_array(sim.q);
-  w.put_array(sim.inv_mass), w.put_array(sim.scale), w.put_array(sim.inv_inertia);
-  w.put_array(sim.ids);
+  w.put(sim.state.time);
+  w.put_array(sim.state.x), w.put_array(sim.state.v), w.put_array(sim.state.w), w.put_array(sim.state.q);
+  w.put_array(sim.state.inv_mass), w.put_array(sim.state.scale), w.put_array(sim.state.inv_inertia);
+  w.put_array(sim.state.ids);
   w.end();
 
   w.begin("WARM");
-  w.put(sim.cache_dt);
-  w.put_array(sim.cache_start);
-  w.put(static_cast<std::uint64_t>(sim.cache_impulse.size()));
+  w.put(sim.state.warm.dt);
+  w.put_array(sim.state.warm.start);
+  w.put(static_cast<std::uint64_t>(sim.state.warm.impulse.size()));
   // each entry as its key (the partner), its normal and tangential impulses and its
   // rolling impulse, zero when the memory keeps none
-  for (size_t i = 0; i < sim.cache_impulse.size(); ++i) {
-    const WarmStart& f = sim.cache_impulse[i];
-    w.put(sim.cache_partner[i]), w.put(f.lambda_n), w.put(f.lambda_t);
-    w.put(sim.cached_rolling(static_cast<std::int32_t>(i)));
+  for (size_t i = 0; i < sim.state.warm.impulse.size(); ++i) {
+    const WarmStart& f = sim.state.warm.impulse[i];
+    w.put(sim.state.warm.partner[i]), w.put(f.lambda_n), w.put(f.lambda_t);
+    w.put(sim.state.warm.rolling_of(static_cast<std::int32_t>(i)));
   }
   w.end();
 
   w.begin("DIAG");
-  w.put(sim.max_overlap);
+  w.put(sim.results.max_overlap);
   w.put(sim.stats.steps);
   w.end();
 
@@ -290,19 +291,19 @@ std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) 
   const auto capacity = m.get<std::int64_t>();
   if (capacity <= 0) m.fail("capacity " + std::to_string(capacity));
   auto sim = std::make_unique<Simulation>(capacity);
-  sim->domain_lo = m.vec();
-  sim->domain_hi = m.vec();
-  for (bool& p : sim->periodic) p = m.get<std::uint8_t>() != 0;
-  sim->gravity = m.vec();
-  sim->base_radius = m.get<float>();
-  sim->global_scale = m.get<float>();
-  sim->material.restitution = m.get<float>();
-  sim->material.tangential_restitution = m.get<float>();
-  sim->material.friction = m.get<float>();
-  sim->material.rolling_friction = m.get<float>();
-  sim->position_iterations = m.get<std::int32_t>();
-  sim->velocity_iterations = m.get<std::int32_t>();
-  sim->dt = m.get<float>();
+  sim->model.domain_lo = m.vec();
+  sim->model.domain_hi = m.vec();
+  for (bool& p : sim->model.periodic) p = m.get<std::uint8_t>() != 0;
+  sim->model.gravity = m.vec();
+  sim->model.base_radius = m.get<float>();
+  sim->model.global_scale = m.get<float>();
+  sim->model.material.restitution = m.get<float>();
+  sim->model.material.tangential_restitution = m.get<float>();
+  sim->model.material.friction = m.get<float>();
+  sim->model.material.rolling_friction = m.get<float>();
+  sim->model.position_iterations = m.get<std::int32_t>();
+  sim->model.velocity_iterations = m.get<std::int32_t>();
+  sim->model.dt = m.get<float>();
   const auto n_walls = m.get<std::uint64_t>();
   m.finish();
 
@@ -324,13 +325,14 @@ std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) 
     }
     const Vec3 t = s.vec();
     const Quat q = s.quat();
-    sim->set_wall_transform(id, t, q);
-    Wall& wall = sim->walls[static_cast<std::size_t>(id)];
+    sim->model.set_wall_transform(id, t, q);
+    Wall& wall = sim->model.walls[static_cast<std::size_t>(id)];
     wall.lin_vel = s.vec();
     wall.ang_vel = s.vec();
     wall.center = s.vec();
-    for (double& f : wall.force) f = s.get<double>();
-    for (double& mo : wall.moment) mo = s.get<double>();
+    WallLoad& load = sim->results.wall_loads[static_cast<std::size_t>(id)];
+    for (double& f : load.force) f = s.get<double>();
+    for (double& mo : load.moment) mo = s.get<double>();
     s.finish();
   }
 
@@ -340,49 +342,49 @@ std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) 
   const auto n = static_cast<std::int64_t>(x.size());
   if (n > capacity) g.fail(std::to_string(n) + " grains exceed the stored capacity " + std::to_string(capacity));
   sim->resize(n);
-  sim->x = std::move(x);
-  sim->v = g.vec_array("velocities");
-  sim->w = g.vec_array("angular velocities");
-  sim->q = g.quat_array("orientations");
-  sim->inv_mass = g.array<float>("inv_mass");
-  sim->scale = g.array<float>("scale");
-  sim->inv_inertia = g.array<float>("inv_inertia");
+  sim->state.x = std::move(x);
+  sim->state.v = g.vec_array("velocities");
+  sim->state.w = g.vec_array("angular velocities");
+  sim->state.q = g.quat_array("orientations");
+  sim->state.inv_mass = g.array<float>("inv_mass");
+  sim->state.scale = g.array<float>("scale");
+  sim->state.inv_inertia = g.array<float>("inv_inertia");
   if (version >= 2) {
-    sim->ids = g.array<std::int32_t>("user indices");
-    if (sim->ids.size() != static_cast<std::size_t>(n)) g.fail("per-grain arrays of different lengths");
+    sim->state.ids = g.array<std::int32_t>("user indices");
+    if (sim->state.ids.size() != static_cast<std::size_t>(n)) g.fail("per-grain arrays of different lengths");
     std::vector<char> seen(static_cast<std::size_t>(n), 0);
-    for (const std::int32_t id : sim->ids) {
+    for (const std::int32_t id : sim->state.ids) {
       if (id < 0 || id >= n || seen[static_cast<std::size_t>(id)]) g.fail("the user indices are not a permutation");
       seen[static_cast<std::size_t>(id)] = 1;
     }
   }
   g.finish();
   const auto un = static_cast<std::size_t>(n);
-  if (sim->v.size() != un || sim->w.size() != un || sim->q.size() != un || sim->inv_mass.size() != un ||
-      sim->scale.size() != un || (!sim->inv_inertia.empty() && sim->inv_inertia.size() != un))
+  if (sim->state.v.size() != un || sim->state.w.size() != un || sim->state.q.size() != un || sim->state.inv_mass.size() != un ||
+      sim->state.scale.size() != un || (!sim->state.inv_inertia.empty() && sim->state.inv_inertia.size() != un))
     g.fail("per-grain arrays of different lengths");
-  sim->time = time;
+  sim->state.time = time;
 
   Reader c = r.section("WARM");
-  sim->cache_dt = c.get<float>();
-  if (!(std::isfinite(sim->cache_dt) && sim->cache_dt >= 0.0f))
-    c.fail("warm-start time step " + std::to_string(sim->cache_dt) + " is not a finite number >= 0");
-  sim->cache_start = c.array<std::int32_t>("warm-start rows");
+  sim->state.warm.dt = c.get<float>();
+  if (!(std::isfinite(sim->state.warm.dt) && sim->state.warm.dt >= 0.0f))
+    c.fail("warm-start time step " + std::to_string(sim->state.warm.dt) + " is not a finite number >= 0");
+  sim->state.warm.start = c.array<std::int32_t>("warm-start rows");
   const auto n_cache = c.count(32, "warm-start entries");
-  sim->size_warm_memory(static_cast<std::size_t>(n_cache));
-  sim->cache_rolling.resize(static_cast<std::size_t>(n_cache));
-  const auto n_parts = static_cast<std::int64_t>(sim->parts.size());
-  for (size_t i = 0; i < sim->cache_impulse.size(); ++i) {
-    std::int32_t& key = sim->cache_partner[i];
-    float& lambda_n = sim->cache_impulse[i].lambda_n;
-    Vec3& lambda_t = sim->cache_impulse[i].lambda_t;
+  sim->state.warm.size_entries(static_cast<std::size_t>(n_cache));
+  sim->state.warm.rolling.resize(static_cast<std::size_t>(n_cache));
+  const auto n_parts = static_cast<std::int64_t>(sim->model.parts.size());
+  for (size_t i = 0; i < sim->state.warm.impulse.size(); ++i) {
+    std::int32_t& key = sim->state.warm.partner[i];
+    float& lambda_n = sim->state.warm.impulse[i].lambda_n;
+    Vec3& lambda_t = sim->state.warm.impulse[i].lambda_t;
     key = c.get<std::int32_t>();
     lambda_n = c.get<float>();
     lambda_t = c.vec();
-    sim->cache_rolling[i] = c.vec();
+    sim->state.warm.rolling[i] = c.vec();
     const bool ok = key >= 0 ? key < n : -static_cast<std::int64_t>(key) - 1 < n_parts;
     if (!ok) c.fail("warm-start key " + std::to_string(key) + " names no grain or wall part");
-    const Vec3 lambda_r = sim->cache_rolling[i];
+    const Vec3 lambda_r = sim->state.warm.rolling[i];
     const bool finite = std::isfinite(lambda_n) && std::isfinite(lambda_t.x) && std::isfinite(lambda_t.y) &&
                         std::isfinite(lambda_t.z) && std::isfinite(lambda_r.x) && std::isfinite(lambda_r.y) &&
                         std::isfinite(lambda_r.z);
@@ -393,11 +395,11 @@ std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) 
   // only +0 (what a memory without rolling impulses writes): kept as the empty array,
   // which writes back the same bytes
   const auto plus_zero = [](float v) { return v == 0.0f && !std::signbit(v); };
-  if (std::all_of(sim->cache_rolling.begin(), sim->cache_rolling.end(),
+  if (std::all_of(sim->state.warm.rolling.begin(), sim->state.warm.rolling.end(),
                   [&](Vec3 r) { return plus_zero(r.x) && plus_zero(r.y) && plus_zero(r.z); }))
-    sim->cache_rolling.clear();
+    sim->state.warm.rolling.clear();
   c.finish();
-  const auto& cs = sim->cache_start;
+  const auto& cs = sim->state.warm.start;
   if (!cs.empty()) {
     if (cs.size() != un + 1 || cs.front() != 0 || static_cast<std::uint64_t>(cs.back()) != n_cache)
       c.fail("warm-start rows do not match the grains and entries");
@@ -408,7 +410,7 @@ std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) 
   }
 
   Reader d = r.section("DIAG");
-  sim->max_overlap = d.get<float>();
+  sim->results.max_overlap = d.get<float>();
   sim->stats.steps = d.get<std::int64_t>();
   d.finish();
   r.finish();

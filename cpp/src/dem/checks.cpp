@@ -13,15 +13,16 @@
 #include <vector>
 
 #include "peclet/core/simd.h"
-#include "step.h"
+#include "periodic.h"
+#include "stages.h"
 
 namespace peclet::dem {
 
 namespace {
 
 std::string describe(const Simulation& sim, std::int64_t i) {
-  const Vec3 p = sim.s.pos[i].x;
-  return "grain " + std::to_string(sim.ids[i]) + " at (" + std::to_string(p.x) + ", " + std::to_string(p.y) +
+  const Vec3 p = sim.scratch().grains.pos[i].x;
+  return "grain " + std::to_string(sim.state.ids[i]) + " at (" + std::to_string(p.x) + ", " + std::to_string(p.y) +
          ", " + std::to_string(p.z) + ")";
 }
 
@@ -33,11 +34,11 @@ inline bool finite3(Vec3 a) { return std::isfinite(a.x) && std::isfinite(a.y) &&
 // lanes two grains at a time (their two position records in one register, each body
 // record in one); a block this cannot clear is looked at grain by grain, which decides.
 // (The per-grain test had been 1.2 % of a stirring step.)
-bool certainly_passes(const Simulation::Scratch& s, std::int64_t i0, std::int64_t i1, F8 lo, F8 hi) {
+bool certainly_passes(const Scratch::Grains& grains, std::int64_t i0, std::int64_t i1, F8 lo, F8 hi) {
   const F8 zero = splat8(0.0f);
   const auto finite = [&](F8 x) { return abs8(x - x) <= zero; };  // inf - inf and NaN - NaN are NaN
-  const auto* pos = reinterpret_cast<const float*>(s.pos.data());
-  const auto* body = reinterpret_cast<const float*>(s.body.data());
+  const auto* pos = reinterpret_cast<const float*>(grains.pos.data());
+  const auto* body = reinterpret_cast<const float*>(grains.body.data());
   static_assert(sizeof(PointRadius) == 4 * sizeof(float) && sizeof(BodyState) == 8 * sizeof(float));
   if (i1 - i0 < 2) return false;
   M8 ok = zero <= zero;
@@ -52,13 +53,13 @@ bool certainly_passes(const Simulation::Scratch& s, std::int64_t i0, std::int64_
 
 // The bounds certainly_passes holds two position records (x, y, z, radius) to: the
 // domain on its non-periodic axes, -inf..inf on the periodic ones and for the radius.
-std::pair<F8, F8> record_bounds(const Simulation& sim) {
-  const float lo[3] = {sim.domain_lo.x, sim.domain_lo.y, sim.domain_lo.z};
-  const float hi[3] = {sim.domain_hi.x, sim.domain_hi.y, sim.domain_hi.z};
+std::pair<F8, F8> record_bounds(const Model& model) {
+  const float lo[3] = {model.domain_lo.x, model.domain_lo.y, model.domain_lo.z};
+  const float hi[3] = {model.domain_hi.x, model.domain_hi.y, model.domain_hi.z};
   alignas(32) float l[8], h[8];
   for (int k = 0; k < 8; ++k) {
     const int d = k % 4;
-    const bool bounded = d < 3 && !sim.periodic[d];
+    const bool bounded = d < 3 && !model.periodic[d];
     l[k] = bounded ? lo[d] : -INFINITY;
     h[k] = bounded ? hi[d] : INFINITY;
   }
@@ -68,29 +69,30 @@ std::pair<F8, F8> record_bounds(const Simulation& sim) {
 }  // namespace
 
 void check_state(Simulation& sim, const StepContext& ctx) {
-  auto& s = sim.s;
+  const Model& model = sim.model;
+  auto& grains = sim.scratch().grains;
   const std::int64_t n = sim.size();
-  const float lo[3] = {sim.domain_lo.x, sim.domain_lo.y, sim.domain_lo.z};
-  const float hi[3] = {sim.domain_hi.x, sim.domain_hi.y, sim.domain_hi.z};
+  const float lo[3] = {model.domain_lo.x, model.domain_lo.y, model.domain_lo.z};
+  const float hi[3] = {model.domain_hi.x, model.domain_hi.y, model.domain_hi.z};
   // per fixed block: the non-finite and the escaped grain of lowest user index, escaped
   // count (storage order is spatial, so "first" means the user's numbering)
   constexpr std::int64_t kBlock = 4096;
   const std::int64_t n_blocks = (n + kBlock - 1) / kBlock;
   std::vector<std::int64_t> first_bad(static_cast<size_t>(n_blocks), -1), first_out(first_bad), count_out(first_bad);
-  const std::pair<F8, F8> bounds = record_bounds(sim);
+  const std::pair<F8, F8> bounds = record_bounds(model);
   parallel_blocks(sim.threads, n, kBlock, [&](std::int64_t b, std::int64_t i0, std::int64_t i1) {
     std::int64_t bad = -1, out = -1, count = 0;
     // a block cleared on lanes has nothing to report; any other is tested grain by grain
-    const std::int64_t end = certainly_passes(s, i0, i1, bounds.first, bounds.second) ? i0 : i1;
+    const std::int64_t end = certainly_passes(grains, i0, i1, bounds.first, bounds.second) ? i0 : i1;
     for (std::int64_t i = i0; i < end; ++i) {
-      const Vec3 p = s.pos[i].x;
-      if (!finite3(p) || !finite3(s.body[i].v) || !finite3(s.body[i].w)) {
+      const Vec3 p = grains.pos[i].x;
+      if (!finite3(p) || !finite3(grains.body[i].v) || !finite3(grains.body[i].w)) {
         bad = lowest_user_index(sim, bad, i);
         continue;
       }
       const float c[3] = {p.x, p.y, p.z};
       for (int d = 0; d < 3; ++d)
-        if (!sim.periodic[d] && (c[d] < lo[d] || c[d] > hi[d])) {
+        if (!model.periodic[d] && (c[d] < lo[d] || c[d] > hi[d])) {
           out = lowest_user_index(sim, out, i);
           ++count;
           break;
@@ -108,17 +110,17 @@ void check_state(Simulation& sim, const StepContext& ctx) {
   }
   if (bad_value >= 0)
     throw StepError("the step produced a non-finite position or velocity for grain " +
-                    std::to_string(sim.ids[bad_value]) + " (dt too large, or non-finite input?); the state is unchanged");
+                    std::to_string(sim.state.ids[bad_value]) + " (dt too large, or non-finite input?); the state is unchanged");
   if (outside >= 0)
     throw StepError("the step would move " + std::to_string(n_outside) + " grain(s) outside the domain, first " +
                     describe(sim, outside) + "; the state is unchanged (enlarge set_domain, or make the axis periodic)");
   // wrap periodic axes
-  if (any_periodic(sim))
+  if (any_periodic(model))
     parallel_for(sim.threads, n, [&](std::int64_t i) {
-      Vec3& p = s.pos[i].x;
+      Vec3& p = grains.pos[i].x;
       float* c[3] = {&p.x, &p.y, &p.z};
       for (int d = 0; d < 3; ++d)
-        if (sim.periodic[d]) {
+        if (model.periodic[d]) {
           const float L = hi[d] - lo[d];
           float u = *c[d] - lo[d];
           u -= L * std::floor(u / L);

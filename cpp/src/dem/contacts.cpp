@@ -38,7 +38,9 @@
 #include <utility>
 
 #include "peclet/core/simd.h"
-#include "step.h"
+#include "bits.h"
+#include "periodic.h"
+#include "stages.h"
 
 namespace peclet::dem {
 
@@ -134,8 +136,8 @@ class ChunkFilter {
 #if defined(__AVX2__)
     // eight slots at once; the same float operations per lane
     const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
-    const Vec3 ext = c_.sim.domain_hi - c_.sim.domain_lo;
-    const bool wrap_x = c_.sim.periodic[0], wrap_y = c_.sim.periodic[1], wrap_z = c_.sim.periodic[2];
+    const Vec3 ext = c_.sim.model.domain_hi - c_.sim.model.domain_lo;
+    const bool wrap_x = c_.sim.model.periodic[0], wrap_y = c_.sim.model.periodic[1], wrap_z = c_.sim.model.periodic[2];
     const __m256 ax = _mm256_set1_ps(xa_.x), ay = _mm256_set1_ps(xa_.y), az = _mm256_set1_ps(xa_.z);
     const __m256 ra = _mm256_set1_ps(ra_), ma = _mm256_set1_ps(ma_);
     for (std::int32_t j = j0; j < j1; j += 8) {
@@ -162,8 +164,8 @@ class ChunkFilter {
     const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
     const __m128 ax = _mm_set1_ps(xa_.x), ay = _mm_set1_ps(xa_.y), az = _mm_set1_ps(xa_.z);
     const __m128 ra = _mm_set1_ps(ra_), ma = _mm_set1_ps(ma_);
-    const Vec3 ext = c_.sim.domain_hi - c_.sim.domain_lo;
-    const bool wrap_x = c_.sim.periodic[0], wrap_y = c_.sim.periodic[1], wrap_z = c_.sim.periodic[2];
+    const Vec3 ext = c_.sim.model.domain_hi - c_.sim.model.domain_lo;
+    const bool wrap_x = c_.sim.model.periodic[0], wrap_y = c_.sim.model.periodic[1], wrap_z = c_.sim.model.periodic[2];
     for (std::int32_t j = j0; j < j1; j += 4) {
       const __m128 x = _mm_loadu_ps(xs + j), y = _mm_loadu_ps(ys + j), z = _mm_loadu_ps(zs + j);
       const __m128 r = _mm_loadu_ps(radius + j);
@@ -185,7 +187,7 @@ class ChunkFilter {
 #else
     for (std::int32_t j = j0; j < j1; ++j) {
       Vec3 d = xa_ - c_.at(j);
-      if (Periodic) d = minimum_image(c_.sim, d);
+      if (Periodic) d = minimum_image(c_.sim.model, d);
       const float reach_ab = ra_ + c_.radius[j] + ma_ + reach[j];
       if (!(dot(d, d) >= reach_ab * reach_ab)) groups[n++] = {j, 1u}, ++contacts;
     }
@@ -206,25 +208,25 @@ class ChunkFilter {
 }  // namespace
 
 void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
-  auto& s = sim.s;
+  Scratch& s = sim.scratch();
   const std::int64_t n = sim.size();
   const std::int64_t n_chunks = (n + kPairChunk - 1) / kPairChunk;
-  if (s.pair_groups.size() < static_cast<size_t>(n_chunks)) s.pair_groups.resize(static_cast<size_t>(n_chunks));
+  if (s.contacts.pair_groups.size() < static_cast<size_t>(n_chunks)) s.contacts.pair_groups.resize(static_cast<size_t>(n_chunks));
   // padding: a group read from a range's last slot stays in bounds
-  for (auto* v : {&s.sorted_x, &s.sorted_y, &s.sorted_z, &s.sorted_radius, &s.sorted_reach})
+  for (auto* v : {&s.grid.sorted_x, &s.grid.sorted_y, &s.grid.sorted_z, &s.grid.sorted_radius, &s.grid.sorted_reach})
     v->resize(static_cast<size_t>(n) + kGroup - 1);
-  const Candidates cand{sim, s.sorted.data(), s.sorted_x.data(), s.sorted_y.data(), s.sorted_z.data(),
-                        s.sorted_radius.data(), s.sorted_reach.data(),
-                        any_periodic(sim)};
-  const int* dims = s.dims;
-  const bool half = uses_half_stencil(sim);
+  const Candidates cand{sim, s.grid.sorted.data(), s.grid.sorted_x.data(), s.grid.sorted_y.data(), s.grid.sorted_z.data(),
+                        s.grid.sorted_radius.data(), s.grid.sorted_reach.data(),
+                        any_periodic(sim.model)};
+  const int* dims = s.grid.dims;
+  const bool half = uses_half_stencil(sim.model, s.grid.dims);
   const std::int64_t row_stride = dims[0];
   const std::int64_t layer_stride = static_cast<std::int64_t>(dims[0]) * dims[1];
   auto cell_index = [&](int x, int y, int z) {
     return x + static_cast<std::int64_t>(dims[0]) * (y + static_cast<std::int64_t>(dims[1]) * z);
   };
 
-  s.pair_first.resize(static_cast<size_t>(n) + 1);
+  s.contacts.pair_first.resize(static_cast<size_t>(n) + 1);
   // the filter: each slot's partner groups, and in pair_first their count; chunk_start[c + 1]
   // gets chunk c's number of pairs, and the prefix sum below makes it each chunk's first pair
   std::vector<std::int32_t> chunk_start(static_cast<size_t>(n_chunks) + 1, 0);
@@ -238,9 +240,9 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
     // sixth of the filter's time)
     std::int32_t row_first = -1;
     int cx = 0, cy = 0, cz = 0;
-    ChunkFilter filter(cand, s.pair_groups[static_cast<size_t>(chunk)]);
+    ChunkFilter filter(cand, s.contacts.pair_groups[static_cast<size_t>(chunk)]);
     for (std::int64_t slot = lo; slot < hi; ++slot) {
-      const std::int32_t cell = s.cell_of[s.sorted[slot]];
+      const std::int32_t cell = s.grid.cell_of[s.grid.sorted[slot]];
       if (cell != current) {
         current = cell;
         n_ranges = 0;
@@ -256,7 +258,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
         auto add_cell = [&](int x, int y, int z) {
           if (x < 0 || y < 0 || z < 0) return;
           const std::int64_t c = cell_index(x, y, z);
-          const std::int32_t b0 = s.cell_start[c], b1 = s.cell_start[c + 1];
+          const std::int32_t b0 = s.grid.cell_start[c], b1 = s.grid.cell_start[c + 1];
           if (b0 == b1) return;
           if (n_ranges > 0 && range_hi[n_ranges - 1] == b0) {
             range_hi[n_ranges - 1] = b1;  // adjacent cells: one contiguous range
@@ -270,7 +272,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
           // away from the grid's faces the half stencil is the next cell and four rows of
           // three cells, each a contiguous run of slots
           auto add_run = [&](std::int64_t c0, std::int64_t c1) {
-            const std::int32_t b0 = s.cell_start[c0], b1 = s.cell_start[c1];
+            const std::int32_t b0 = s.grid.cell_start[c0], b1 = s.grid.cell_start[c1];
             if (b0 == b1) return;
             range_lo[n_ranges] = b0;
             range_hi[n_ranges++] = b1;
@@ -282,20 +284,20 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
             add_run(c - 1, c + 2);
           }
         } else if (half) {
-          add_cell(offset_cell(cx, 1, dims[0], sim.periodic[0]), cy, cz);
+          add_cell(offset_cell(cx, 1, dims[0], sim.model.periodic[0]), cy, cz);
           for (int oz = 0; oz <= 1; ++oz)
             for (int oy = -1; oy <= 1; ++oy) {
               if (oz == 0 && oy <= 0) continue;
-              const int y = offset_cell(cy, oy, dims[1], sim.periodic[1]);
-              const int z = offset_cell(cz, oz, dims[2], sim.periodic[2]);
-              for (int ox = -1; ox <= 1; ++ox) add_cell(offset_cell(cx, ox, dims[0], sim.periodic[0]), y, z);
+              const int y = offset_cell(cy, oy, dims[1], sim.model.periodic[1]);
+              const int z = offset_cell(cz, oz, dims[2], sim.model.periodic[2]);
+              for (int ox = -1; ox <= 1; ++ox) add_cell(offset_cell(cx, ox, dims[0], sim.model.periodic[0]), y, z);
             }
         } else {
           int xs[3], ys[3], zs[3], mx = 0, my = 0, mz = 0;
           for (int o = -1; o <= 1; ++o) {
-            const int x = offset_cell(cx, o, dims[0], sim.periodic[0]);
-            const int y = offset_cell(cy, o, dims[1], sim.periodic[1]);
-            const int z = offset_cell(cz, o, dims[2], sim.periodic[2]);
+            const int x = offset_cell(cx, o, dims[0], sim.model.periodic[0]);
+            const int y = offset_cell(cy, o, dims[1], sim.model.periodic[1]);
+            const int z = offset_cell(cz, o, dims[2], sim.model.periodic[2]);
             if (x >= 0 && std::find(xs, xs + mx, x) == xs + mx) xs[mx++] = x;
             if (y >= 0 && std::find(ys, ys + my, y) == ys + my) ys[my++] = y;
             if (z >= 0 && std::find(zs, zs + mz, z) == zs + mz) zs[mz++] = z;
@@ -313,7 +315,7 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
       int k = 0;
       if (half) {
         j0 = static_cast<std::int32_t>(slot + 1);
-        j1 = s.cell_start[cell + 1];
+        j1 = s.grid.cell_start[cell + 1];
         if (n_ranges > 0 && range_lo[0] == j1) j1 = range_hi[k++];
       }
       for (;;) {
@@ -323,37 +325,37 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
         j1 = range_hi[k++];
       }
       if (!half) filter.keep_greater(slot, first);
-      s.pair_first[slot] = filter.groups() - first;
+      s.contacts.pair_first[slot] = filter.groups() - first;
     }
     chunk_start[chunk + 1] = filter.contacts();
   });
   (void)ctx;
   for (std::int64_t c = 0; c < n_chunks; ++c) chunk_start[c + 1] += chunk_start[c];
-  s.n_particle_contacts = chunk_start[n_chunks];
-  s.contacts.resize(static_cast<size_t>(s.n_particle_contacts));
+  s.contacts.n_pairs = chunk_start[n_chunks];
+  s.contacts.list.resize(static_cast<size_t>(s.contacts.n_pairs));
   // the arithmetic: every contact in its place, and the counts per slot become the first
   // contact of each slot
   parallel_blocks(sim.threads, n, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
-    const PartnerGroup* group = s.pair_groups[static_cast<size_t>(chunk)].data();
+    const PartnerGroup* group = s.contacts.pair_groups[static_cast<size_t>(chunk)].data();
     std::int32_t at = chunk_start[chunk];
     for (std::int64_t i = lo; i < hi; ++i) {
-      const std::int32_t n_groups = std::exchange(s.pair_first[i], at), a = cand.sorted[i];
+      const std::int32_t n_groups = std::exchange(s.contacts.pair_first[i], at), a = cand.sorted[i];
       const Vec3 xa = cand.at(static_cast<std::int32_t>(i));
       const float ra = cand.radius[i];
       for (const PartnerGroup* end = group + n_groups; group != end; ++group)
         for (std::uint32_t m = group->mask; m != 0; m &= m - 1) {
           const std::int32_t j = group->first + lowest_set_bit(m);
           Vec3 d = xa - cand.at(j);
-          if (cand.any_periodic) d = minimum_image(sim, d);
+          if (cand.any_periodic) d = minimum_image(sim.model, d);
           const float rb = cand.radius[j];
           const float dist = std::sqrt(dot(d, d));
-          s.contacts[at++] = {a, cand.sorted[j], dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f},
+          s.contacts.list[at++] = {a, cand.sorted[j], dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f},
                               dist - ra - rb, ra, rb};
         }
     }
   });
-  s.pair_first[n] = static_cast<std::int32_t>(s.n_particle_contacts);
-  sim.stats.particle_contacts = s.n_particle_contacts;
+  s.contacts.pair_first[n] = static_cast<std::int32_t>(s.contacts.n_pairs);
+  sim.stats.particle_contacts = s.contacts.n_pairs;
 }
 
 }  // namespace peclet::dem

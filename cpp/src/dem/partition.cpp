@@ -50,7 +50,10 @@
 #include <cstdint>
 #include <utility>
 
-#include "step.h"
+#include "pack_blocks.h"
+#include "periodic.h"
+#include "slab_schedule.h"
+#include "stages.h"
 
 namespace peclet::dem {
 
@@ -61,83 +64,86 @@ constexpr int kMaxSlabs = 64;
 }  // namespace
 
 void partition_slabs(Simulation& sim) {
-  auto& s = sim.s;
-  const int layers = s.dims[2];
-  const std::int64_t per_layer = static_cast<std::int64_t>(s.dims[0]) * s.dims[1];
-  const bool periodic_z = sim.periodic[2];
-  const bool half = uses_half_stencil(sim);
+  const auto& grid = sim.scratch().grid;
+  auto& partition = sim.scratch().partition;
+  const int layers = grid.dims[2];
+  const std::int64_t per_layer = static_cast<std::int64_t>(grid.dims[0]) * grid.dims[1];
+  const bool periodic_z = sim.model.periodic[2];
+  const bool half = uses_half_stencil(sim.model, grid.dims);
   int n_slabs = std::min(kMaxSlabs, layers);
   if (periodic_z) n_slabs -= n_slabs % 2;
   if (!half || n_slabs < 2 || (periodic_z && layers < 4)) n_slabs = 1;
   // cut layers at equal shares of the grains, each slab at least one layer
   const std::int64_t n = sim.size();
-  s.slab_layer.assign(static_cast<size_t>(n_slabs) + 1, layers);
-  s.slab_layer[0] = 0;
+  partition.slab_layer.assign(static_cast<size_t>(n_slabs) + 1, layers);
+  partition.slab_layer[0] = 0;
   int layer = 0;
   for (int k = 1; k < n_slabs; ++k) {
     const std::int64_t target = n * k / n_slabs;
-    layer = std::max(layer + 1, static_cast<int>(s.slab_layer[k - 1]) + 1);
-    while (layer < layers - (n_slabs - k) && s.cell_start[layer * per_layer] < target) ++layer;
-    s.slab_layer[k] = layer;
+    layer = std::max(layer + 1, static_cast<int>(partition.slab_layer[k - 1]) + 1);
+    while (layer < layers - (n_slabs - k) && grid.cell_start[layer * per_layer] < target) ++layer;
+    partition.slab_layer[k] = layer;
   }
   sim.stats.slabs = n_slabs;
 }
 
 void partition_contacts(Simulation& sim, const StepContext& ctx) {
-  auto& s = sim.s;
-  const int n_slabs = static_cast<int>(s.slab_layer.size()) - 1;
-  const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
-  const std::int32_t per_layer = s.dims[0] * s.dims[1];  // cell indices are 32-bit: so is their division
+  const auto& grid = sim.scratch().grid;
+  const auto& contacts = sim.scratch().contacts;
+  auto& partition = sim.scratch().partition;
+  const int n_slabs = static_cast<int>(partition.slab_layer.size()) - 1;
+  const auto n_contacts = static_cast<std::int64_t>(contacts.list.size());
+  const std::int32_t per_layer = grid.dims[0] * grid.dims[1];  // cell indices are 32-bit: so is their division
   // slab of each layer
-  std::vector<std::int32_t> slab_of_layer(static_cast<size_t>(s.dims[2]));
+  std::vector<std::int32_t> slab_of_layer(static_cast<size_t>(grid.dims[2]));
   for (int k = 0; k < n_slabs; ++k)
-    for (int z = s.slab_layer[k]; z < s.slab_layer[k + 1]; ++z) slab_of_layer[z] = k;
+    for (int z = partition.slab_layer[k]; z < partition.slab_layer[k + 1]; ++z) slab_of_layer[z] = k;
   // The contacts of each slab: its grain pairs, then its wall contacts, in canonical
   // order. The pairs need no sorting: the pair search visits grains in cell order and
   // files the pairs by the slot of their first grain (pair_first, contacts.cpp), so a
   // slab's pairs are the run from the first pair of its first layer's first slot. Only
   // the wall contacts (found in storage order) are bucketed.
-  const auto slab_of = [&](std::int64_t k) { return slab_of_layer[s.cell_of[s.contacts[k].a] / per_layer]; };
-  const std::int64_t n_pairs = s.n_particle_contacts;
+  const auto slab_of = [&](std::int64_t k) { return slab_of_layer[grid.cell_of[contacts.list[k].a] / per_layer]; };
+  const std::int64_t n_pairs = contacts.n_pairs;
   std::vector<std::int64_t> pair_start(static_cast<size_t>(n_slabs) + 1), wall_start(pair_start.size(), 0);
   for (int k = 0; k <= n_slabs; ++k)
-    pair_start[k] = s.pair_first[s.cell_start[static_cast<std::int64_t>(s.slab_layer[k]) * per_layer]];
+    pair_start[k] = contacts.pair_first[grid.cell_start[static_cast<std::int64_t>(partition.slab_layer[k]) * per_layer]];
   for (std::int64_t k = n_pairs; k < n_contacts; ++k) ++wall_start[slab_of(k) + 1];
   for (int k = 0; k < n_slabs; ++k) wall_start[k + 1] += wall_start[k];
-  auto& walls = s.walls_by_slab;
+  auto& walls = partition.walls_by_slab;
   walls.resize(static_cast<size_t>(n_contacts - n_pairs));
   {
     std::vector<std::int64_t> next(wall_start.begin(), wall_start.end() - 1);
     for (std::int64_t k = n_pairs; k < n_contacts; ++k) walls[next[slab_of(k)]++] = static_cast<std::int32_t>(k);
   }
   // a slab's idle contacts come first (see the essay)
-  const bool warm = warm_starts_apply(sim, ctx);  // s.impulse holds this step's warm starts
+  const bool warm = warm_starts_apply(sim, ctx);  // contacts.impulse holds this step's warm starts
   const auto idle = [&](std::int32_t k) -> bool {  // without branches: about one contact in four is not idle
-    const bool apart = s.contacts[k].gap > 0.0f;
+    const bool apart = contacts.list[k].gap > 0.0f;
     if (!warm) return apart;
-    const WarmStart& w = s.impulse[k];
+    const WarmStart& w = contacts.impulse[k];
     return apart & (w.lambda_n == 0.0f) & (w.lambda_t.x == 0.0f) & (w.lambda_t.y == 0.0f) & (w.lambda_t.z == 0.0f);
   };
-  auto& by_slab = s.by_slab;
+  auto& by_slab = partition.by_slab;
   by_slab.resize(static_cast<size_t>(n_contacts));
-  auto& slab_grains = s.slab_grains;
+  auto& slab_grains = partition.slab_grains;
   slab_grains.resize(static_cast<size_t>(n_contacts));
   // pack each slab into blocks, even slabs together, then odd slabs. Each step's packings
   // (these, then the velocity pass's impact rows) take stamps of their own, two per slab,
   // so the marks of earlier steps never match and need no reset, until the stamps run out.
   const std::int64_t n = sim.size();
   const std::int32_t stamps = 2 * n_slabs;
-  if (s.grain_marks.size() != static_cast<size_t>(n) + 2 || s.next_stamp > INT32_MAX - stamps) {
-    s.grain_marks.assign(static_cast<size_t>(n) + 2, grain_mark(-1, 0));
-    s.next_stamp = 0;
+  if (partition.grain_marks.size() != static_cast<size_t>(n) + 2 || partition.next_stamp > INT32_MAX - stamps) {
+    partition.grain_marks.assign(static_cast<size_t>(n) + 2, grain_mark(-1, 0));
+    partition.next_stamp = 0;
   }
-  s.first_stamp = s.next_stamp;
-  s.next_stamp += stamps;
-  auto& packed = s.packed;
+  partition.first_stamp = partition.next_stamp;
+  partition.next_stamp += stamps;
+  auto& packed = partition.packed;
   packed.resize(static_cast<size_t>(n_slabs));
-  s.n_even_slabs = (n_slabs + 1) / 2;
+  partition.n_even_slabs = (n_slabs + 1) / 2;
   for (int parity = 0; parity < 2; ++parity) {
-    const int count = parity == 0 ? s.n_even_slabs : n_slabs / 2;
+    const int count = parity == 0 ? partition.n_even_slabs : n_slabs / 2;
     parallel_tasks(sim.threads, count, [&](std::int64_t t) {
       const int k = parity + 2 * static_cast<int>(t);
       // the slab's idle contacts forward from its start, the others backward from its end
@@ -153,7 +159,7 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
         const bool first = idle(c);
         const std::int64_t at = first ? front : back - 1;
         contact[at] = c;
-        grains[at] = {s.contacts[c].a, s.contacts[c].b};
+        grains[at] = {contacts.list[c].a, contacts.list[c].b};
         front += first;
         back -= !first;
       };
@@ -161,18 +167,18 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
       for (std::int64_t i = wall_start[k]; i < wall_start[k + 1]; ++i) place(walls[i]);
       std::reverse(contact + front, contact + size);
       std::reverse(grains + front, grains + size);
-      pack_blocks(
+      pack_blocks<kLanes>(
           size, [&](std::int64_t i) { return grains[i]; },  // b < 0: a wall, no grain
-          [&](std::int64_t i) { return contact[i]; }, s.first_stamp + k, s.grain_marks, packed[k]);
+          [&](std::int64_t i) { return contact[i]; }, partition.first_stamp + k, partition.grain_marks, packed[k]);
     });
   }
   // sweep order: even slabs, then odd (slab_at_position); the row build reads each
   // slab's rows from its packing
-  s.slab_rows.assign(static_cast<size_t>(n_slabs) + 1, 0);
+  partition.slab_rows.assign(static_cast<size_t>(n_slabs) + 1, 0);
   std::int64_t rows = 0;
   for (int pos = 0; pos < n_slabs; ++pos) {
-    rows += static_cast<std::int64_t>(packed[slab_at_position(s, pos)].size());
-    s.slab_rows[pos + 1] = static_cast<std::int32_t>(rows);
+    rows += static_cast<std::int64_t>(packed[slab_at_position(partition, pos)].size());
+    partition.slab_rows[pos + 1] = static_cast<std::int32_t>(rows);
   }
   sim.stats.rows = rows;
 }

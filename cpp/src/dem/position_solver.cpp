@@ -18,9 +18,12 @@
 // separation (step.h).
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "peclet/core/simd.h"
-#include "step.h"
+#include "periodic.h"
+#include "slab_schedule.h"
+#include "stages.h"
 
 namespace peclet::dem {
 
@@ -47,13 +50,13 @@ inline void row_points(Points& pos, const PositionBlock& P, int o, Float* pa[W],
 // W rows (lanes o..o+W-1) at once; rows whose constraint holds are left alone. Grain
 // pairs in a periodic domain use the minimum image of their separation.
 template <class F, bool Periodic>
-inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o, const Simulation& sim) {
+inline void project_lanes(std::vector<PointRadius>& pos, const PositionBlock& P, int o, const Model& model) {
   using L = Lanes<F>;
   using M = typename L::M;
   using V = Lanes3<F>;
   constexpr int W = L::kWidth;
   float *pa[W], *pb[W];
-  row_points<W>(s.pos, P, o, pa, pb);
+  row_points<W>(pos, P, o, pa, pb);
   F ta[4], tb[4];
   L::gather(pa, ta), L::gather(pb, tb);
   const V xa{ta[0], ta[1], ta[2]}, xb{tb[0], tb[1], tb[2]};
@@ -62,7 +65,7 @@ inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o,
   const M pair = L::load(P.pair + o) > zero;
   const F wsum = wa + wb;
   V d = xa - xb;
-  if constexpr (Periodic) d = minimum_image(sim, d);
+  if constexpr (Periodic) d = minimum_image(model, d);
   const F d2 = dot(d, d);
   const M push = pair & (wsum > zero) & (d2 < plane * plane);
   const F C = dot(n, xa) - plane;
@@ -82,17 +85,17 @@ inline void project_lanes(Simulation::Scratch& s, const PositionBlock& P, int o,
 // r_a + r_b - |x_a - x_b| (the minimum image in a periodic domain), a wall contact's depth
 // below its plane, -infinity for padding.
 template <class F, bool Periodic>
-inline F overlap_lanes(const Simulation::Scratch& s, const PositionBlock& P, int o, const Simulation& sim) {
+inline F overlap_lanes(const std::vector<PointRadius>& pos, const PositionBlock& P, int o, const Model& model) {
   using L = Lanes<F>;
   using V = Lanes3<F>;
   constexpr int W = L::kWidth;
   const float *pa[W], *pb[W];
-  row_points<W>(s.pos, P, o, pa, pb);
+  row_points<W>(pos, P, o, pa, pb);
   F ta[4], tb[4];
   L::gather(pa, ta), L::gather(pb, tb);
   const V xa{ta[0], ta[1], ta[2]}, xb{tb[0], tb[1], tb[2]};
   V d = xa - xb;
-  if constexpr (Periodic) d = minimum_image(sim, d);
+  if constexpr (Periodic) d = minimum_image(model, d);
   const V n{L::load(P.nx + o), L::load(P.ny + o), L::load(P.nz + o)};
   const F plane = L::load(P.plane + o);
   return -L::select(L::load(P.pair + o) > L::splat(0.0f), L::root(dot(d, d)) - plane, dot(n, xa) - plane);
@@ -100,26 +103,30 @@ inline F overlap_lanes(const Simulation::Scratch& s, const PositionBlock& P, int
 
 template <bool Periodic>
 void project_sweeps(Simulation& sim) {
-  auto& s = sim.s;
-  const auto& rows = s.slab_rows;
+  Scratch& s = sim.scratch();
+  const auto& rows = s.partition.slab_rows;
+  const auto& blocks = s.rows.positions;
+  auto& pos = s.grains.pos;
   constexpr int W = Lanes<CallLanes>::kWidth;
-  sweep_slabs(sim, sim.position_iterations, [&](int k) {
+  sweep_slabs(sim, sim.model.position_iterations, [&](int k) {
     for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk)
-      for (int o = 0; o < kLanes; o += W) project_lanes<CallLanes, Periodic>(s, s.pblocks[blk], o, sim);
+      for (int o = 0; o < kLanes; o += W) project_lanes<CallLanes, Periodic>(pos, blocks[blk], o, sim.model);
   });
 }
 
 template <bool Periodic>
 float largest_overlap(const Simulation& sim) {
-  const auto& s = sim.s;
-  const auto& rows = s.slab_rows;
+  const Scratch& s = sim.scratch();
+  const auto& rows = s.partition.slab_rows;
+  const auto& blocks = s.rows.positions;
+  const auto& pos = s.grains.pos;
   std::vector<float> worst(std::max<size_t>(rows.size(), 1), 0.0f);
   using L = Lanes<CallLanes>;
   constexpr int W = L::kWidth;
   for_each_slab(sim, [&](int k) {
     CallLanes w = L::splat(0.0f);
     for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk)
-      for (int o = 0; o < kLanes; o += W) w = L::max(overlap_lanes<CallLanes, Periodic>(s, s.pblocks[blk], o, sim), w);
+      for (int o = 0; o < kLanes; o += W) w = L::max(overlap_lanes<CallLanes, Periodic>(pos, blocks[blk], o, sim.model), w);
     alignas(32) float lanes[W];
     L::store(lanes, w);
     worst[static_cast<size_t>(k)] = *std::max_element(lanes, lanes + W);
@@ -130,16 +137,16 @@ float largest_overlap(const Simulation& sim) {
 }  // namespace
 
 void solve_positions(Simulation& sim, const StepContext& ctx) {
-  if (any_periodic(sim)) project_sweeps<true>(sim);
+  if (any_periodic(sim.model)) project_sweeps<true>(sim);
   else project_sweeps<false>(sim);
   (void)ctx;
 }
 
-// Largest overlap among the contact rows at the positions in sim.s.pos, slab by slab on
-// the threads that own the slabs, a kernel call's rows at a time. A maximum is exact in
+// Largest overlap among the contact rows at the solver's positions, slab by slab on the
+// threads that own the slabs, a kernel call's rows at a time. A maximum is exact in
 // any order, so the slabs need no fixed combination order.
 float measure_overlap(const Simulation& sim) {
-  return any_periodic(sim) ? largest_overlap<true>(sim) : largest_overlap<false>(sim);
+  return any_periodic(sim.model) ? largest_overlap<true>(sim) : largest_overlap<false>(sim);
 }
 
 }  // namespace peclet::dem

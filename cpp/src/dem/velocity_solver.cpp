@@ -69,7 +69,10 @@
 #include <cmath>
 
 #include "peclet/core/simd.h"
-#include "step.h"
+#include "bits.h"
+#include "pack_blocks.h"
+#include "slab_schedule.h"
+#include "stages.h"
 
 namespace peclet::dem {
 
@@ -102,10 +105,10 @@ struct LaneBodies {
   V8 av, aw, bv, bw;
   F8 am, ai, bm, bi;
 
-  PECLET_FORCE_INLINE LaneBodies(Simulation::Scratch& s, const RowBlock& B) {
+  PECLET_FORCE_INLINE LaneBodies(Scratch& s, const RowBlock& B) {
     for (int l = 0; l < kLanes; ++l) {
-      pa[l] = reinterpret_cast<float*>(&s.body[B.a[l]]);
-      pb[l] = reinterpret_cast<float*>(&s.body[B.b[l]]);
+      pa[l] = reinterpret_cast<float*>(&s.grains.body[B.a[l]]);
+      pb[l] = reinterpret_cast<float*>(&s.grains.body[B.b[l]]);
     }
     gather(pa, av, am, aw, ai);
     gather(pb, bv, bm, bw, bi);
@@ -165,38 +168,38 @@ inline void store_v8(float* x, float* y, float* z, V8 v) {
 // own; then one pass on eight lanes computes what needs the grains' velocities and
 // masses: effective masses, the pre-solve approach speed, the bias.
 void build_rows(Simulation& sim, const StepContext& ctx) {
-  auto& s = sim.s;
+  Scratch& s = sim.scratch();
   const std::int64_t n = sim.size();
-  const std::int64_t first_wall = s.n_particle_contacts;
-  const std::int64_t n_wall = static_cast<std::int64_t>(s.contacts.size()) - first_wall;
+  const std::int64_t first_wall = s.contacts.n_pairs;
+  const std::int64_t n_wall = static_cast<std::int64_t>(s.contacts.list.size()) - first_wall;
   const std::int64_t first_dummy = n + n_wall;
-  const std::int64_t n_rows = s.slab_rows.back();
-  s.body.resize(static_cast<size_t>(first_dummy) + s.slab_rows.size() - 1);
-  std::fill(s.body.begin() + first_dummy, s.body.end(), BodyState{});
-  s.blocks.resize(static_cast<size_t>(n_rows / kLanes));
-  s.impacts.resize(s.blocks.size());
-  const bool rolling = sim.material.rolling_friction > 0.0f;
-  s.contact_row.resize(rolling ? s.contacts.size() : 0);
-  s.rolling.resize(rolling ? static_cast<size_t>(n_rows) : 0);
-  s.pblocks.resize(s.blocks.size());
-  s.pos.resize(static_cast<size_t>(n) + s.slab_rows.size() - 1);  // a dummy slot per slab
-  std::fill(s.pos.begin() + n, s.pos.end(), PointRadius{});
+  const std::int64_t n_rows = s.partition.slab_rows.back();
+  s.grains.body.resize(static_cast<size_t>(first_dummy) + s.partition.slab_rows.size() - 1);
+  std::fill(s.grains.body.begin() + first_dummy, s.grains.body.end(), BodyState{});
+  s.rows.blocks.resize(static_cast<size_t>(n_rows / kLanes));
+  s.rows.impacts.resize(s.rows.blocks.size());
+  const bool rolling = sim.model.material.rolling_friction > 0.0f;
+  s.rows.contact_row.resize(rolling ? s.contacts.list.size() : 0);
+  s.rows.rolling.resize(rolling ? static_cast<size_t>(n_rows) : 0);
+  s.rows.positions.resize(s.rows.blocks.size());
+  s.grains.pos.resize(static_cast<size_t>(n) + s.partition.slab_rows.size() - 1);  // a dummy slot per slab
+  std::fill(s.grains.pos.begin() + n, s.grains.pos.end(), PointRadius{});
   const bool warm = warm_starts_apply(sim, ctx);  // matched to the contacts (warm_starts.cpp)
-  const float warm_scale = warm ? ctx.dt / sim.cache_dt : 0.0f;
-  const Material& mat = sim.material;
+  const float warm_scale = warm ? ctx.dt / sim.state.warm.dt : 0.0f;
+  const Material& mat = sim.model.material;
   const F8 zero = splat8(0.0f), slop = splat8(kRestingSlop), fast = splat8(-ctx.rest_threshold);
   const F8 step = splat8(ctx.dt);
   // a block of the slab whose sweep position `slab` names its dummy body and position slot
   const auto build_block = [&](std::int64_t blk, std::int32_t slab) {
-    RowBlock& B = s.blocks[blk];
-    ImpactBlock& I = s.impacts[blk];
-    PositionBlock& P = s.pblocks[blk];
+    RowBlock& B = s.rows.blocks[blk];
+    ImpactBlock& I = s.rows.impacts[blk];
+    PositionBlock& P = s.rows.positions[blk];
     // per lane its contact, found through its row; the contacts' own fields are transposed below
     const float *contact[kLanes], *start[kLanes];
     std::int32_t lane_contact[kLanes];
     unsigned padding = 0, walls = 0;
-    const std::int32_t* packed = s.packed[static_cast<size_t>(slab_at_position(s, slab))].data() +
-                                 (blk * kLanes - s.slab_rows[slab]);
+    const std::int32_t* packed = s.partition.packed[static_cast<size_t>(slab_at_position(s.partition, slab))].data() +
+                                 (blk * kLanes - s.partition.slab_rows[slab]);
     for (int l = 0; l < kLanes; ++l) {
       const std::int64_t row = blk * kLanes + l;
       const std::int32_t k = packed[l];
@@ -207,9 +210,9 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         padding |= 1u << l;
         continue;
       }
-      contact[l] = reinterpret_cast<const float*>(&s.contacts[k]);
-      start[l] = reinterpret_cast<const float*>(warm ? &s.impulse[k] : &kNoWarmStart);
-      if (rolling) s.contact_row[k] = static_cast<std::int32_t>(row);
+      contact[l] = reinterpret_cast<const float*>(&s.contacts.list[k]);
+      start[l] = reinterpret_cast<const float*>(warm ? &s.contacts.impulse[k] : &kNoWarmStart);
+      if (rolling) s.rows.contact_row[k] = static_cast<std::int32_t>(row);
       walls |= static_cast<unsigned>(k >= first_wall) << l;
     }
     // the contacts' fields in lanes: a, b, normal, gap, r_a, r_b (the padding's are zeros),
@@ -232,13 +235,13 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
     for (unsigned m = walls; m != 0; m &= m - 1) {
       const int l = lowest_set_bit(m);
       const std::int32_t k = lane_contact[l];
-      const ContactPoint& c = s.contacts[k];
-      const WallPart& part = sim.parts[static_cast<size_t>(-1 - c.b)];
-      const Wall& wall = sim.walls[static_cast<size_t>(part.wall)];
+      const ContactPoint& c = s.contacts.list[k];
+      const WallPart& part = sim.model.parts[static_cast<size_t>(-1 - c.b)];
+      const Wall& wall = sim.model.walls[static_cast<size_t>(part.wall)];
       const auto b = static_cast<std::int32_t>(n + (k - first_wall));
-      const Vec3 xa = s.pos[c.a].x;
+      const Vec3 xa = s.grains.pos[c.a].x;
       const Vec3 p_wall = xa - (c.gap + c.ra) * c.n;
-      s.body[b] = {wall.lin_vel + cross(wall.ang_vel, p_wall - wall.center), 0.0f, Vec3{}, 0.0f};
+      s.grains.body[b] = {wall.lin_vel + cross(wall.ang_vel, p_wall - wall.center), 0.0f, Vec3{}, 0.0f};
       B.b[l] = b;
       B.mu[l] = wall.friction;
       I.e[l] = wall.restitution;
@@ -260,17 +263,17 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
         const std::int64_t row = blk * kLanes + l;
         const std::int32_t k = lane_contact[l];
         Vec3 lr;
-        const std::int32_t entry = warm && k >= 0 ? s.warm_entry[k] : -1;
+        const std::int32_t entry = warm && k >= 0 ? s.contacts.warm_entry[k] : -1;
         if (entry >= 0) {
-          const ContactPoint& c = s.contacts[k];
-          const float ln = warm_scale * s.impulse[k].lambda_n;
+          const ContactPoint& c = s.contacts.list[k];
+          const float ln = warm_scale * s.contacts.impulse[k].lambda_n;
           const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
           // kept for a when the entry's partner is b, else for b
-          const float orient = sim.cache_partner[entry] == c.b ? 1.0f : -1.0f;
-          const Vec3 cached_r = sim.cached_rolling(entry);
+          const float orient = sim.state.warm.partner[entry] == c.b ? 1.0f : -1.0f;
+          const Vec3 cached_r = sim.state.warm.rolling_of(entry);
           lr = clamp_length((orient * warm_scale) * tangential(cached_r, c.n), mat.rolling_friction * r_eff * ln);
         }
-        s.rolling[row] = {0.0f, lr};
+        s.rows.rolling[row] = {0.0f, lr};
       }
     // the warm starts in lanes: normal impulse, tangential impulse (zeros: none, or cold)
     F8 impulse[4];
@@ -307,12 +310,12 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
     if (rolling) {
       alignas(16) float mass_r[kLanes];
       store8(mass_r, select8(iw > zero, splat8(1.0f) / iw, zero));
-      for (int l = 0; l < kLanes; ++l) s.rolling[blk * kLanes + l].mass_r = mass_r[l];
+      for (int l = 0; l < kLanes; ++l) s.rows.rolling[blk * kLanes + l].mass_r = mass_r[l];
     }
   };
   // slab by slab, each on the thread that sweeps it
   for_each_slab(sim, [&](int slab) {
-    for (std::int64_t blk = s.slab_rows[slab] / kLanes; blk < s.slab_rows[slab + 1] / kLanes; ++blk) build_block(blk, slab);
+    for (std::int64_t blk = s.partition.slab_rows[slab] / kLanes; blk < s.partition.slab_rows[slab + 1] / kLanes; ++blk) build_block(blk, slab);
   });
 }
 
@@ -347,7 +350,7 @@ inline M8 carries_nothing(const RowBlock& B, F8 lambda_n) {
 
 // One projected Gauss-Seidel update of a block's rows. Returns whether a row changed its
 // relative velocity by more than tol. This is the inner loop of the solver.
-inline bool relax_block(Simulation::Scratch& s, RowBlock& B, F8 tol) {
+inline bool relax_block(Scratch& s, RowBlock& B, F8 tol) {
   const F8 mass_n = load8(B.mass_n), lambda_n = load8(B.lambda_n), zero = splat8(0.0f);
   const bool unloaded = all8(carries_nothing(B, lambda_n));
   LaneBodies L(s, B);
@@ -376,7 +379,7 @@ inline bool relax_block(Simulation::Scratch& s, RowBlock& B, F8 tol) {
 // sliding impact gets its full mu (1 + e) m v_n of friction. Iterated like the relax
 // sweeps: one sweep over simultaneous impacts can leave a pair separating faster than
 // it came in, and the iteration converges to the energy-consistent answer.
-inline bool restitute_block(Simulation::Scratch& s, RowBlock& B, const ImpactBlock& I, F8 threshold, F8 beta, F8 tol) {
+inline bool restitute_block(Scratch& s, RowBlock& B, const ImpactBlock& I, F8 threshold, F8 beta, F8 tol) {
   const F8 mass_n = load8(B.mass_n), lambda_n = load8(B.lambda_n), vn0 = load8(B.vn0), zero = splat8(0.0f);
   const M8 colliding = (mass_n > zero) & (lambda_n > zero) & (vn0 < zero - threshold);
   if (!any8(colliding)) return false;
@@ -398,7 +401,7 @@ inline bool restitute_block(Simulation::Scratch& s, RowBlock& B, const ImpactBlo
 }
 
 // Last step's impulses, applied once before the sweeps.
-inline void warm_start_block(Simulation::Scratch& s, RowBlock& B) {
+inline void warm_start_block(Scratch& s, RowBlock& B) {
   if (all8(carries_nothing(B, load8(B.lambda_n)))) return;  // nothing to apply
   LaneBodies L(s, B);
   const V8 n = load_v8(B.nx, B.ny, B.nz);
@@ -413,10 +416,10 @@ inline void warm_start_block(Simulation::Scratch& s, RowBlock& B) {
 
 // Rolling resistance of one row: an angular impulse against the relative rolling rate,
 // bounded by mu_r r_eff lambda_n. Runs after the block's lanes (its rows are independent).
-inline void relax_rolling(Simulation::Scratch& s, const RowBlock& B, int l, RowRolling& x, float mu_r) {
+inline void relax_rolling(Scratch& s, const RowBlock& B, int l, RowRolling& x, float mu_r) {
   if (!(x.mass_r > 0.0f)) return;
-  BodyState& A = s.body[B.a[l]];
-  BodyState& Bb = s.body[B.b[l]];
+  BodyState& A = s.grains.body[B.a[l]];
+  BodyState& Bb = s.grains.body[B.b[l]];
   const Vec3 n{B.nx[l], B.ny[l], B.nz[l]};
   const float ra = B.ra[l], rb = B.rb[l];
   const Vec3 wr = tangential(A.w - Bb.w, n);
@@ -431,51 +434,51 @@ inline void relax_rolling(Simulation::Scratch& s, const RowBlock& B, int l, RowR
 // The rows that take part in restitution, copied into blocks of their own ("Impacts" in
 // the essay): per slab, the rows that carried impulse and approach faster than the
 // resting threshold, in sweep order, packed grain-disjoint as the partition packs
-// contacts. s.impact_rows names each lane's row (-1: padding), s.impact_slab_rows each
+// contacts. s.restitution.rows names each lane's row (-1: padding), s.restitution.slab_rows each
 // slab's range.
 void gather_impacts(Simulation& sim, const StepContext& ctx) {
-  auto& s = sim.s;
+  Scratch& s = sim.scratch();
   const std::int64_t n = sim.size();
-  const auto& rows = s.slab_rows;
+  const auto& rows = s.partition.slab_rows;
   const int n_slabs = static_cast<int>(rows.size()) - 1;
   const float threshold = ctx.rest_threshold;
-  const auto lane = [&](std::int32_t row) { return std::pair{&s.blocks[row / kLanes], row % kLanes}; };
-  s.impact_packed.resize(static_cast<size_t>(std::max(n_slabs, 0)));
-  s.impact_colliding.resize(s.impact_packed.size());
+  const auto lane = [&](std::int32_t row) { return std::pair{&s.rows.blocks[row / kLanes], row % kLanes}; };
+  s.restitution.packed.resize(static_cast<size_t>(std::max(n_slabs, 0)));
+  s.restitution.colliding.resize(s.restitution.packed.size());
   // slabs of one parity share no grain, so they may pack at once (stamps: step.h)
   sweep_slabs(sim, 1, [&](int p) {
-    auto& colliding = s.impact_colliding[p];
+    auto& colliding = s.restitution.colliding[p];
     colliding.clear();
     // a block's colliding lanes as a bit mask, tested on the lanes, without a branch per
     // row: about one row in fourteen collides, in no pattern a predictor learns
     const F8 zero = splat8(0.0f), fast = splat8(0.0f - threshold);
     for (std::int32_t blk = rows[p] / kLanes; blk < rows[p + 1] / kLanes; ++blk) {
-      const RowBlock& B = s.blocks[blk];
+      const RowBlock& B = s.rows.blocks[blk];
       unsigned mask = bits8((load8(B.mass_n) > zero) & (load8(B.lambda_n) > zero) & (load8(B.vn0) < fast));
       for (; mask != 0; mask &= mask - 1) colliding.push_back(blk * kLanes + lowest_set_bit(mask));
     }
-    pack_blocks(
+    pack_blocks<kLanes>(
         static_cast<std::int64_t>(colliding.size()),
         [&](std::int64_t i) {
           const auto [B, l] = lane(colliding[i]);
           return std::pair{B->a[l], B->b[l] < n ? B->b[l] : -1};  // a wall's virtual body is no grain
         },
-        [&](std::int64_t i) { return colliding[i]; }, s.first_stamp + n_slabs + p, s.grain_marks,
-        s.impact_packed[p]);
+        [&](std::int64_t i) { return colliding[i]; }, s.partition.first_stamp + n_slabs + p, s.partition.grain_marks,
+        s.restitution.packed[p]);
   });
-  auto& at = s.impact_slab_rows;
+  auto& at = s.restitution.slab_rows;
   at.assign(static_cast<size_t>(std::max(n_slabs, 0)) + 1, 0);
-  for (int p = 0; p < n_slabs; ++p) at[p + 1] = at[p] + static_cast<std::int32_t>(s.impact_packed[p].size());
-  s.impact_rows.resize(static_cast<size_t>(at.back()));
-  for (int p = 0; p < n_slabs; ++p) std::copy(s.impact_packed[p].begin(), s.impact_packed[p].end(), s.impact_rows.begin() + at[p]);
-  const std::int64_t first_dummy = n + static_cast<std::int64_t>(s.contacts.size()) - s.n_particle_contacts;
-  s.impact_blocks.resize(s.impact_rows.size() / kLanes);
-  s.impact_iblocks.resize(s.impact_blocks.size());
+  for (int p = 0; p < n_slabs; ++p) at[p + 1] = at[p] + static_cast<std::int32_t>(s.restitution.packed[p].size());
+  s.restitution.rows.resize(static_cast<size_t>(at.back()));
+  for (int p = 0; p < n_slabs; ++p) std::copy(s.restitution.packed[p].begin(), s.restitution.packed[p].end(), s.restitution.rows.begin() + at[p]);
+  const std::int64_t first_dummy = n + static_cast<std::int64_t>(s.contacts.list.size()) - s.contacts.n_pairs;
+  s.restitution.blocks.resize(s.restitution.rows.size() / kLanes);
+  s.restitution.impacts.resize(s.restitution.blocks.size());
   const auto copy_block = [&](std::int64_t blk, std::int32_t slab) {
-    RowBlock& C = s.impact_blocks[blk];
-    ImpactBlock& J = s.impact_iblocks[blk];
+    RowBlock& C = s.restitution.blocks[blk];
+    ImpactBlock& J = s.restitution.impacts[blk];
     for (int l = 0; l < kLanes; ++l) {
-      const std::int32_t row = s.impact_rows[blk * kLanes + l];
+      const std::int32_t row = s.restitution.rows[blk * kLanes + l];
       if (row < 0) {  // padding: the slab's dummy body against itself, no mass
         C.a[l] = C.b[l] = static_cast<std::int32_t>(first_dummy + slab);
         C.nx[l] = C.ny[l] = C.nz[l] = C.ra[l] = C.rb[l] = C.ltx[l] = C.lty[l] = C.ltz[l] = 0.0f;
@@ -483,8 +486,8 @@ void gather_impacts(Simulation& sim, const StepContext& ctx) {
         J.e[l] = J.vtx[l] = J.vty[l] = J.vtz[l] = 0.0f;
         continue;
       }
-      const RowBlock& B = s.blocks[row / kLanes];
-      const ImpactBlock& I = s.impacts[row / kLanes];
+      const RowBlock& B = s.rows.blocks[row / kLanes];
+      const ImpactBlock& I = s.rows.impacts[row / kLanes];
       const int k = row % kLanes;
       C.a[l] = B.a[k], C.b[l] = B.b[k];
       C.nx[l] = B.nx[k], C.ny[l] = B.ny[k], C.nz[l] = B.nz[k], C.ra[l] = B.ra[k], C.rb[l] = B.rb[k];
@@ -504,19 +507,19 @@ void gather_impacts(Simulation& sim, const StepContext& ctx) {
 void solve_velocities(Simulation& sim, const StepContext& ctx) {
   build_rows(sim, ctx);
   if (!ctx.dynamics) return;
-  auto& s = sim.s;
-  const bool rolling = sim.material.rolling_friction > 0.0f;
+  Scratch& s = sim.scratch();
+  const bool rolling = sim.model.material.rolling_friction > 0.0f;
   // warm start: apply last step's impulses
-  const auto& rows = s.slab_rows;
+  const auto& rows = s.partition.slab_rows;
   sweep_slabs(sim, 1, [&](int k) {
     for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk) {
-      RowBlock& B = s.blocks[blk];
+      RowBlock& B = s.rows.blocks[blk];
       warm_start_block(s, B);
       if (!rolling) continue;
       for (int l = 0; l < kLanes; ++l) {
-        const Vec3 lr = s.rolling[blk * kLanes + l].lambda_r;
-        BodyState& A = s.body[B.a[l]];
-        BodyState& Bb = s.body[B.b[l]];
+        const Vec3 lr = s.rows.rolling[blk * kLanes + l].lambda_r;
+        BodyState& A = s.grains.body[B.a[l]];
+        BodyState& Bb = s.grains.body[B.b[l]];
         A.w += A.inv_inertia * lr;
         Bb.w -= Bb.inv_inertia * lr;
       }
@@ -526,48 +529,48 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
   // resting threshold (what upstream's adaptive stop uses too); with no gravity they
   // always run to the count
   const F8 tol = splat8(0.02f * ctx.rest_threshold);
-  sim.stats.relax_sweeps = sweep_slabs_until(sim, rows, sim.velocity_iterations, [&](int k) {
+  sim.stats.relax_sweeps = sweep_slabs_until(sim, rows, sim.model.velocity_iterations, [&](int k) {
     bool moved = false;
     for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk) {
-      RowBlock& B = s.blocks[blk];
+      RowBlock& B = s.rows.blocks[blk];
       moved |= relax_block(s, B, tol);
       if (rolling)
-        for (int l = 0; l < kLanes; ++l) relax_rolling(s, B, l, s.rolling[blk * kLanes + l], sim.material.rolling_friction);
+        for (int l = 0; l < kLanes; ++l) relax_rolling(s, B, l, s.rows.rolling[blk * kLanes + l], sim.model.material.rolling_friction);
     }
     return moved;
   });
   gather_impacts(sim, ctx);
-  const F8 threshold = splat8(ctx.rest_threshold), beta = splat8(sim.material.tangential_restitution);
-  const auto& impact_rows = s.impact_slab_rows;
+  const F8 threshold = splat8(ctx.rest_threshold), beta = splat8(sim.model.material.tangential_restitution);
+  const auto& impact_rows = s.restitution.slab_rows;
   sim.stats.restitution_sweeps = sweep_slabs_until(
-      sim, impact_rows, std::max(1, sim.velocity_iterations), [&](int k) {
+      sim, impact_rows, std::max(1, sim.model.velocity_iterations), [&](int k) {
         bool moved = false;
         for (std::int64_t blk = impact_rows[k] / kLanes; blk < impact_rows[k + 1] / kLanes; ++blk)
-          moved |= restitute_block(s, s.impact_blocks[blk], s.impact_iblocks[blk], threshold, beta, tol);
+          moved |= restitute_block(s, s.restitution.blocks[blk], s.restitution.impacts[blk], threshold, beta, tol);
         return moved;
       });
   // the impulses back to their rows, then every row's to its contact, over its warm start
   // (read by now), for the wall loads and the commit: a slab's rows hold a narrow range of
   // the contacts, so these writes stay close together (read through each contact's row,
   // the commit had jumped through the blocks)
-  s.impulse.resize(s.contacts.size());
+  s.contacts.impulse.resize(s.contacts.list.size());
   for_each_slab(sim, [&](int p) {
     for (std::int32_t i = impact_rows[p]; i < impact_rows[p + 1]; ++i) {
-      const std::int32_t row = s.impact_rows[i];
+      const std::int32_t row = s.restitution.rows[i];
       if (row < 0) continue;
-      const RowBlock& C = s.impact_blocks[i / kLanes];
-      RowBlock& B = s.blocks[row / kLanes];
+      const RowBlock& C = s.restitution.blocks[i / kLanes];
+      RowBlock& B = s.rows.blocks[row / kLanes];
       const std::int32_t l = i % kLanes, k = row % kLanes;
       B.lambda_n[k] = C.lambda_n[l], B.ltx[k] = C.ltx[l], B.lty[k] = C.lty[l], B.ltz[k] = C.ltz[l];
     }
-    const std::int32_t* contact = s.packed[static_cast<size_t>(slab_at_position(s, p))].data();
+    const std::int32_t* contact = s.partition.packed[static_cast<size_t>(slab_at_position(s.partition, p))].data();
     WarmStart padding;  // the padding lanes' impulses go here
     for (std::int64_t blk = rows[p] / kLanes; blk < rows[p + 1] / kLanes; ++blk) {
-      const RowBlock& B = s.blocks[blk];
+      const RowBlock& B = s.rows.blocks[blk];
       float* to[kLanes];
       for (int l = 0; l < kLanes; ++l) {
         const std::int32_t k = contact[blk * kLanes - rows[p] + l];
-        to[l] = reinterpret_cast<float*>(k >= 0 ? &s.impulse[k] : &padding);
+        to[l] = reinterpret_cast<float*>(k >= 0 ? &s.contacts.impulse[k] : &padding);
       }
       const F8 lanes[4] = {load8(B.lambda_n), load8(B.ltx), load8(B.lty), load8(B.ltz)};
       untranspose8x4(lanes, to);

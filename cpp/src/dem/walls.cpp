@@ -48,7 +48,8 @@
 #include <string>
 #include <vector>
 
-#include "step.h"
+#include "bits.h"
+#include "stages.h"
 
 namespace peclet::dem {
 
@@ -115,8 +116,8 @@ struct BlockGrid {
   float size, inv_size;
   std::int64_t dims[3];
 
-  BlockGrid(const Simulation& sim, float block_size) : lo(sim.domain_lo), size(block_size), inv_size(1.0f / size) {
-    const Vec3 ext = sim.domain_hi - sim.domain_lo;
+  BlockGrid(const Model& model, float block_size) : lo(model.domain_lo), size(block_size), inv_size(1.0f / size) {
+    const Vec3 ext = model.domain_hi - model.domain_lo;
     const float e[3] = {ext.x, ext.y, ext.z};
     for (int d = 0; d < 3; ++d)
       dims[d] = std::max<std::int64_t>(1, static_cast<std::int64_t>(std::ceil(static_cast<double>(e[d]) / size)));
@@ -151,9 +152,9 @@ struct BlockGrid {
   }
 };
 
-void size_scratch(const Simulation& sim, geom::EvalScratch& es) {
+void size_scratch(const Model& model, geom::EvalScratch& es) {
   int depth = 0;
-  for (const auto& part : sim.parts) depth = std::max(depth, part.program.value_depth());
+  for (const auto& part : model.parts) depth = std::max(depth, part.program.value_depth());
   es.values.resize(static_cast<size_t>(depth) + 1);
   es.grads.resize(static_cast<size_t>(depth) + 1);
   es.cutoffs.resize(static_cast<size_t>(depth) + 2);
@@ -166,34 +167,37 @@ inline float max_abs(Vec3 v) { return std::max(std::fabs(v.x), std::max(std::fab
 // cached at its block centres, stay the same; any size culls exactly. `still` gets a bit
 // for each cached part that has not moved since the last step.
 BlockGrid block_grid(Simulation& sim, std::uint8_t& still) {
-  auto& s = sim.s;
-  if (!(s.block_size >= 1.5f * s.cell && s.block_size <= 3.0f * s.cell)) s.block_size = kBlockCells * s.cell;
-  const BlockGrid grid(sim, s.block_size);
-  const bool same = grid.size == s.block_values_size && grid.lo.x == s.block_lo.x && grid.lo.y == s.block_lo.y &&
-                    grid.lo.z == s.block_lo.z && std::equal(grid.dims, grid.dims + 3, s.block_dims);
-  const size_t n_cached = std::min(sim.parts.size(), kCachedParts);
-  if (!same || s.block_placement.size() != n_cached) {
-    s.block_values_size = grid.size;
-    s.block_lo = grid.lo;
-    std::copy(grid.dims, grid.dims + 3, s.block_dims);
-    s.block_known.assign(static_cast<size_t>(grid.count()), 0);
-    s.block_values.resize(static_cast<size_t>(grid.count()) * n_cached);
-    s.block_placement.assign(n_cached, 0);
-    s.block_kept = 0;
+  auto& blocks = sim.scratch().wall_blocks;
+  const auto& parts = sim.model.parts;
+  const float cell = sim.scratch().grid.cell;
+  if (!(blocks.size >= 1.5f * cell && blocks.size <= 3.0f * cell)) blocks.size = kBlockCells * cell;
+  const BlockGrid grid(sim.model, blocks.size);
+  const bool same = grid.size == blocks.values_size && grid.lo.x == blocks.values_lo.x &&
+                    grid.lo.y == blocks.values_lo.y && grid.lo.z == blocks.values_lo.z &&
+                    std::equal(grid.dims, grid.dims + 3, blocks.values_dims);
+  const size_t n_cached = std::min(parts.size(), kCachedParts);
+  if (!same || blocks.placement.size() != n_cached) {
+    blocks.values_size = grid.size;
+    blocks.values_lo = grid.lo;
+    std::copy(grid.dims, grid.dims + 3, blocks.values_dims);
+    blocks.known.assign(static_cast<size_t>(grid.count()), 0);
+    blocks.values.resize(static_cast<size_t>(grid.count()) * n_cached);
+    blocks.placement.assign(n_cached, 0);
+    blocks.kept = 0;
   }
   // a part that moved forgets its values, and keeps new ones from the next step on if it
   // stays (one that moves every step, like an impeller, is never cached, and so has
   // nothing to forget)
   std::uint8_t moved = 0;
   for (size_t p = 0; p < n_cached; ++p)
-    if (s.block_placement[p] != sim.parts[p].placement) {
-      s.block_placement[p] = sim.parts[p].placement;
+    if (blocks.placement[p] != parts[p].placement) {
+      blocks.placement[p] = parts[p].placement;
       moved |= static_cast<std::uint8_t>(1u << p);
     }
-  if ((moved & s.block_kept) != 0)
-    for (auto& known : s.block_known) known &= static_cast<std::uint8_t>(~moved);
+  if ((moved & blocks.kept) != 0)
+    for (auto& known : blocks.known) known &= static_cast<std::uint8_t>(~moved);
   still = static_cast<std::uint8_t>(((1u << n_cached) - 1) & ~static_cast<unsigned>(moved));
-  s.block_kept = static_cast<std::uint8_t>((s.block_kept & ~moved) | still);
+  blocks.kept = static_cast<std::uint8_t>((blocks.kept & ~moved) | still);
   return grid;
 }
 
@@ -204,17 +208,18 @@ BlockGrid block_grid(Simulation& sim, std::uint8_t& still) {
 // broad phase runs it, serially, on a second thread beside its counting sort
 // (broad_phase.cpp).
 void bin_wall_blocks(Simulation& sim) {
-  auto& s = sim.s;
-  if (sim.parts.empty()) return;
-  const BlockGrid grid = block_grid(sim, s.block_still);
+  if (sim.model.parts.empty()) return;
+  const Scratch& s = sim.scratch();
+  auto& blocks = sim.scratch().wall_blocks;
+  const BlockGrid grid = block_grid(sim, blocks.still);
   const std::int64_t n = sim.size();
-  s.wall_block.resize(static_cast<size_t>(n));
-  s.wall_block_cutoff.assign(static_cast<size_t>(grid.count()), -INFINITY);
+  blocks.of_grain.resize(static_cast<size_t>(n));
+  blocks.cutoff.assign(static_cast<size_t>(grid.count()), -INFINITY);
   // through plain pointers (the vectors' own were reloaded after every store)
-  std::int64_t* block = s.wall_block.data();
-  const PointRadius* pos = s.pos.data();
-  const float* reach = s.reach.data();
-  float* cutoff = s.wall_block_cutoff.data();
+  std::int64_t* block = blocks.of_grain.data();
+  const PointRadius* pos = s.grains.pos.data();
+  const float* reach = s.grid.reach.data();
+  float* cutoff = blocks.cutoff.data();
   for (std::int64_t i = 0; i < n; ++i) {
     block[i] = grid.block_of(pos[i].x);
     if (block[i] >= 0) cutoff[block[i]] = std::max(cutoff[block[i]], pos[i].radius + reach[i]);
@@ -228,28 +233,29 @@ namespace {
 // read from, or kept in, the cache (exact, so it decides as the cutoff-evaluated value
 // would).
 void cull_blocks(Simulation& sim) {
-  auto& s = sim.s;
-  const std::uint8_t still = s.block_still;
-  const BlockGrid grid(sim, s.block_size);
+  auto& blocks = sim.scratch().wall_blocks;
+  const auto& parts = sim.model.parts;
+  const std::uint8_t still = blocks.still;
+  const BlockGrid grid(sim.model, blocks.size);
   const std::int64_t n_blocks = grid.count();
-  const size_t n_cached = s.block_placement.size();
-  s.wall_block_parts.resize(static_cast<size_t>(n_blocks));
-  const size_t n_parts = std::min(sim.parts.size(), kBlockParts);
+  const size_t n_cached = blocks.placement.size();
+  blocks.parts.resize(static_cast<size_t>(n_blocks));
+  const size_t n_parts = std::min(parts.size(), kBlockParts);
   std::vector<float> magnitude(n_parts);
-  for (size_t p = 0; p < n_parts; ++p) magnitude[p] = sim.parts[p].program.magnitude();
+  for (size_t p = 0; p < n_parts; ++p) magnitude[p] = parts[p].program.magnitude();
   const float half_diagonal = 0.5f * std::sqrt(3.0f) * grid.size;
   const float lo_scale = max_abs(grid.lo);
   parallel_blocks(sim.threads, n_blocks, kBlockChunk, [&](std::int64_t, std::int64_t lo, std::int64_t hi) {
     geom::EvalScratch es;
-    size_scratch(sim, es);
+    size_scratch(sim.model, es);
     BlockGrid::Coords xyz = grid.coords(lo);
     for (std::int64_t b = lo; b < hi; ++b, grid.next(xyz)) {
-      const float cut = s.wall_block_cutoff[b];
+      const float cut = blocks.cutoff[b];
       if (cut == -INFINITY) continue;
       const Vec3 c = grid.centre(xyz);
       std::uint64_t bits = 0;
       for (size_t p = 0; p < n_parts; ++p) {
-        const WallPart& part = sim.parts[p];
+        const WallPart& part = parts[p];
         if (part.program.all_leaves_exact()) {
           const float slack = kBlockSlack * (max_abs(c) + lo_scale + magnitude[p] + half_diagonal + cut);
           const float threshold = cut + half_diagonal + slack;
@@ -259,21 +265,21 @@ void cull_blocks(Simulation& sim) {
           const bool cached = p < n_cached && (still >> p & 1) != 0;
           const size_t at = static_cast<size_t>(b) * n_cached + p;
           float value;
-          if (cached && (s.block_known[b] >> p & 1)) {
-            value = s.block_values[at];
+          if (cached && (blocks.known[b] >> p & 1)) {
+            value = blocks.values[at];
           } else {
             Vec3 g;
             value = part.sign * part.program.evaluate(c, &g, part.sign > 0 && !cached ? threshold : INFINITY, es);
             if (cached) {
-              s.block_values[at] = value;
-              s.block_known[b] |= static_cast<std::uint8_t>(1u << p);
+              blocks.values[at] = value;
+              blocks.known[b] |= static_cast<std::uint8_t>(1u << p);
             }
           }
           if (value >= threshold) continue;  // no grain of the block reaches the part
         }
         bits |= std::uint64_t{1} << p;
       }
-      s.wall_block_parts[b] = bits;
+      blocks.parts[b] = bits;
     }
   });
 }
@@ -293,29 +299,30 @@ void gather_chunks(const ThreadPolicy& threads, std::vector<ContactPoint>& dst, 
 }  // namespace
 
 void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
-  auto& s = sim.s;
+  Scratch& s = sim.scratch();
+  const auto& parts = sim.model.parts;
   const std::int64_t n = sim.size();
   const std::int64_t n_chunks = (n + kWallChunk - 1) / kWallChunk;
   // per chunk, kept between steps (lists past the count keep their memory)
-  if (s.wall_chunks.size() < static_cast<size_t>(n_chunks)) s.wall_chunks.resize(static_cast<size_t>(n_chunks));
-  auto& chunks = s.wall_chunks;
+  auto& chunks = s.contacts.wall_chunks;
+  if (chunks.size() < static_cast<size_t>(n_chunks)) chunks.resize(static_cast<size_t>(n_chunks));
   std::vector<std::int64_t> bad_grain(static_cast<size_t>(std::max<std::int64_t>(n_chunks, 1)), -1);
   std::vector<std::int32_t> bad_part(bad_grain.size(), -1);
-  if (!sim.parts.empty()) {
+  if (!parts.empty()) {
     cull_blocks(sim);
     const std::uint64_t culled =  // a bit for each of the parts that blocks cull
-        sim.parts.size() >= kBlockParts ? ~std::uint64_t{0} : (std::uint64_t{1} << sim.parts.size()) - 1;
+        parts.size() >= kBlockParts ? ~std::uint64_t{0} : (std::uint64_t{1} << parts.size()) - 1;
     parallel_blocks(sim.threads, n, kWallChunk, [&](std::int64_t c, std::int64_t lo, std::int64_t hi) {
       auto& out = chunks[static_cast<size_t>(c)];
       out.clear();
       geom::EvalScratch es;
-      size_scratch(sim, es);
+      size_scratch(sim.model, es);
       for (std::int64_t i = lo; i < hi; ++i) {
-        const Vec3 xi = s.pos[i].x;
-        const float ri = s.pos[i].radius;
-        const float margin = s.reach[i];
+        const Vec3 xi = s.grains.pos[i].x;
+        const float ri = s.grains.pos[i].radius;
+        const float margin = s.grid.reach[i];
         const auto visit = [&](size_t p) {
-          const WallPart& part = sim.parts[p];
+          const WallPart& part = parts[p];
           const float cutoff = part.sign > 0 ? ri + margin : INFINITY;
           if (part.cull_by_box) {
             // a solid part whose box is out of reach: no contact (evaluate would say so too)
@@ -340,11 +347,11 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
           out.push_back({static_cast<std::int32_t>(i), -(1 + static_cast<std::int32_t>(p)), nrm, gap, ri, 0.0f});
         };
         // the block-culled parts that may be in reach, bit by bit, then any parts past them
-        const std::int64_t blk = s.wall_block[i];
-        for (std::uint64_t todo = (blk >= 0 ? s.wall_block_parts[blk] : ~std::uint64_t{0}) & culled; todo != 0;
+        const std::int64_t blk = s.wall_blocks.of_grain[i];
+        for (std::uint64_t todo = (blk >= 0 ? s.wall_blocks.parts[blk] : ~std::uint64_t{0}) & culled; todo != 0;
              todo &= todo - 1)
           visit(static_cast<size_t>(lowest_set_bit(todo)));
-        for (size_t p = kBlockParts; p < sim.parts.size(); ++p) visit(p);
+        for (size_t p = kBlockParts; p < parts.size(); ++p) visit(p);
       }
     });
   } else {
@@ -355,51 +362,52 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   for (size_t c = 1; c < bad_grain.size(); ++c)
     if (lowest_user_index(sim, bad_grain[bad], bad_grain[c]) != bad_grain[bad]) bad = c;
   if (bad_grain[bad] >= 0)
-    throw StepError("wall " + std::to_string(sim.parts[static_cast<size_t>(bad_part[bad])].wall) +
-                    " evaluates to NaN at grain " + std::to_string(sim.ids[bad_grain[bad]]) +
+    throw StepError("wall " + std::to_string(parts[static_cast<size_t>(bad_part[bad])].wall) +
+                    " evaluates to NaN at grain " + std::to_string(sim.state.ids[bad_grain[bad]]) +
                     " (extreme geometry for float32?); the state is unchanged");
-  gather_chunks(sim.threads, s.contacts, static_cast<size_t>(s.n_particle_contacts), chunks, n_chunks);
-  sim.stats.wall_contacts = static_cast<std::int64_t>(s.contacts.size()) - s.n_particle_contacts;
+  gather_chunks(sim.threads, s.contacts.list, static_cast<size_t>(s.contacts.n_pairs), chunks, n_chunks);
+  sim.stats.wall_contacts = static_cast<std::int64_t>(s.contacts.list.size()) - s.contacts.n_pairs;
 }
 
 // Blocks of wall contacts whose per-wall partial sums are combined in block order.
 constexpr std::int64_t kLoadBlock = 1024;
+// A partial sum per block and wall: the force, then the moment.
+constexpr size_t kLoadSums = 6;
 
 void accumulate_wall_loads(Simulation& sim, const StepContext& ctx) {
-  const auto& s = sim.s;
-  const size_t n_walls = sim.walls.size();
-  for (auto& wall : sim.walls) {
-    wall.force = {0.0, 0.0, 0.0};
-    wall.moment = {0.0, 0.0, 0.0};
-  }
+  Scratch& s = sim.scratch();
+  const size_t n_walls = sim.model.walls.size();
+  s.wall_loads.assign(n_walls, WallLoad{});
   if (n_walls == 0 || !ctx.dynamics) return;
   // the wall contacts, in canonical order
-  const std::int64_t first = s.n_particle_contacts;
-  const auto count = static_cast<std::int64_t>(s.contacts.size()) - first;
+  const std::int64_t first = s.contacts.n_pairs;
+  const auto count = static_cast<std::int64_t>(s.contacts.list.size()) - first;
   const std::int64_t n_blocks = (count + kLoadBlock - 1) / kLoadBlock;
-  std::vector<double> partial(static_cast<size_t>(n_blocks) * n_walls * 6, 0.0);
+  std::vector<double> partial(static_cast<size_t>(n_blocks) * n_walls * kLoadSums, 0.0);
   const float inv_dt = 1.0f / ctx.dt;
   parallel_blocks(sim.threads, count, kLoadBlock, [&](std::int64_t blk, std::int64_t lo, std::int64_t hi) {
-    double* acc = &partial[static_cast<size_t>(blk) * n_walls * 6];
+    double* acc = &partial[static_cast<size_t>(blk) * n_walls * kLoadSums];
     for (std::int64_t k = first + lo; k < first + hi; ++k) {
-      const ContactPoint& c = s.contacts[k];
-      const WarmStart& impulse = s.impulse[k];
-      const size_t wall = static_cast<size_t>(sim.parts[static_cast<size_t>(-1 - c.b)].wall);
+      const ContactPoint& c = s.contacts.list[k];
+      const WarmStart& impulse = s.contacts.impulse[k];
+      const size_t wall = static_cast<size_t>(sim.model.parts[static_cast<size_t>(-1 - c.b)].wall);
       // the impulse on the grain, reversed: what the grain exerts on the wall
       const Vec3 f = -inv_dt * (impulse.lambda_n * c.n + impulse.lambda_t);
-      const Vec3 p = sim.x[c.a] - c.ra * c.n;
+      const Vec3 p = sim.state.x[c.a] - c.ra * c.n;
       const Vec3 m = cross(p, f) - inv_dt * rolling_impulse(s, k);
-      double* a = acc + wall * 6;
-      a[0] += f.x; a[1] += f.y; a[2] += f.z;
-      a[3] += m.x; a[4] += m.y; a[5] += m.z;
+      double* force = acc + wall * kLoadSums;
+      double* moment = force + 3;
+      force[0] += f.x; force[1] += f.y; force[2] += f.z;
+      moment[0] += m.x; moment[1] += m.y; moment[2] += m.z;
     }
   });
   for (std::int64_t blk = 0; blk < n_blocks; ++blk)
     for (size_t wall = 0; wall < n_walls; ++wall) {
-      const double* a = &partial[(static_cast<size_t>(blk) * n_walls + wall) * 6];
+      const double* force = &partial[(static_cast<size_t>(blk) * n_walls + wall) * kLoadSums];
+      const double* moment = force + 3;
       for (int d = 0; d < 3; ++d) {
-        sim.walls[wall].force[d] += a[d];
-        sim.walls[wall].moment[d] += a[3 + d];
+        s.wall_loads[wall].force[d] += force[d];
+        s.wall_loads[wall].moment[d] += moment[d];
       }
     }
 }

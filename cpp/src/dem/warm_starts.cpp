@@ -17,26 +17,28 @@
 // (1.1 of 18.6 ms per stirring step at 1 thread, most of it waiting on memory). Only
 // rolling resistance goes back to the entry; the impulses are 16 bytes, which the row
 // build reads as one transpose (velocity_solver.cpp).
-#include "step.h"
+#include "bits.h"
+#include "stages.h"
 
 namespace peclet::dem {
 
 void match_warm_starts(Simulation& sim, const StepContext& ctx) {
-  auto& s = sim.s;
-  const auto n_contacts = static_cast<std::int64_t>(s.contacts.size());
+  auto& contacts = sim.scratch().contacts;
+  const auto n_contacts = static_cast<std::int64_t>(contacts.list.size());
   if (!warm_starts_apply(sim, ctx)) {
-    s.impulse.clear(), s.warm_entry.clear();
+    contacts.impulse.clear(), contacts.warm_entry.clear();
     return;
   }
-  s.impulse.resize(static_cast<size_t>(n_contacts));
-  s.warm_entry.resize(static_cast<size_t>(n_contacts));
-  // A grain's first kWarmGroup entries are tested at once (a padded group of lanes),
-  // without a branch on where the partner is: the loop's exit had missed about once a
-  // contact. The lowest hit is the first match, as the scan in order finds it.
-  constexpr int group = Simulation::kWarmGroup;
-  const std::int32_t* partners = sim.cache_partner.data();
+  contacts.impulse.resize(static_cast<size_t>(n_contacts));
+  contacts.warm_entry.resize(static_cast<size_t>(n_contacts));
+  // A grain's first kGroup entries are tested at once (a padded group of lanes), without
+  // a branch on where the partner is: the loop's exit had missed about once a contact.
+  // The lowest hit is the first match, as the scan in order finds it.
+  const WarmStartMemory& warm = sim.state.warm;
+  constexpr int group = WarmStartMemory::kGroup;
+  const std::int32_t* partners = warm.partner.data();
   const auto find = [&](std::int32_t grain, std::int32_t partner) {
-    const std::int32_t first = sim.cache_start[grain], count = sim.cache_start[grain + 1] - first;
+    const std::int32_t first = warm.start[grain], count = warm.start[grain + 1] - first;
     std::uint32_t hit = 0;
     for (int l = 0; l < group; ++l) hit |= std::uint32_t{partners[first + l] == partner} << l;
     if (count < group) hit &= (std::uint32_t{1} << count) - 1;
@@ -46,16 +48,16 @@ void match_warm_starts(Simulation& sim, const StepContext& ctx) {
     return std::int32_t{-1};
   };
   parallel_for(sim.threads, n_contacts, [&](std::int64_t k) {
-    const ContactPoint& c = s.contacts[k];
+    const ContactPoint& c = contacts.list[k];
     std::int32_t e = find(c.a, c.b);
     float orient = 1.0f;
     if (e < 0 && c.b >= 0) {  // kept under b, oriented for b
       e = find(c.b, c.a);
       orient = -1.0f;
     }
-    s.impulse[k] = e < 0 ? WarmStart{0.0f, Vec3{}}
-                         : WarmStart{sim.cache_impulse[e].lambda_n, orient * sim.cache_impulse[e].lambda_t};
-    s.warm_entry[k] = e;
+    contacts.impulse[k] =
+        e < 0 ? WarmStart{0.0f, Vec3{}} : WarmStart{warm.impulse[e].lambda_n, orient * warm.impulse[e].lambda_t};
+    contacts.warm_entry[k] = e;
   });
 }
 

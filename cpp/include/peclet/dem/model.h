@@ -1,0 +1,92 @@
+// SPDX-License-Identifier: MIT
+// The model: what the user set, which every step reads and no step writes.
+//
+// The domain and its periodic axes, gravity, the grains' radius scales, the material, the
+// solver's sweep counts, the default time step, and the walls: their trees, poses,
+// surface velocities and materials. A new setting of the physics (a material per grain
+// class, a contact model's parameters, a grain shape's description) is a field here, set
+// through the bindings and written by the checkpoint's model sections (checkpoint.cpp).
+//
+// Derived data is kept beside what it is derived from, and rebuilt from it, never
+// stored on its own: a wall keeps its tree as given (node_ints, node_reals, root,
+// invert) and, compiled from it, the whole tree (`full`, what wall_sdf evaluates) and its
+// parts (what the narrow phase evaluates, walls.cpp). Compilation is deterministic and a
+// pose is absolute, so add_wall() and set_wall_transform() on the stored tree and pose
+// rebuild exactly the same programs; that is how a checkpoint restores them.
+//
+// A step never writes the model. What a step finds out about the walls (the loads the
+// grains put on them) is a result of the step and lives with the step's results
+// (simulation.h).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "peclet/core/vec3.h"
+#include "peclet/geom/csg.h"
+
+namespace peclet::dem {
+
+struct Material {
+  float restitution = 0.0f;             // Newton normal restitution e in [0, 1]
+  float tangential_restitution = 0.0f;  // Walton beta in [0, 1]: colliding contacts only
+  float friction = 0.0f;                // Coulomb mu >= 0
+  float rolling_friction = 0.0f;        // rolling resistance mu_r >= 0 (dimensionless)
+};
+
+// One independent constraint of a wall: a subtree whose value, times `sign`, is a wall
+// SDF (positive where grains live). See walls.cpp for why walls are split.
+struct WallPart {
+  geom::CsgProgram program;
+  float sign = 1.0f;
+  std::int32_t wall = 0;
+  std::int64_t node = 0;  // the node of the wall's tree the part is rooted at
+  bool cull_by_box = false;  // solid, exact and bounded: its box distance bounds its value
+  std::uint64_t placement = 0;  // new whenever the part is made or moved: keys values cached of it
+};
+
+struct Wall {
+  std::vector<std::int32_t> node_ints;  // as given: kNodeInts per node (geom/csg.h)
+  std::vector<float> node_reals;        // kNodeReals per node
+  std::int64_t root = 0;
+  bool invert = false;
+  float restitution = 0.0f;
+  float friction = 0.0f;
+  Vec3 translation;
+  Quat rotation;
+  Vec3 lin_vel, ang_vel, center;  // the surface velocity lin + ang x (p - center)
+  geom::CsgProgram full;  // the whole tree, placed: what wall_sdf evaluates
+  std::int32_t first_part = 0, num_parts = 0;  // its parts in Model::parts
+};
+
+// Splits a wall into independent constraints (walls.cpp).
+std::vector<WallPart> split_wall(const Wall& wall, std::int32_t id);
+
+struct Model {
+  explicit Model(std::int64_t capacity) : capacity(capacity) {}
+
+  std::int64_t capacity;  // the most grains the simulation may hold
+  Vec3 domain_lo{-1e3f, -1e3f, -1e3f}, domain_hi{1e3f, 1e3f, 1e3f};
+  bool periodic[3] = {false, false, false};
+  Vec3 gravity;
+  float base_radius = 1.0f, global_scale = 1.0f;  // a grain's radius: base_radius * global_scale * its scale
+  Material material;
+  int position_iterations = 4, velocity_iterations = 4;  // sweeps of the two passes
+  float dt = 0.0f;  // set_dt: the default for run()
+  std::vector<Wall> walls;
+  std::vector<WallPart> parts;   // every wall's parts, wall after wall
+  std::uint64_t placements = 0;  // the last WallPart::placement handed out
+
+  float radius(float scale) const { return base_radius * global_scale * scale; }
+
+  // A wall from the user's node arrays (kNodeInts and kNodeReals per node), compiled and
+  // split into parts; returns its index. Throws geom::GeomError for a malformed tree.
+  std::int32_t add_wall(const std::int32_t* ints, const float* reals, std::int64_t n_nodes, std::int64_t root,
+                        bool invert, float restitution, float friction);
+  // Places the wall and its parts at pose (t, q), and gives its parts new placements.
+  void set_wall_transform(std::int32_t wall, Vec3 t, Quat q);
+  // The wall's SDF at p (positive where grains live), from the whole tree.
+  float wall_sdf(std::int32_t wall, Vec3 p, geom::EvalScratch& es) const;
+};
+
+}  // namespace peclet::dem

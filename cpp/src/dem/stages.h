@@ -1,0 +1,57 @@
+// SPDX-License-Identifier: MIT
+// The stages of one step, each a verb_noun function in its own file; step.cpp lists them
+// in order and runs them. A stage reads the model and the state, and works in the scratch
+// (scratch.h); only commit_step writes the state and the step's results.
+#pragma once
+
+#include <cstdint>
+
+#include "peclet/dem/simulation.h"
+#include "scratch.h"
+
+namespace peclet::dem {
+
+struct StepContext {
+  float dt;
+  bool dynamics;  // false for dt == 0: a relaxation step
+  float rest_threshold;  // below this approach speed a contact is resting: no restitution
+};
+
+void predict_velocities(Simulation& sim, const StepContext& ctx);      // integrate.cpp
+void build_cell_grid(Simulation& sim, const StepContext& ctx);         // broad_phase.cpp
+void find_particle_contacts(Simulation& sim, const StepContext& ctx);  // contacts.cpp
+void find_wall_contacts(Simulation& sim, const StepContext& ctx);      // walls.cpp
+void match_warm_starts(Simulation& sim, const StepContext& ctx);       // warm_starts.cpp
+void partition_contacts(Simulation& sim, const StepContext& ctx);      // partition.cpp
+void solve_velocities(Simulation& sim, const StepContext& ctx);        // velocity_solver.cpp
+void integrate_positions(Simulation& sim, const StepContext& ctx);     // integrate.cpp
+void solve_positions(Simulation& sim, const StepContext& ctx);         // position_solver.cpp
+void accumulate_wall_loads(Simulation& sim, const StepContext& ctx);   // walls.cpp
+void check_state(Simulation& sim, const StepContext& ctx);             // checks.cpp
+void commit_step(Simulation& sim, const StepContext& ctx);             // commit.cpp
+
+// Parts of the stages above that another stage runs.
+void partition_slabs(Simulation& sim);        // partition.cpp, from build_cell_grid
+void bin_wall_blocks(Simulation& sim);        // walls.cpp, from build_cell_grid
+float measure_overlap(const Simulation& sim);  // position_solver.cpp, from commit_step
+
+// Whether last step's impulses warm-start this step: a dynamic step after a dynamic step
+// whose memory is in this numbering (match_warm_starts fills the contacts' impulses with
+// warm starts then, and only then).
+inline bool warm_starts_apply(const Simulation& sim, const StepContext& ctx) {
+  const WarmStartMemory& warm = sim.state.warm;
+  return ctx.dynamics && warm.dt > 0.0f && warm.start.size() == static_cast<size_t>(sim.size()) + 1;
+}
+
+// The rolling-resistance impulse of contact k (zero when the step keeps no rolling rows).
+inline Vec3 rolling_impulse(const Scratch& s, std::int64_t k) {
+  return s.rows.rolling.empty() ? Vec3{} : s.rows.rolling[s.rows.contact_row[k]].lambda_r;
+}
+
+// Of two stored grains (-1: none), the one with the lower user index (i on a tie): errors
+// name the lowest user index involved, whatever the (spatial) storage order.
+inline std::int64_t lowest_user_index(const Simulation& sim, std::int64_t i, std::int64_t j) {
+  return j >= 0 && (i < 0 || sim.state.ids[j] < sim.state.ids[i]) ? j : i;
+}
+
+}  // namespace peclet::dem
