@@ -2,20 +2,22 @@
 // Checkpoints: a Simulation to bytes and back, so that a resumed run is bit-identical to
 // one that was never interrupted.
 //
-// What "everything" means. A step reads the model (domain, periodicity, gravity, radii,
-// material, iterations), the walls (their trees, pose and surface velocity), the grains
-// (x, v, w, q, inverse mass, scale, inverse inertia), the time and the warm-start memory
-// (last step's impulses per contact, and the dt they were accumulated over, which scales
-// them). All of it is written. Derived data is not: compiled wall programs and
-// wall parts are rebuilt by add_wall() from the stored trees and placed with the stored
-// pose, which reproduces them exactly (compilation is deterministic and placement is
-// absolute). Per-step scratch is rebuilt by the next step. The thread count is not state
-// (results are bit-identical at every count), so a loaded simulation takes the loading
-// process's default. The last step's wall loads, max_overlap and the step counter are
-// diagnostics of the committed state and are restored too, so get_wall_force() and
-// max_overlap() read the same before and after a save/load round trip. The solver's
-// per-step statistics (contact counts, partition sizes) are not: they describe the next
-// step once it has run, and leaving them out keeps this file independent of them.
+// A checkpoint is the model and the state (simulation.h), and the results of the last
+// step. The model (model.h) is what a step reads: domain, periodicity, gravity, radii,
+// material, iterations, and the walls (their trees, pose and surface velocity). The state
+// (state.h) is what a step evolves: the grains (x, v, w, q, inverse mass, scale, inverse
+// inertia, user indices), the time and the warm-start memory (last step's impulses per
+// contact, and the dt they were accumulated over, which scales them). All of it is
+// written. Derived data is not: compiled wall programs and wall parts are rebuilt by
+// add_wall() from the stored trees and placed with the stored pose, which reproduces
+// them exactly (compilation is deterministic and placement is absolute). The scratch is
+// rebuilt by the next step. The thread count is not state (results are bit-identical at
+// every count), so a loaded simulation takes the loading process's default. The last
+// step's results (wall loads, max_overlap) and the step counter are restored too, so
+// get_wall_force() and max_overlap() read the same before and after a save/load round
+// trip. The solver's per-step statistics (contact counts, partition sizes) are not: they
+// describe the next step once it has run, and leaving them out keeps this file
+// independent of them.
 //
 // Format (version 3), little-endian, no padding:
 //
@@ -23,8 +25,9 @@
 //           mangling), u32 version, u32 byte-order mark 0x0A0B0C0D, u64 payload size,
 //           u64 checksum of the payload (FNV-1a, 64-bit)
 //   payload sections in a fixed order, each: 4-byte tag, u64 byte length, bytes:
-//           MODL model settings; WALL one per wall; GRNS grains, in storage order with
-//           their user indices; WARM warm-start memory; DIAG diagnostics
+//           MODL model settings; WALL one per wall, ending with its last loads; GRNS
+//           grains, in storage order with their user indices; WARM warm-start memory;
+//           DIAG the last step's largest overlap and the step counter
 //
 // Version 1 files (before spatial storage, so without user indices) load with every grain
 // stored at its user index. Version 2 files kept each pair's warm start under its smaller
@@ -41,15 +44,19 @@
 // throws CheckpointError (ValueError) naming what is wrong: a corrupt, truncated or foreign
 // file never becomes a half-built simulation.
 //
-// Adding state to Simulation that a step reads? Write it here, bump kCheckpointVersion,
-// and tests/toolkit/test_checkpoint.py's resume test will say whether you caught it all.
+// A new field of the Model or the State? Write it in write_model or write_state and read
+// it back in read_model or read_state, bump kCheckpointVersion (keeping the older versions
+// readable), and tests/toolkit/test_checkpoint.py's resume test will say whether you
+// caught it all.
 #include "peclet/dem/checkpoint.h"
 
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <string>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace peclet::dem {
@@ -185,26 +192,27 @@ class Reader {
   std::string tag_;
 };
 
-}  // namespace
+// ---- writing: the model, then the state, then the last step's results ----
 
-std::string save_checkpoint(const Simulation& sim) {
-  Writer w;
-
+// MODL: the settings; then a WALL section per wall: its tree as given, its material,
+// pose and surface velocity, and (format 3 keeps them there) its loads of the last step.
+void write_model(Writer& w, const Model& model, const StepResults& results) {
   w.begin("MODL");
-  w.put(sim.model.capacity);
-  w.put(sim.model.domain_lo), w.put(sim.model.domain_hi);
-  for (bool p : sim.model.periodic) w.put(static_cast<std::uint8_t>(p));
-  w.put(sim.model.gravity);
-  w.put(sim.model.base_radius), w.put(sim.model.global_scale);
-  w.put(sim.model.material.restitution), w.put(sim.model.material.tangential_restitution);
-  w.put(sim.model.material.friction), w.put(sim.model.material.rolling_friction);
-  w.put(static_cast<std::int32_t>(sim.model.position_iterations));
-  w.put(static_cast<std::int32_t>(sim.model.velocity_iterations));
-  w.put(sim.model.dt);
-  w.put(static_cast<std::uint64_t>(sim.model.walls.size()));
+  w.put(model.capacity);
+  w.put(model.domain_lo), w.put(model.domain_hi);
+  for (bool p : model.periodic) w.put(static_cast<std::uint8_t>(p));
+  w.put(model.gravity);
+  w.put(model.base_radius), w.put(model.global_scale);
+  w.put(model.material.restitution), w.put(model.material.tangential_restitution);
+  w.put(model.material.friction), w.put(model.material.rolling_friction);
+  w.put(static_cast<std::int32_t>(model.position_iterations));
+  w.put(static_cast<std::int32_t>(model.velocity_iterations));
+  w.put(model.dt);
+  w.put(static_cast<std::uint64_t>(model.walls.size()));
   w.end();
 
-  for (const Wall& wall : sim.model.walls) {
+  for (size_t k = 0; k < model.walls.size(); ++k) {
+    const Wall& wall = model.walls[k];
     w.begin("WALL");
     w.put_array(wall.node_ints);
     w.put_array(wall.node_reals);
@@ -213,38 +221,48 @@ std::string save_checkpoint(const Simulation& sim) {
     w.put(wall.restitution), w.put(wall.friction);
     w.put(wall.translation), w.put(wall.rotation);
     w.put(wall.lin_vel), w.put(wall.ang_vel), w.put(wall.center);
-    const WallLoad& load = sim.results.wall_loads[static_cast<size_t>(&wall - sim.model.walls.data())];
+    const WallLoad& load = results.wall_loads[k];
     for (double f : load.force) w.put(f);
     for (double m : load.moment) w.put(m);
     w.end();
   }
+}
 
+// GRNS: the time and the grains in storage order with their user indices; WARM: the
+// warm-start memory.
+void write_state(Writer& w, const State& state) {
   w.begin("GRNS");
-  w.put(sim.state.time);
-  w.put_array(sim.state.x), w.put_array(sim.state.v), w.put_array(sim.state.w), w.put_array(sim.state.q);
-  w.put_array(sim.state.inv_mass), w.put_array(sim.state.scale), w.put_array(sim.state.inv_inertia);
-  w.put_array(sim.state.ids);
+  w.put(state.time);
+  w.put_array(state.x), w.put_array(state.v), w.put_array(state.w), w.put_array(state.q);
+  w.put_array(state.inv_mass), w.put_array(state.scale), w.put_array(state.inv_inertia);
+  w.put_array(state.ids);
   w.end();
 
+  const WarmStartMemory& warm = state.warm;
   w.begin("WARM");
-  w.put(sim.state.warm.dt);
-  w.put_array(sim.state.warm.start);
-  w.put(static_cast<std::uint64_t>(sim.state.warm.impulse.size()));
+  w.put(warm.dt);
+  w.put_array(warm.start);
+  w.put(static_cast<std::uint64_t>(warm.entries()));
   // each entry as its key (the partner), its normal and tangential impulses and its
   // rolling impulse, zero when the memory keeps none
-  for (size_t i = 0; i < sim.state.warm.impulse.size(); ++i) {
-    const WarmStart& f = sim.state.warm.impulse[i];
-    w.put(sim.state.warm.partner[i]), w.put(f.lambda_n), w.put(f.lambda_t);
-    w.put(sim.state.warm.rolling_of(static_cast<std::int32_t>(i)));
+  for (size_t i = 0; i < warm.entries(); ++i) {
+    const WarmStart& f = warm.impulse[i];
+    w.put(warm.partner[i]), w.put(f.lambda_n), w.put(f.lambda_t);
+    w.put(warm.rolling_of(static_cast<std::int32_t>(i)));
   }
   w.end();
+}
 
+// DIAG: the largest overlap of the last step and the step counter.
+void write_diagnostics(Writer& w, const Simulation& sim) {
   w.begin("DIAG");
   w.put(sim.results.max_overlap);
   w.put(sim.stats.steps);
   w.end();
+}
 
-  const std::string& payload = w.bytes();
+// The header before the payload: magic, version, byte order, size, checksum.
+std::string with_header(const std::string& payload) {
   std::string out;
   out.reserve(kHeaderSize + payload.size());
   out.append(kMagic, 8);
@@ -261,7 +279,17 @@ std::string save_checkpoint(const Simulation& sim) {
   return out;
 }
 
-std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) {
+// ---- reading: each section checked as it is read ----
+
+struct Payload {
+  std::uint32_t version;
+  const char* data;
+  std::size_t size;
+};
+
+// The payload of a checkpoint whose header is sound: signature, byte order, a version
+// this build reads, the promised size and the checksum.
+Payload read_header(const char* data, std::size_t size) {
   Reader head(data, size);
   if (size < 8 || std::memcmp(data, kMagic, 8) != 0)
     head.fail("it does not start with the peclet checkpoint signature (a foreign file?)");
@@ -284,135 +312,199 @@ std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) 
     head.fail(std::to_string(have - payload_size) + " bytes follow the end of the checkpoint");
   const char* payload = data + kHeaderSize;
   if (fnv1a64(payload, payload_size) != checksum) head.fail("checksum mismatch: the file is corrupt");
+  return {version, payload, static_cast<std::size_t>(payload_size)};
+}
 
-  Reader r(payload, static_cast<std::size_t>(payload_size));
+// MODL after the capacity: the settings; returns the number of walls that follow.
+std::uint64_t read_settings(Reader& m, Model& model) {
+  model.domain_lo = m.vec();
+  model.domain_hi = m.vec();
+  for (bool& p : model.periodic) p = m.get<std::uint8_t>() != 0;
+  model.gravity = m.vec();
+  model.base_radius = m.get<float>();
+  model.global_scale = m.get<float>();
+  model.material.restitution = m.get<float>();
+  model.material.tangential_restitution = m.get<float>();
+  model.material.friction = m.get<float>();
+  model.material.rolling_friction = m.get<float>();
+  model.position_iterations = m.get<std::int32_t>();
+  model.velocity_iterations = m.get<std::int32_t>();
+  model.dt = m.get<float>();
+  return m.get<std::uint64_t>();
+}
 
+// One WALL section: the wall added from its tree (which rebuilds its compiled programs
+// and parts), placed at its pose, with its surface velocity and its last loads.
+void read_wall(Reader& s, Simulation& sim) {
+  const auto ints = s.array<std::int32_t>("node_ints");
+  const auto reals = s.array<float>("node_reals");
+  if (ints.size() % geom::kNodeInts != 0 || reals.size() != geom::kNodeReals * (ints.size() / geom::kNodeInts))
+    s.fail("node arrays of inconsistent lengths");
+  const auto root = s.get<std::int64_t>();
+  const bool invert = s.get<std::uint8_t>() != 0;
+  const float e = s.get<float>(), mu = s.get<float>();
+  const auto n_nodes = static_cast<std::int64_t>(ints.size() / geom::kNodeInts);
+  std::int32_t id;
+  try {
+    id = sim.add_wall(ints.data(), reals.data(), n_nodes, root, invert, e, mu);
+  } catch (const std::invalid_argument& err) {
+    s.fail(std::string("wall tree does not compile: ") + err.what());
+  }
+  const Vec3 t = s.vec();
+  const Quat q = s.quat();
+  sim.model.set_wall_transform(id, t, q);
+  Wall& wall = sim.model.walls[static_cast<std::size_t>(id)];
+  wall.lin_vel = s.vec();
+  wall.ang_vel = s.vec();
+  wall.center = s.vec();
+  WallLoad& load = sim.results.wall_loads[static_cast<std::size_t>(id)];
+  for (double& f : load.force) f = s.get<double>();
+  for (double& mo : load.moment) mo = s.get<double>();
+}
+
+// MODL and the WALL sections: a simulation of the stored capacity with the stored model.
+std::unique_ptr<Simulation> read_model(Reader& r) {
   Reader m = r.section("MODL");
   const auto capacity = m.get<std::int64_t>();
   if (capacity <= 0) m.fail("capacity " + std::to_string(capacity));
   auto sim = std::make_unique<Simulation>(capacity);
-  sim->model.domain_lo = m.vec();
-  sim->model.domain_hi = m.vec();
-  for (bool& p : sim->model.periodic) p = m.get<std::uint8_t>() != 0;
-  sim->model.gravity = m.vec();
-  sim->model.base_radius = m.get<float>();
-  sim->model.global_scale = m.get<float>();
-  sim->model.material.restitution = m.get<float>();
-  sim->model.material.tangential_restitution = m.get<float>();
-  sim->model.material.friction = m.get<float>();
-  sim->model.material.rolling_friction = m.get<float>();
-  sim->model.position_iterations = m.get<std::int32_t>();
-  sim->model.velocity_iterations = m.get<std::int32_t>();
-  sim->model.dt = m.get<float>();
-  const auto n_walls = m.get<std::uint64_t>();
+  const std::uint64_t n_walls = read_settings(m, sim->model);
   m.finish();
-
   for (std::uint64_t k = 0; k < n_walls; ++k) {
     Reader s = r.section("WALL");
-    const auto ints = s.array<std::int32_t>("node_ints");
-    const auto reals = s.array<float>("node_reals");
-    if (ints.size() % geom::kNodeInts != 0 || reals.size() != geom::kNodeReals * (ints.size() / geom::kNodeInts))
-      s.fail("node arrays of inconsistent lengths");
-    const auto root = s.get<std::int64_t>();
-    const bool invert = s.get<std::uint8_t>() != 0;
-    const float e = s.get<float>(), mu = s.get<float>();
-    const auto n_nodes = static_cast<std::int64_t>(ints.size() / geom::kNodeInts);
-    std::int32_t id;
-    try {
-      id = sim->add_wall(ints.data(), reals.data(), n_nodes, root, invert, e, mu);
-    } catch (const std::invalid_argument& err) {
-      s.fail(std::string("wall tree does not compile: ") + err.what());
-    }
-    const Vec3 t = s.vec();
-    const Quat q = s.quat();
-    sim->model.set_wall_transform(id, t, q);
-    Wall& wall = sim->model.walls[static_cast<std::size_t>(id)];
-    wall.lin_vel = s.vec();
-    wall.ang_vel = s.vec();
-    wall.center = s.vec();
-    WallLoad& load = sim->results.wall_loads[static_cast<std::size_t>(id)];
-    for (double& f : load.force) f = s.get<double>();
-    for (double& mo : load.moment) mo = s.get<double>();
+    read_wall(s, *sim);
     s.finish();
   }
+  return sim;
+}
 
-  Reader g = r.section("GRNS");
+void check_user_indices(const Reader& g, const std::vector<std::int32_t>& ids, std::int64_t n) {
+  if (ids.size() != static_cast<std::size_t>(n)) g.fail("per-grain arrays of different lengths");
+  std::vector<char> seen(static_cast<std::size_t>(n), 0);
+  for (const std::int32_t id : ids) {
+    if (id < 0 || id >= n || seen[static_cast<std::size_t>(id)]) g.fail("the user indices are not a permutation");
+    seen[static_cast<std::size_t>(id)] = 1;
+  }
+}
+
+// GRNS: the time and the grains. Version 1 stored no user indices: every grain is stored
+// at its user index.
+void read_grains(Reader& g, std::uint32_t version, Simulation& sim) {
   const double time = g.get<double>();
   auto x = g.vec_array("positions");
   const auto n = static_cast<std::int64_t>(x.size());
-  if (n > capacity) g.fail(std::to_string(n) + " grains exceed the stored capacity " + std::to_string(capacity));
-  sim->resize(n);
-  sim->state.x = std::move(x);
-  sim->state.v = g.vec_array("velocities");
-  sim->state.w = g.vec_array("angular velocities");
-  sim->state.q = g.quat_array("orientations");
-  sim->state.inv_mass = g.array<float>("inv_mass");
-  sim->state.scale = g.array<float>("scale");
-  sim->state.inv_inertia = g.array<float>("inv_inertia");
+  if (n > sim.model.capacity)
+    g.fail(std::to_string(n) + " grains exceed the stored capacity " + std::to_string(sim.model.capacity));
+  sim.resize(n);
+  State& state = sim.state;
+  state.x = std::move(x);
+  state.v = g.vec_array("velocities");
+  state.w = g.vec_array("angular velocities");
+  state.q = g.quat_array("orientations");
+  state.inv_mass = g.array<float>("inv_mass");
+  state.scale = g.array<float>("scale");
+  state.inv_inertia = g.array<float>("inv_inertia");
   if (version >= 2) {
-    sim->state.ids = g.array<std::int32_t>("user indices");
-    if (sim->state.ids.size() != static_cast<std::size_t>(n)) g.fail("per-grain arrays of different lengths");
-    std::vector<char> seen(static_cast<std::size_t>(n), 0);
-    for (const std::int32_t id : sim->state.ids) {
-      if (id < 0 || id >= n || seen[static_cast<std::size_t>(id)]) g.fail("the user indices are not a permutation");
-      seen[static_cast<std::size_t>(id)] = 1;
-    }
+    state.ids = g.array<std::int32_t>("user indices");
+    check_user_indices(g, state.ids, n);
   }
   g.finish();
   const auto un = static_cast<std::size_t>(n);
-  if (sim->state.v.size() != un || sim->state.w.size() != un || sim->state.q.size() != un || sim->state.inv_mass.size() != un ||
-      sim->state.scale.size() != un || (!sim->state.inv_inertia.empty() && sim->state.inv_inertia.size() != un))
+  if (state.v.size() != un || state.w.size() != un || state.q.size() != un || state.inv_mass.size() != un ||
+      state.scale.size() != un || (!state.inv_inertia.empty() && state.inv_inertia.size() != un))
     g.fail("per-grain arrays of different lengths");
-  sim->state.time = time;
+  state.time = time;
+}
 
-  Reader c = r.section("WARM");
-  sim->state.warm.dt = c.get<float>();
-  if (!(std::isfinite(sim->state.warm.dt) && sim->state.warm.dt >= 0.0f))
-    c.fail("warm-start time step " + std::to_string(sim->state.warm.dt) + " is not a finite number >= 0");
-  sim->state.warm.start = c.array<std::int32_t>("warm-start rows");
-  const auto n_cache = c.count(32, "warm-start entries");
-  sim->state.warm.size_entries(static_cast<std::size_t>(n_cache));
-  sim->state.warm.rolling.resize(static_cast<std::size_t>(n_cache));
-  const auto n_parts = static_cast<std::int64_t>(sim->model.parts.size());
-  for (size_t i = 0; i < sim->state.warm.impulse.size(); ++i) {
-    std::int32_t& key = sim->state.warm.partner[i];
-    float& lambda_n = sim->state.warm.impulse[i].lambda_n;
-    Vec3& lambda_t = sim->state.warm.impulse[i].lambda_t;
+inline bool finite(Vec3 a) { return std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z); }
+
+// The entries of the WARM section, each checked as a step leaves it: a key that names a
+// grain or a wall part, finite impulses, the normal one >= 0.
+void read_warm_entries(Reader& c, WarmStartMemory& warm, std::uint64_t n_entries, std::int64_t n_grains,
+                       std::int64_t n_parts) {
+  warm.size_entries(static_cast<std::size_t>(n_entries));
+  warm.rolling.resize(static_cast<std::size_t>(n_entries));
+  for (size_t i = 0; i < warm.entries(); ++i) {
+    std::int32_t& key = warm.partner[i];
+    float& lambda_n = warm.impulse[i].lambda_n;
+    Vec3& lambda_t = warm.impulse[i].lambda_t;
     key = c.get<std::int32_t>();
     lambda_n = c.get<float>();
     lambda_t = c.vec();
-    sim->state.warm.rolling[i] = c.vec();
-    const bool ok = key >= 0 ? key < n : -static_cast<std::int64_t>(key) - 1 < n_parts;
+    warm.rolling[i] = c.vec();
+    const bool ok = key >= 0 ? key < n_grains : -static_cast<std::int64_t>(key) - 1 < n_parts;
     if (!ok) c.fail("warm-start key " + std::to_string(key) + " names no grain or wall part");
-    const Vec3 lambda_r = sim->state.warm.rolling[i];
-    const bool finite = std::isfinite(lambda_n) && std::isfinite(lambda_t.x) && std::isfinite(lambda_t.y) &&
-                        std::isfinite(lambda_t.z) && std::isfinite(lambda_r.x) && std::isfinite(lambda_r.y) &&
-                        std::isfinite(lambda_r.z);
-    if (!finite) c.fail("warm-start entry " + std::to_string(i) + " holds a non-finite impulse");
+    if (!(std::isfinite(lambda_n) && finite(lambda_t) && finite(warm.rolling[i])))
+      c.fail("warm-start entry " + std::to_string(i) + " holds a non-finite impulse");
     if (lambda_n < 0.0f)
       c.fail("warm-start entry " + std::to_string(i) + " holds a negative normal impulse " + std::to_string(lambda_n));
   }
   // only +0 (what a memory without rolling impulses writes): kept as the empty array,
   // which writes back the same bytes
   const auto plus_zero = [](float v) { return v == 0.0f && !std::signbit(v); };
-  if (std::all_of(sim->state.warm.rolling.begin(), sim->state.warm.rolling.end(),
+  if (std::all_of(warm.rolling.begin(), warm.rolling.end(),
                   [&](Vec3 r) { return plus_zero(r.x) && plus_zero(r.y) && plus_zero(r.z); }))
-    sim->state.warm.rolling.clear();
-  c.finish();
-  const auto& cs = sim->state.warm.start;
-  if (!cs.empty()) {
-    if (cs.size() != un + 1 || cs.front() != 0 || static_cast<std::uint64_t>(cs.back()) != n_cache)
-      c.fail("warm-start rows do not match the grains and entries");
-    for (std::size_t i = 0; i < un; ++i)
-      if (cs[i] > cs[i + 1]) c.fail("warm-start rows are not monotone");
-  } else if (n_cache != 0) {
-    c.fail("warm-start entries without rows");
-  }
+    warm.rolling.clear();
+}
 
+// The memory's rows: none, or one per grain, monotone, from 0 to the number of entries.
+void check_warm_rows(const Reader& c, const std::vector<std::int32_t>& start, std::size_t n_grains,
+                     std::uint64_t n_entries) {
+  if (start.empty()) {
+    if (n_entries != 0) c.fail("warm-start entries without rows");
+    return;
+  }
+  if (start.size() != n_grains + 1 || start.front() != 0 || static_cast<std::uint64_t>(start.back()) != n_entries)
+    c.fail("warm-start rows do not match the grains and entries");
+  for (std::size_t i = 0; i < n_grains; ++i)
+    if (start[i] > start[i + 1]) c.fail("warm-start rows are not monotone");
+}
+
+// WARM: the warm-start memory of the grains just read.
+void read_warm_memory(Reader& c, Simulation& sim) {
+  WarmStartMemory& warm = sim.state.warm;
+  warm.dt = c.get<float>();
+  if (!(std::isfinite(warm.dt) && warm.dt >= 0.0f))
+    c.fail("warm-start time step " + std::to_string(warm.dt) + " is not a finite number >= 0");
+  warm.start = c.array<std::int32_t>("warm-start rows");
+  const auto n_entries = c.count(32, "warm-start entries");
+  read_warm_entries(c, warm, n_entries, sim.size(), static_cast<std::int64_t>(sim.model.parts.size()));
+  c.finish();
+  check_warm_rows(c, warm.start, static_cast<std::size_t>(sim.size()), n_entries);
+}
+
+// GRNS and WARM.
+void read_state(Reader& r, std::uint32_t version, Simulation& sim) {
+  Reader g = r.section("GRNS");
+  read_grains(g, version, sim);
+  Reader c = r.section("WARM");
+  read_warm_memory(c, sim);
+}
+
+// DIAG.
+void read_diagnostics(Reader& r, Simulation& sim) {
   Reader d = r.section("DIAG");
-  sim->results.max_overlap = d.get<float>();
-  sim->stats.steps = d.get<std::int64_t>();
+  sim.results.max_overlap = d.get<float>();
+  sim.stats.steps = d.get<std::int64_t>();
   d.finish();
+}
+
+}  // namespace
+
+std::string save_checkpoint(const Simulation& sim) {
+  Writer w;
+  write_model(w, sim.model, sim.results);
+  write_state(w, sim.state);
+  write_diagnostics(w, sim);
+  return with_header(w.bytes());
+}
+
+std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) {
+  const Payload payload = read_header(data, size);
+  Reader r(payload.data, payload.size);
+  std::unique_ptr<Simulation> sim = read_model(r);
+  read_state(r, payload.version, *sim);
+  read_diagnostics(r, *sim);
   r.finish();
   return sim;
 }
