@@ -64,7 +64,7 @@ inline int offset_cell(int c, int o, int dim, bool periodic) {
 // The grains' sorted copies, as the search reads them; padded: a group of kGroup slots
 // may be read from any slot below the end.
 struct Candidates {
-  const Simulation& sim;
+  const Model& model;
   const std::int32_t* sorted;
   const float *x, *y, *z, *radius, *reach;
   bool any_periodic;
@@ -136,8 +136,8 @@ class ChunkFilter {
 #if defined(__AVX2__)
     // eight slots at once; the same float operations per lane
     const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
-    const Vec3 ext = c_.sim.model.domain_hi - c_.sim.model.domain_lo;
-    const bool wrap_x = c_.sim.model.periodic[0], wrap_y = c_.sim.model.periodic[1], wrap_z = c_.sim.model.periodic[2];
+    const Vec3 ext = c_.model.domain_hi - c_.model.domain_lo;
+    const bool wrap_x = c_.model.periodic[0], wrap_y = c_.model.periodic[1], wrap_z = c_.model.periodic[2];
     const __m256 ax = _mm256_set1_ps(xa_.x), ay = _mm256_set1_ps(xa_.y), az = _mm256_set1_ps(xa_.z);
     const __m256 ra = _mm256_set1_ps(ra_), ma = _mm256_set1_ps(ma_);
     for (std::int32_t j = j0; j < j1; j += 8) {
@@ -164,8 +164,8 @@ class ChunkFilter {
     const float *xs = c_.x, *ys = c_.y, *zs = c_.z, *radius = c_.radius;
     const __m128 ax = _mm_set1_ps(xa_.x), ay = _mm_set1_ps(xa_.y), az = _mm_set1_ps(xa_.z);
     const __m128 ra = _mm_set1_ps(ra_), ma = _mm_set1_ps(ma_);
-    const Vec3 ext = c_.sim.model.domain_hi - c_.sim.model.domain_lo;
-    const bool wrap_x = c_.sim.model.periodic[0], wrap_y = c_.sim.model.periodic[1], wrap_z = c_.sim.model.periodic[2];
+    const Vec3 ext = c_.model.domain_hi - c_.model.domain_lo;
+    const bool wrap_x = c_.model.periodic[0], wrap_y = c_.model.periodic[1], wrap_z = c_.model.periodic[2];
     for (std::int32_t j = j0; j < j1; j += 4) {
       const __m128 x = _mm_loadu_ps(xs + j), y = _mm_loadu_ps(ys + j), z = _mm_loadu_ps(zs + j);
       const __m128 r = _mm_loadu_ps(radius + j);
@@ -187,7 +187,7 @@ class ChunkFilter {
 #else
     for (std::int32_t j = j0; j < j1; ++j) {
       Vec3 d = xa_ - c_.at(j);
-      if (Periodic) d = minimum_image(c_.sim.model, d);
+      if (Periodic) d = minimum_image(c_.model, d);
       const float reach_ab = ra_ + c_.radius[j] + ma_ + reach[j];
       if (!(dot(d, d) >= reach_ab * reach_ab)) groups[n++] = {j, 1u}, ++contacts;
     }
@@ -205,157 +205,218 @@ class ChunkFilter {
   }();
 };
 
+// The slot ranges of a cell's neighbour cells that a grain of the cell filters: the half
+// stencil (see the essay) or, on a grid where it would meet a cell twice, the full one.
+// Adjacent cells join into one contiguous range. Recomputed when the visited cell changes.
+class NeighbourRanges {
+ public:
+  NeighbourRanges(const Model& model, const Scratch::Grid& grid)
+      : dims_(grid.dims), periodic_(model.periodic), cell_start_(grid.cell_start.data()),
+        half_(uses_half_stencil(model, grid.dims)), row_stride_(grid.dims[0]),
+        layer_stride_(static_cast<std::int64_t>(grid.dims[0]) * grid.dims[1]) {}
+
+  bool half() const { return half_; }
+  int count() const { return n_; }
+  std::int32_t lo(int k) const { return lo_[k]; }
+  std::int32_t hi(int k) const { return hi_[k]; }
+
+  // The ranges of `cell`'s neighbours.
+  void move_to(std::int32_t cell) {
+    locate(cell);
+    n_ = 0;
+    const bool interior = cx_ >= 1 && cx_ + 1 < dims_[0] && cy_ >= 1 && cy_ + 1 < dims_[1] && cz_ + 1 < dims_[2];
+    if (half_ && interior) add_half_interior(cell);
+    else if (half_) add_half_at_faces();
+    else add_full();
+  }
+
+ private:
+  const int* dims_;
+  const bool* periodic_;
+  const std::int32_t* cell_start_;
+  bool half_;
+  std::int64_t row_stride_, layer_stride_;
+  std::int32_t lo_[27], hi_[27];
+  int n_ = 0;
+  // the current cell's coordinates, and the first cell of its row
+  std::int32_t row_first_ = -1;
+  int cx_ = 0, cy_ = 0, cz_ = 0;
+
+  // A cell of the same row as the last needs no division (an occupied row holds a dozen
+  // occupied cells, and the three divisions weigh on the filter).
+  void locate(std::int32_t cell) {
+    if (row_first_ >= 0 && cell - row_first_ < dims_[0]) {
+      cx_ = cell - row_first_;
+      return;
+    }
+    const std::int32_t row = cell / dims_[0];
+    cx_ = cell - row * dims_[0];
+    cy_ = row % dims_[1];
+    cz_ = row / dims_[1];
+    row_first_ = cell - cx_;
+  }
+  std::int64_t cell_index(int x, int y, int z) const {
+    return x + static_cast<std::int64_t>(dims_[0]) * (y + static_cast<std::int64_t>(dims_[1]) * z);
+  }
+  // cell (x, y, z), -1 on an axis for none
+  void add_cell(int x, int y, int z) {
+    if (x < 0 || y < 0 || z < 0) return;
+    const std::int64_t c = cell_index(x, y, z);
+    const std::int32_t b0 = cell_start_[c], b1 = cell_start_[c + 1];
+    if (b0 == b1) return;
+    if (n_ > 0 && hi_[n_ - 1] == b0) {
+      hi_[n_ - 1] = b1;  // adjacent cells: one contiguous range
+    } else {
+      lo_[n_] = b0;
+      hi_[n_++] = b1;
+    }
+  }
+  // the cells [c0, c1) of one row, a contiguous run of slots
+  void add_run(std::int64_t c0, std::int64_t c1) {
+    const std::int32_t b0 = cell_start_[c0], b1 = cell_start_[c1];
+    if (b0 == b1) return;
+    lo_[n_] = b0;
+    hi_[n_++] = b1;
+  }
+  // away from the grid's faces the half stencil is the next cell and four rows of three cells
+  void add_half_interior(std::int32_t cell) {
+    add_run(cell + 1, cell + 2);
+    add_run(cell + row_stride_ - 1, cell + row_stride_ + 2);
+    for (int oy = -1; oy <= 1; ++oy) {
+      const std::int64_t c = cell + layer_stride_ + oy * row_stride_;
+      add_run(c - 1, c + 2);
+    }
+  }
+  // the same cells at a face: wrapped on a periodic axis, left out on a bounded one
+  void add_half_at_faces() {
+    add_cell(offset_cell(cx_, 1, dims_[0], periodic_[0]), cy_, cz_);
+    for (int oz = 0; oz <= 1; ++oz)
+      for (int oy = -1; oy <= 1; ++oy) {
+        if (oz == 0 && oy <= 0) continue;
+        const int y = offset_cell(cy_, oy, dims_[1], periodic_[1]);
+        const int z = offset_cell(cz_, oz, dims_[2], periodic_[2]);
+        for (int ox = -1; ox <= 1; ++ox) add_cell(offset_cell(cx_, ox, dims_[0], periodic_[0]), y, z);
+      }
+  }
+  // every distinct neighbour cell, the own one included
+  void add_full() {
+    int xs[3], ys[3], zs[3], mx = 0, my = 0, mz = 0;
+    for (int o = -1; o <= 1; ++o) {
+      const int x = offset_cell(cx_, o, dims_[0], periodic_[0]);
+      const int y = offset_cell(cy_, o, dims_[1], periodic_[1]);
+      const int z = offset_cell(cz_, o, dims_[2], periodic_[2]);
+      if (x >= 0 && std::find(xs, xs + mx, x) == xs + mx) xs[mx++] = x;
+      if (y >= 0 && std::find(ys, ys + my, y) == ys + my) ys[my++] = y;
+      if (z >= 0 && std::find(zs, zs + mz, z) == zs + mz) zs[mz++] = z;
+    }
+    for (int iz = 0; iz < mz; ++iz)
+      for (int iy = 0; iy < my; ++iy)
+        for (int ix = 0; ix < mx; ++ix) add_cell(xs[ix], ys[iy], zs[iz]);
+  }
+};
+
+// The filter of one grain: its groups of candidates within reach, appended to the chunk's
+// list; returns how many. The half stencil starts with the own cell's later grains,
+// joined with the first neighbour range when that continues them (usually the next cell);
+// the full stencil keeps only the partners of higher index.
+std::int32_t filter_grain(ChunkFilter& filter, const NeighbourRanges& ranges, const std::int32_t* cell_start,
+                          std::int64_t slot, std::int32_t cell) {
+  filter.begin_grain(slot);
+  const std::int32_t first = filter.groups();
+  std::int32_t j0 = 0, j1 = 0;
+  int k = 0;
+  if (ranges.half()) {
+    j0 = static_cast<std::int32_t>(slot + 1);
+    j1 = cell_start[cell + 1];
+    if (ranges.count() > 0 && ranges.lo(0) == j1) j1 = ranges.hi(k++);
+  }
+  for (;;) {
+    filter.scan(j0, j1);
+    if (k == ranges.count()) break;
+    j0 = ranges.lo(k);
+    j1 = ranges.hi(k++);
+  }
+  if (!ranges.half()) filter.keep_greater(slot, first);
+  return filter.groups() - first;
+}
+
+// The first pass over the chunk of slots [lo, hi): each slot's partner groups into the
+// chunk's list and their count into pair_first; returns the chunk's number of pairs.
+std::int32_t filter_chunk(const Candidates& cand, const Model& model, const Scratch::Grid& grid,
+                          std::vector<PartnerGroup>& groups, std::int32_t* pair_first, std::int64_t lo,
+                          std::int64_t hi) {
+  NeighbourRanges ranges(model, grid);
+  ChunkFilter filter(cand, groups);
+  std::int32_t current = -1;
+  for (std::int64_t slot = lo; slot < hi; ++slot) {
+    const std::int32_t cell = grid.cell_of[grid.sorted[slot]];
+    if (cell != current) {
+      current = cell;
+      ranges.move_to(cell);
+    }
+    pair_first[slot] = filter_grain(filter, ranges, grid.cell_start.data(), slot, cell);
+  }
+  return filter.contacts();
+}
+
+// The second pass over the chunk of slots [lo, hi), whose first pair is `at`: the chunk's
+// masks expanded into contacts, each in its place, and each slot's count of groups in
+// pair_first replaced by its first pair.
+void write_chunk_contacts(const Candidates& cand, const Model& model, const PartnerGroup* group,
+                          std::int32_t* pair_first, ContactPoint* out, std::int32_t at, std::int64_t lo,
+                          std::int64_t hi) {
+  for (std::int64_t i = lo; i < hi; ++i) {
+    const std::int32_t n_groups = std::exchange(pair_first[i], at), a = cand.sorted[i];
+    const Vec3 xa = cand.at(static_cast<std::int32_t>(i));
+    const float ra = cand.radius[i];
+    for (const PartnerGroup* end = group + n_groups; group != end; ++group)
+      for (std::uint32_t m = group->mask; m != 0; m &= m - 1) {
+        const std::int32_t j = group->first + lowest_set_bit(m);
+        Vec3 d = xa - cand.at(j);
+        if (cand.any_periodic) d = minimum_image(model, d);
+        const float rb = cand.radius[j];
+        const float dist = std::sqrt(dot(d, d));
+        out[at++] = {a, cand.sorted[j], dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f}, dist - ra - rb,
+                     ra, rb};
+      }
+  }
+}
+
 }  // namespace
 
 void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
-  Scratch& s = sim.scratch();
+  auto& grid = sim.scratch().grid;
+  auto& contacts = sim.scratch().contacts;
   const std::int64_t n = sim.size();
   const std::int64_t n_chunks = (n + kPairChunk - 1) / kPairChunk;
-  if (s.contacts.pair_groups.size() < static_cast<size_t>(n_chunks)) s.contacts.pair_groups.resize(static_cast<size_t>(n_chunks));
+  if (contacts.pair_groups.size() < static_cast<size_t>(n_chunks))
+    contacts.pair_groups.resize(static_cast<size_t>(n_chunks));
   // padding: a group read from a range's last slot stays in bounds
-  for (auto* v : {&s.grid.sorted_x, &s.grid.sorted_y, &s.grid.sorted_z, &s.grid.sorted_radius, &s.grid.sorted_reach})
+  for (auto* v : {&grid.sorted_x, &grid.sorted_y, &grid.sorted_z, &grid.sorted_radius, &grid.sorted_reach})
     v->resize(static_cast<size_t>(n) + kGroup - 1);
-  const Candidates cand{sim, s.grid.sorted.data(), s.grid.sorted_x.data(), s.grid.sorted_y.data(), s.grid.sorted_z.data(),
-                        s.grid.sorted_radius.data(), s.grid.sorted_reach.data(),
-                        any_periodic(sim.model)};
-  const int* dims = s.grid.dims;
-  const bool half = uses_half_stencil(sim.model, s.grid.dims);
-  const std::int64_t row_stride = dims[0];
-  const std::int64_t layer_stride = static_cast<std::int64_t>(dims[0]) * dims[1];
-  auto cell_index = [&](int x, int y, int z) {
-    return x + static_cast<std::int64_t>(dims[0]) * (y + static_cast<std::int64_t>(dims[1]) * z);
-  };
-
-  s.contacts.pair_first.resize(static_cast<size_t>(n) + 1);
-  // the filter: each slot's partner groups, and in pair_first their count; chunk_start[c + 1]
-  // gets chunk c's number of pairs, and the prefix sum below makes it each chunk's first pair
+  const Candidates cand{sim.model,          grid.sorted.data(),        grid.sorted_x.data(),
+                        grid.sorted_y.data(), grid.sorted_z.data(),    grid.sorted_radius.data(),
+                        grid.sorted_reach.data(), any_periodic(sim.model)};
+  contacts.pair_first.resize(static_cast<size_t>(n) + 1);
+  std::int32_t* pair_first = contacts.pair_first.data();
+  // the filter; chunk_start[c + 1] gets chunk c's number of pairs, and the prefix sum
+  // below makes it each chunk's first pair
   std::vector<std::int32_t> chunk_start(static_cast<size_t>(n_chunks) + 1, 0);
   parallel_blocks(sim.threads, n, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
-    // slot ranges of the current cell's neighbour cells, recomputed when the cell changes
-    std::int32_t range_lo[27], range_hi[27];
-    int n_ranges = 0;
-    std::int32_t current = -1;
-    // the current cell's coordinates; a cell of the same row needs no division (an
-    // occupied row holds a dozen occupied cells, and the three divisions had been a
-    // sixth of the filter's time)
-    std::int32_t row_first = -1;
-    int cx = 0, cy = 0, cz = 0;
-    ChunkFilter filter(cand, s.contacts.pair_groups[static_cast<size_t>(chunk)]);
-    for (std::int64_t slot = lo; slot < hi; ++slot) {
-      const std::int32_t cell = s.grid.cell_of[s.grid.sorted[slot]];
-      if (cell != current) {
-        current = cell;
-        n_ranges = 0;
-        if (row_first >= 0 && cell - row_first < dims[0]) {
-          cx = cell - row_first;
-        } else {
-          const std::int32_t row = cell / dims[0];
-          cx = cell - row * dims[0];
-          cy = row % dims[1];
-          cz = row / dims[1];
-          row_first = cell - cx;
-        }
-        auto add_cell = [&](int x, int y, int z) {
-          if (x < 0 || y < 0 || z < 0) return;
-          const std::int64_t c = cell_index(x, y, z);
-          const std::int32_t b0 = s.grid.cell_start[c], b1 = s.grid.cell_start[c + 1];
-          if (b0 == b1) return;
-          if (n_ranges > 0 && range_hi[n_ranges - 1] == b0) {
-            range_hi[n_ranges - 1] = b1;  // adjacent cells: one contiguous range
-          } else {
-            range_lo[n_ranges] = b0;
-            range_hi[n_ranges++] = b1;
-          }
-        };
-        const bool interior = cx >= 1 && cx + 1 < dims[0] && cy >= 1 && cy + 1 < dims[1] && cz + 1 < dims[2];
-        if (half && interior) {
-          // away from the grid's faces the half stencil is the next cell and four rows of
-          // three cells, each a contiguous run of slots
-          auto add_run = [&](std::int64_t c0, std::int64_t c1) {
-            const std::int32_t b0 = s.grid.cell_start[c0], b1 = s.grid.cell_start[c1];
-            if (b0 == b1) return;
-            range_lo[n_ranges] = b0;
-            range_hi[n_ranges++] = b1;
-          };
-          add_run(cell + 1, cell + 2);
-          add_run(cell + row_stride - 1, cell + row_stride + 2);
-          for (int oy = -1; oy <= 1; ++oy) {
-            const std::int64_t c = cell + layer_stride + oy * row_stride;
-            add_run(c - 1, c + 2);
-          }
-        } else if (half) {
-          add_cell(offset_cell(cx, 1, dims[0], sim.model.periodic[0]), cy, cz);
-          for (int oz = 0; oz <= 1; ++oz)
-            for (int oy = -1; oy <= 1; ++oy) {
-              if (oz == 0 && oy <= 0) continue;
-              const int y = offset_cell(cy, oy, dims[1], sim.model.periodic[1]);
-              const int z = offset_cell(cz, oz, dims[2], sim.model.periodic[2]);
-              for (int ox = -1; ox <= 1; ++ox) add_cell(offset_cell(cx, ox, dims[0], sim.model.periodic[0]), y, z);
-            }
-        } else {
-          int xs[3], ys[3], zs[3], mx = 0, my = 0, mz = 0;
-          for (int o = -1; o <= 1; ++o) {
-            const int x = offset_cell(cx, o, dims[0], sim.model.periodic[0]);
-            const int y = offset_cell(cy, o, dims[1], sim.model.periodic[1]);
-            const int z = offset_cell(cz, o, dims[2], sim.model.periodic[2]);
-            if (x >= 0 && std::find(xs, xs + mx, x) == xs + mx) xs[mx++] = x;
-            if (y >= 0 && std::find(ys, ys + my, y) == ys + my) ys[my++] = y;
-            if (z >= 0 && std::find(zs, zs + mz, z) == zs + mz) zs[mz++] = z;
-          }
-          for (int iz = 0; iz < mz; ++iz)
-            for (int iy = 0; iy < my; ++iy)
-              for (int ix = 0; ix < mx; ++ix) add_cell(xs[ix], ys[iy], zs[iz]);
-        }
-      }
-      // the half stencil starts with the own cell's later grains, joined with the first
-      // neighbour range when that continues them (usually the next cell)
-      filter.begin_grain(slot);
-      const std::int32_t first = filter.groups();
-      std::int32_t j0 = 0, j1 = 0;
-      int k = 0;
-      if (half) {
-        j0 = static_cast<std::int32_t>(slot + 1);
-        j1 = s.grid.cell_start[cell + 1];
-        if (n_ranges > 0 && range_lo[0] == j1) j1 = range_hi[k++];
-      }
-      for (;;) {
-        filter.scan(j0, j1);
-        if (k == n_ranges) break;
-        j0 = range_lo[k];
-        j1 = range_hi[k++];
-      }
-      if (!half) filter.keep_greater(slot, first);
-      s.contacts.pair_first[slot] = filter.groups() - first;
-    }
-    chunk_start[chunk + 1] = filter.contacts();
+    chunk_start[chunk + 1] =
+        filter_chunk(cand, sim.model, grid, contacts.pair_groups[static_cast<size_t>(chunk)], pair_first, lo, hi);
   });
   (void)ctx;
   for (std::int64_t c = 0; c < n_chunks; ++c) chunk_start[c + 1] += chunk_start[c];
-  s.contacts.n_pairs = chunk_start[n_chunks];
-  s.contacts.list.resize(static_cast<size_t>(s.contacts.n_pairs));
-  // the arithmetic: every contact in its place, and the counts per slot become the first
-  // contact of each slot
+  contacts.n_pairs = chunk_start[n_chunks];
+  contacts.list.resize(static_cast<size_t>(contacts.n_pairs));
+  // the arithmetic: every contact in its place
   parallel_blocks(sim.threads, n, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
-    const PartnerGroup* group = s.contacts.pair_groups[static_cast<size_t>(chunk)].data();
-    std::int32_t at = chunk_start[chunk];
-    for (std::int64_t i = lo; i < hi; ++i) {
-      const std::int32_t n_groups = std::exchange(s.contacts.pair_first[i], at), a = cand.sorted[i];
-      const Vec3 xa = cand.at(static_cast<std::int32_t>(i));
-      const float ra = cand.radius[i];
-      for (const PartnerGroup* end = group + n_groups; group != end; ++group)
-        for (std::uint32_t m = group->mask; m != 0; m &= m - 1) {
-          const std::int32_t j = group->first + lowest_set_bit(m);
-          Vec3 d = xa - cand.at(j);
-          if (cand.any_periodic) d = minimum_image(sim.model, d);
-          const float rb = cand.radius[j];
-          const float dist = std::sqrt(dot(d, d));
-          s.contacts.list[at++] = {a, cand.sorted[j], dist > 0.0f ? (1.0f / dist) * d : Vec3{0.0f, 1.0f, 0.0f},
-                              dist - ra - rb, ra, rb};
-        }
-    }
+    write_chunk_contacts(cand, sim.model, contacts.pair_groups[static_cast<size_t>(chunk)].data(), pair_first,
+                         contacts.list.data(), chunk_start[chunk], lo, hi);
   });
-  s.contacts.pair_first[n] = static_cast<std::int32_t>(s.contacts.n_pairs);
-  sim.stats.particle_contacts = s.contacts.n_pairs;
+  pair_first[n] = static_cast<std::int32_t>(contacts.n_pairs);
+  sim.stats.particle_contacts = contacts.n_pairs;
 }
 
 }  // namespace peclet::dem
