@@ -157,165 +157,248 @@ inline void store_v8(float* x, float* y, float* z, V8 v) {
   store8(z, v.z);
 }
 
-// Rows in sweep order from the canonical contacts, with last step's impulses. Body
-// indices: grains, then one virtual body per wall contact, then one dummy per slab for
-// the padding lanes. Per block, the eight contacts' own fields (grains, normal, gap,
-// arms) and their warm starts come into lanes as an 8x8 and an 8x4 transpose (the
-// velocity pass took 0.92, then 0.97 of its time at one thread, against copying them lane
-// by lane); what depends on the kind of row (partner body, friction, restitution, plane)
-// is stored for a grain pair on all lanes, then rewritten on the few wall and padding
-// lanes (with the wall's surface velocity), and the rolling warm start has a pass of its
-// own; then one pass on eight lanes computes what needs the grains' velocities and
-// masses: effective masses, the pre-solve approach speed, the bias.
-void build_rows(Simulation& sim, const StepContext& ctx) {
+// The row build: rows in sweep order from the canonical contacts, with last step's
+// impulses. Body indices: grains, then one virtual body per wall contact, then one dummy
+// per slab for the padding lanes. Per block, the eight contacts' own fields (grains,
+// normal, gap, arms) and their warm starts come into lanes as an 8x8 and an 8x4
+// transpose, not lane by lane; what depends on the kind of row (partner body, friction,
+// restitution, plane) is stored for a grain pair on all lanes, then rewritten on the few
+// wall and padding lanes (with the wall's surface velocity), and the rolling warm start
+// has a pass of its own; then one pass on eight lanes computes what needs the grains'
+// velocities and masses: effective masses, the pre-solve approach speed, the bias.
+struct RowBuild {
+  Scratch& s;
+  const Model& model;
+  const WarmStartMemory& memory;
+  std::int64_t n;            // grains: the first virtual body of a wall contact
+  std::int64_t first_wall;   // the first wall contact
+  std::int64_t first_dummy;  // the padding's dummy body of the first slab
+  bool warm;                 // whether last step's impulses warm-start this step
+  bool rolling;              // whether the rows keep rolling resistance
+  bool dynamics;
+  float warm_scale;          // the ratio of the time steps, which rescales the impulses
+  float dt, rest_threshold;
+};
+
+// One block's lanes: per lane its contact (-1: padding) and where the transposes read its
+// fields and its warm start; the wall and padding lanes as bit masks.
+struct BlockLanes {
+  std::int32_t contact[kLanes];
+  const float* fields[kLanes];
+  const float* warm_start[kLanes];
+  unsigned walls = 0, padding = 0;
+};
+
+// The scratch's rows, sized for this step's contacts, and the virtual bodies and dummy
+// slots zeroed.
+void size_rows(Simulation& sim, bool rolling) {
   Scratch& s = sim.scratch();
   const std::int64_t n = sim.size();
-  const std::int64_t first_wall = s.contacts.n_pairs;
-  const std::int64_t n_wall = static_cast<std::int64_t>(s.contacts.list.size()) - first_wall;
-  const std::int64_t first_dummy = n + n_wall;
+  const auto n_contacts = s.contacts.list.size();
+  const std::int64_t first_dummy = n + static_cast<std::int64_t>(n_contacts) - s.contacts.n_pairs;
   const std::int64_t n_rows = s.partition.slab_rows.back();
-  s.grains.body.resize(static_cast<size_t>(first_dummy) + s.partition.slab_rows.size() - 1);
+  const size_t n_slabs = s.partition.slab_rows.size() - 1;
+  s.grains.body.resize(static_cast<size_t>(first_dummy) + n_slabs);
   std::fill(s.grains.body.begin() + first_dummy, s.grains.body.end(), BodyState{});
   s.rows.blocks.resize(static_cast<size_t>(n_rows / kLanes));
   s.rows.impacts.resize(s.rows.blocks.size());
-  const bool rolling = sim.model.material.rolling_friction > 0.0f;
-  s.rows.contact_row.resize(rolling ? s.contacts.list.size() : 0);
+  s.rows.contact_row.resize(rolling ? n_contacts : 0);
   s.rows.rolling.resize(rolling ? static_cast<size_t>(n_rows) : 0);
   s.rows.positions.resize(s.rows.blocks.size());
-  s.grains.pos.resize(static_cast<size_t>(n) + s.partition.slab_rows.size() - 1);  // a dummy slot per slab
+  s.grains.pos.resize(static_cast<size_t>(n) + n_slabs);  // a dummy slot per slab
   std::fill(s.grains.pos.begin() + n, s.grains.pos.end(), PointRadius{});
-  const bool warm = warm_starts_apply(sim, ctx);  // matched to the contacts (warm_starts.cpp)
-  const float warm_scale = warm ? ctx.dt / sim.state.warm.dt : 0.0f;
-  const Material& mat = sim.model.material;
-  const F8 zero = splat8(0.0f), slop = splat8(kRestingSlop), fast = splat8(-ctx.rest_threshold);
-  const F8 step = splat8(ctx.dt);
-  // a block of the slab whose sweep position `slab` names its dummy body and position slot
-  const auto build_block = [&](std::int64_t blk, std::int32_t slab) {
-    RowBlock& B = s.rows.blocks[blk];
-    ImpactBlock& I = s.rows.impacts[blk];
-    PositionBlock& P = s.rows.positions[blk];
-    // per lane its contact, found through its row; the contacts' own fields are transposed below
-    const float *contact[kLanes], *start[kLanes];
-    std::int32_t lane_contact[kLanes];
-    unsigned padding = 0, walls = 0;
-    const std::int32_t* packed = s.partition.packed[static_cast<size_t>(slab_at_position(s.partition, slab))].data() +
-                                 (blk * kLanes - s.partition.slab_rows[slab]);
-    for (int l = 0; l < kLanes; ++l) {
-      const std::int64_t row = blk * kLanes + l;
-      const std::int32_t k = packed[l];
-      lane_contact[l] = k;
-      if (k < 0) {  // padding: a dummy body against itself, no mass, no effect
-        contact[l] = reinterpret_cast<const float*>(&kNoContact);
-        start[l] = reinterpret_cast<const float*>(&kNoWarmStart);
-        padding |= 1u << l;
-        continue;
-      }
-      contact[l] = reinterpret_cast<const float*>(&s.contacts.list[k]);
-      start[l] = reinterpret_cast<const float*>(warm ? &s.contacts.impulse[k] : &kNoWarmStart);
-      if (rolling) s.rows.contact_row[k] = static_cast<std::int32_t>(row);
-      walls |= static_cast<unsigned>(k >= first_wall) << l;
+}
+
+// Per lane of block `blk` of the slab at sweep position `slab`, its contact, found through
+// its row, and for rolling resistance each contact's row.
+PECLET_FORCE_INLINE BlockLanes lanes_of_block(const RowBuild& build, std::int64_t blk, int slab) {
+  Scratch& s = build.s;
+  BlockLanes lanes;
+  const std::int32_t* packed = s.partition.packed[static_cast<size_t>(slab_at_position(s.partition, slab))].data() +
+                               (blk * kLanes - s.partition.slab_rows[slab]);
+  for (int l = 0; l < kLanes; ++l) {
+    const std::int64_t row = blk * kLanes + l;
+    const std::int32_t k = packed[l];
+    lanes.contact[l] = k;
+    if (k < 0) {  // padding: a dummy body against itself, no mass, no effect
+      lanes.fields[l] = reinterpret_cast<const float*>(&kNoContact);
+      lanes.warm_start[l] = reinterpret_cast<const float*>(&kNoWarmStart);
+      lanes.padding |= 1u << l;
+      continue;
     }
-    // the contacts' fields in lanes: a, b, normal, gap, r_a, r_b (the padding's are zeros),
-    // stored as grain pairs on every lane, then the wall and padding lanes are mended (a
-    // branch per lane on the kind of contact had waited for the contact's load)
-    F8 field[8];
-    transpose8(contact, field);
-    store8(reinterpret_cast<float*>(B.a), field[0]);
-    store8(reinterpret_cast<float*>(P.a), field[0]);
-    store8(reinterpret_cast<float*>(B.b), field[1]);
-    store8(reinterpret_cast<float*>(P.b), field[1]);
-    store_v8(B.nx, B.ny, B.nz, {field[2], field[3], field[4]});
-    store_v8(P.nx, P.ny, P.nz, {field[2], field[3], field[4]});
-    store8(B.ra, field[6]);
-    store8(B.rb, field[7]);
-    store8(B.mu, splat8(mat.friction));
-    store8(I.e, splat8(mat.restitution));
-    store8(P.pair, splat8(1.0f));
-    store8(P.plane, field[6] + field[7]);  // a pair's plane: r_a + r_b
-    for (unsigned m = walls; m != 0; m &= m - 1) {
-      const int l = lowest_set_bit(m);
-      const std::int32_t k = lane_contact[l];
+    lanes.fields[l] = reinterpret_cast<const float*>(&s.contacts.list[k]);
+    lanes.warm_start[l] = reinterpret_cast<const float*>(build.warm ? &s.contacts.impulse[k] : &kNoWarmStart);
+    if (build.rolling) s.rows.contact_row[k] = static_cast<std::int32_t>(row);
+    lanes.walls |= static_cast<unsigned>(k >= build.first_wall) << l;
+  }
+  return lanes;
+}
+
+// The contacts' fields in lanes (the padding's are zeros), stored as grain pairs on every
+// lane; the wall and padding lanes are mended after (a branch per lane on the kind of
+// contact had waited for the contact's load).
+PECLET_FORCE_INLINE void store_pair_rows(const F8 field[kContactFields], const Material& mat, RowBlock& B,
+                                         ImpactBlock& I, PositionBlock& P) {
+  store8(reinterpret_cast<float*>(B.a), field[kContactA]);
+  store8(reinterpret_cast<float*>(P.a), field[kContactA]);
+  store8(reinterpret_cast<float*>(B.b), field[kContactB]);
+  store8(reinterpret_cast<float*>(P.b), field[kContactB]);
+  const V8 normal{field[kContactNx], field[kContactNy], field[kContactNz]};
+  store_v8(B.nx, B.ny, B.nz, normal);
+  store_v8(P.nx, P.ny, P.nz, normal);
+  store8(B.ra, field[kContactRa]);
+  store8(B.rb, field[kContactRb]);
+  store8(B.mu, splat8(mat.friction));
+  store8(I.e, splat8(mat.restitution));
+  store8(P.pair, splat8(1.0f));
+  store8(P.plane, field[kContactRa] + field[kContactRb]);  // a pair's plane: r_a + r_b
+}
+
+// A wall lane's partner is its own virtual body, moving with the wall's surface velocity
+// at the contact; its friction and restitution are the wall's, and its position row keeps
+// the grain above the plane through the wall point.
+PECLET_FORCE_INLINE void mend_wall_lanes(const RowBuild& build, const BlockLanes& lanes, int slab, RowBlock& B,
+                                         ImpactBlock& I, PositionBlock& P) {
+  Scratch& s = build.s;
+  for (unsigned m = lanes.walls; m != 0; m &= m - 1) {
+    const int l = lowest_set_bit(m);
+    const std::int32_t k = lanes.contact[l];
+    const ContactPoint& c = s.contacts.list[k];
+    const WallPart& part = build.model.parts[static_cast<size_t>(-1 - c.b)];
+    const Wall& wall = build.model.walls[static_cast<size_t>(part.wall)];
+    const auto b = static_cast<std::int32_t>(build.n + (k - build.first_wall));
+    const Vec3 xa = s.grains.pos[c.a].x;
+    const Vec3 p_wall = xa - (c.gap + c.ra) * c.n;
+    s.grains.body[b] = {wall.lin_vel + cross(wall.ang_vel, p_wall - wall.center), 0.0f, Vec3{}, 0.0f};
+    B.b[l] = b;
+    B.mu[l] = wall.friction;
+    I.e[l] = wall.restitution;
+    P.b[l] = static_cast<std::int32_t>(build.n + slab);
+    P.plane[l] = dot(c.n, xa) - c.gap;
+    P.pair[l] = 0.0f;
+  }
+}
+
+// A padding lane is the slab's dummy body against itself: no mass, no friction, a plane
+// that always holds.
+PECLET_FORCE_INLINE void mend_padding_lanes(const RowBuild& build, unsigned padding, int slab, RowBlock& B,
+                                            ImpactBlock& I, PositionBlock& P) {
+  for (unsigned m = padding; m != 0; m &= m - 1) {
+    const int l = lowest_set_bit(m);
+    B.a[l] = B.b[l] = static_cast<std::int32_t>(build.first_dummy + slab);
+    B.mu[l] = 0.0f;
+    I.e[l] = 0.0f;
+    P.a[l] = P.b[l] = static_cast<std::int32_t>(build.n + slab);
+    P.plane[l] = -INFINITY;
+    P.pair[l] = 0.0f;
+  }
+}
+
+// Each lane's rolling warm start: the memory's rolling impulse, oriented for a, in this
+// step's tangent plane, rescaled, inside the rolling cone of the rescaled normal impulse.
+PECLET_FORCE_INLINE void rolling_warm_starts(const RowBuild& build, const BlockLanes& lanes, std::int64_t blk) {
+  Scratch& s = build.s;
+  const float mu_r = build.model.material.rolling_friction;
+  for (int l = 0; l < kLanes; ++l) {
+    const std::int64_t row = blk * kLanes + l;
+    const std::int32_t k = lanes.contact[l];
+    Vec3 lr;
+    const std::int32_t entry = build.warm && k >= 0 ? s.contacts.warm_entry[k] : -1;
+    if (entry >= 0) {
       const ContactPoint& c = s.contacts.list[k];
-      const WallPart& part = sim.model.parts[static_cast<size_t>(-1 - c.b)];
-      const Wall& wall = sim.model.walls[static_cast<size_t>(part.wall)];
-      const auto b = static_cast<std::int32_t>(n + (k - first_wall));
-      const Vec3 xa = s.grains.pos[c.a].x;
-      const Vec3 p_wall = xa - (c.gap + c.ra) * c.n;
-      s.grains.body[b] = {wall.lin_vel + cross(wall.ang_vel, p_wall - wall.center), 0.0f, Vec3{}, 0.0f};
-      B.b[l] = b;
-      B.mu[l] = wall.friction;
-      I.e[l] = wall.restitution;
-      P.b[l] = static_cast<std::int32_t>(n + slab);
-      P.plane[l] = dot(c.n, xa) - c.gap;
-      P.pair[l] = 0.0f;
+      const float ln = build.warm_scale * s.contacts.impulse[k].lambda_n;
+      const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
+      // kept for a when the entry's partner is b, else for b
+      const float orient = build.memory.partner[entry] == c.b ? 1.0f : -1.0f;
+      const Vec3 kept = build.memory.rolling_of(entry);
+      lr = clamp_length((orient * build.warm_scale) * tangential(kept, c.n), mu_r * r_eff * ln);
     }
-    for (unsigned m = padding; m != 0; m &= m - 1) {
-      const int l = lowest_set_bit(m);
-      B.a[l] = B.b[l] = static_cast<std::int32_t>(first_dummy + slab);
-      B.mu[l] = 0.0f;
-      I.e[l] = 0.0f;
-      P.a[l] = P.b[l] = static_cast<std::int32_t>(n + slab);
-      P.plane[l] = -INFINITY;
-      P.pair[l] = 0.0f;
-    }
-    if (rolling)
-      for (int l = 0; l < kLanes; ++l) {
-        const std::int64_t row = blk * kLanes + l;
-        const std::int32_t k = lane_contact[l];
-        Vec3 lr;
-        const std::int32_t entry = warm && k >= 0 ? s.contacts.warm_entry[k] : -1;
-        if (entry >= 0) {
-          const ContactPoint& c = s.contacts.list[k];
-          const float ln = warm_scale * s.contacts.impulse[k].lambda_n;
-          const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
-          // kept for a when the entry's partner is b, else for b
-          const float orient = sim.state.warm.partner[entry] == c.b ? 1.0f : -1.0f;
-          const Vec3 cached_r = sim.state.warm.rolling_of(entry);
-          lr = clamp_length((orient * warm_scale) * tangential(cached_r, c.n), mat.rolling_friction * r_eff * ln);
-        }
-        s.rows.rolling[row] = {0.0f, lr};
-      }
-    // the warm starts in lanes: normal impulse, tangential impulse (zeros: none, or cold)
-    F8 impulse[4];
-    transpose8x4(start, impulse);
-    const F8 scale = splat8(warm_scale), lambda_n = scale * impulse[0];
-    store8(B.lambda_n, lambda_n);
-    // the lanes' grains (a wall's virtual body and the padding's dummy have no mass)
-    const LaneBodies L(s, B);
-    const V8 nrm{field[2], field[3], field[4]};
-    const F8 ra = field[6], rb = field[7], g = field[5];
-    // the warm start's tangential impulse: in this step's tangent plane, scaled, inside the
-    // friction cone (clamp_length on eight lanes); none gives +0 on every lane, as the
-    // scale would
-    const V8 cached{impulse[1], impulse[2], impulse[3]};
-    V8 lt = scale * (cached - dot(cached, nrm) * nrm);
-    const F8 limit = load8(B.mu) * lambda_n, l2 = dot(lt, lt), len = sqrt8(l2);
-    lt = select8(l2 > limit * limit, select8(len > zero, (limit / len) * lt, V8{zero, zero, zero}), lt);
-    store_v8(B.ltx, B.lty, B.ltz, lt);
-    const F8 im = L.am + L.bm;
-    const F8 ii = ra * ra * L.ai + rb * rb * L.bi;
-    const F8 iw = L.ai + L.bi;
-    const V8 vr = (L.av + cross(L.aw, (-ra) * nrm)) - (L.bv + cross(L.bw, rb * nrm));
-    const F8 vn0 = dot(vr, nrm);
-    const V8 vt0 = vr - vn0 * nrm;
-    // a slow contact within the slop counts as touching: see "Resting gaps" above
-    const M8 resting = (g <= slop * (ra + rb)) & (vn0 >= fast);
-    store8(P.wa, L.am);
-    store8(P.wb, L.bm);  // 0 for a wall's virtual body and the padding's dummy
-    store8(B.mass_n, select8(im > zero, splat8(1.0f) / im, zero));
-    store8(B.mass_t, select8(im + ii > zero, splat8(1.0f) / (im + ii), zero));
-    store8(B.bias, ctx.dynamics ? select8(andnot8(resting, g > zero), (-g) / step, zero) : zero);
-    store8(B.vn0, vn0);
-    store_v8(I.vtx, I.vty, I.vtz, vt0);
-    if (rolling) {
-      alignas(16) float mass_r[kLanes];
-      store8(mass_r, select8(iw > zero, splat8(1.0f) / iw, zero));
-      for (int l = 0; l < kLanes; ++l) s.rows.rolling[blk * kLanes + l].mass_r = mass_r[l];
-    }
-  };
+    s.rows.rolling[row] = {0.0f, lr};
+  }
+}
+
+// What needs the lanes' grains: the warm start's impulses (the tangential one in this
+// step's tangent plane, scaled, inside the friction cone), the effective masses, the
+// pre-solve relative velocity and the bias.
+PECLET_FORCE_INLINE void solve_inputs(const RowBuild& build, const BlockLanes& lanes, const F8 field[kContactFields],
+                                      std::int64_t blk, RowBlock& B, ImpactBlock& I, PositionBlock& P) {
+  const F8 zero = splat8(0.0f);
+  // the warm starts in lanes (zeros: none, or cold)
+  F8 impulse[kWarmStartFields];
+  transpose8x4(lanes.warm_start, impulse);
+  const F8 scale = splat8(build.warm_scale), lambda_n = scale * impulse[kWarmLambdaN];
+  store8(B.lambda_n, lambda_n);
+  // the lanes' grains (a wall's virtual body and the padding's dummy have no mass)
+  const LaneBodies L(build.s, B);
+  const V8 nrm{field[kContactNx], field[kContactNy], field[kContactNz]};
+  const F8 ra = field[kContactRa], rb = field[kContactRb], g = field[kContactGap];
+  // clamp_length on eight lanes; no warm start gives +0 on every lane, as the scale would
+  const V8 kept{impulse[kWarmLambdaTx], impulse[kWarmLambdaTy], impulse[kWarmLambdaTz]};
+  V8 lt = scale * (kept - dot(kept, nrm) * nrm);
+  const F8 limit = load8(B.mu) * lambda_n, l2 = dot(lt, lt), len = sqrt8(l2);
+  lt = select8(l2 > limit * limit, select8(len > zero, (limit / len) * lt, V8{zero, zero, zero}), lt);
+  store_v8(B.ltx, B.lty, B.ltz, lt);
+  const F8 im = L.am + L.bm;
+  const F8 ii = ra * ra * L.ai + rb * rb * L.bi;
+  const F8 iw = L.ai + L.bi;
+  const V8 vr = (L.av + cross(L.aw, (-ra) * nrm)) - (L.bv + cross(L.bw, rb * nrm));
+  const F8 vn0 = dot(vr, nrm);
+  const V8 vt0 = vr - vn0 * nrm;
+  // a slow contact within the slop counts as touching: see "Resting gaps" above
+  const M8 resting = (g <= splat8(kRestingSlop) * (ra + rb)) & (vn0 >= splat8(-build.rest_threshold));
+  store8(P.wa, L.am);
+  store8(P.wb, L.bm);  // 0 for a wall's virtual body and the padding's dummy
+  store8(B.mass_n, select8(im > zero, splat8(1.0f) / im, zero));
+  store8(B.mass_t, select8(im + ii > zero, splat8(1.0f) / (im + ii), zero));
+  store8(B.bias, build.dynamics ? select8(andnot8(resting, g > zero), (-g) / splat8(build.dt), zero) : zero);
+  store8(B.vn0, vn0);
+  store_v8(I.vtx, I.vty, I.vtz, vt0);
+  if (build.rolling) {
+    alignas(16) float mass_r[kLanes];
+    store8(mass_r, select8(iw > zero, splat8(1.0f) / iw, zero));
+    for (int l = 0; l < kLanes; ++l) build.s.rows.rolling[blk * kLanes + l].mass_r = mass_r[l];
+  }
+}
+
+// Block `blk` of the slab at sweep position `slab`, which names its dummy body and
+// position slot.
+PECLET_FORCE_INLINE void build_block(const RowBuild& build, std::int64_t blk, int slab) {
+  RowBlock& B = build.s.rows.blocks[blk];
+  ImpactBlock& I = build.s.rows.impacts[blk];
+  PositionBlock& P = build.s.rows.positions[blk];
+  const BlockLanes lanes = lanes_of_block(build, blk, slab);
+  F8 field[kContactFields];
+  transpose8(lanes.fields, field);
+  store_pair_rows(field, build.model.material, B, I, P);
+  mend_wall_lanes(build, lanes, slab, B, I, P);
+  mend_padding_lanes(build, lanes.padding, slab, B, I, P);
+  if (build.rolling) rolling_warm_starts(build, lanes, blk);
+  solve_inputs(build, lanes, field, blk, B, I, P);
+}
+
+void build_rows(Simulation& sim, const StepContext& ctx) {
+  const bool rolling = sim.model.material.rolling_friction > 0.0f;
+  size_rows(sim, rolling);
+  Scratch& s = sim.scratch();
+  const bool warm = warm_starts_apply(sim, ctx);  // matched to the contacts (warm_starts.cpp)
+  const std::int64_t n = sim.size();
+  const RowBuild build{s,
+                    sim.model,
+                    sim.state.warm,
+                    n,
+                    s.contacts.n_pairs,
+                    n + static_cast<std::int64_t>(s.contacts.list.size()) - s.contacts.n_pairs,
+                    warm,
+                    rolling,
+                    ctx.dynamics,
+                    warm ? ctx.dt / sim.state.warm.dt : 0.0f,
+                    ctx.dt,
+                    ctx.rest_threshold};
   // slab by slab, each on the thread that sweeps it
+  const auto& slab_rows = s.partition.slab_rows;
   for_each_slab(sim, [&](int slab) {
-    for (std::int64_t blk = s.partition.slab_rows[slab] / kLanes; blk < s.partition.slab_rows[slab + 1] / kLanes; ++blk) build_block(blk, slab);
+    for (std::int64_t blk = slab_rows[slab] / kLanes; blk < slab_rows[slab + 1] / kLanes; ++blk)
+      build_block(build, blk, slab);
   });
 }
 
