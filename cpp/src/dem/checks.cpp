@@ -39,14 +39,14 @@ bool certainly_passes(const Scratch::Grains& grains, std::int64_t i0, std::int64
   const auto finite = [&](F8 x) { return abs8(x - x) <= zero; };  // inf - inf and NaN - NaN are NaN
   const auto* pos = reinterpret_cast<const float*>(grains.pos.data());
   const auto* body = reinterpret_cast<const float*>(grains.body.data());
-  static_assert(sizeof(PointRadius) == 4 * sizeof(float) && sizeof(BodyState) == 8 * sizeof(float));
   if (i1 - i0 < 2) return false;
   M8 ok = zero <= zero;
   // grains i and i + 1; an odd count ends on the last two, its second last tested twice
   for (std::int64_t k = i0; k < i1; k += 2) {
     const std::int64_t i = std::min(k, i1 - 2);
-    const F8 p = load8(pos + 4 * i);
-    ok = ok & finite(p) & (p >= lo) & (p <= hi) & finite(load8(body + 8 * i)) & finite(load8(body + 8 * i + 8));
+    const F8 p = load8(pos + kPointFields * i);
+    const float* b = body + kBodyFields * i;
+    ok = ok & finite(p) & (p >= lo) & (p <= hi) & finite(load8(b)) & finite(load8(b + kBodyFields));
   }
   return all8(ok);
 }
@@ -56,10 +56,10 @@ bool certainly_passes(const Scratch::Grains& grains, std::int64_t i0, std::int64
 std::pair<F8, F8> record_bounds(const Model& model) {
   const float lo[3] = {model.domain_lo.x, model.domain_lo.y, model.domain_lo.z};
   const float hi[3] = {model.domain_hi.x, model.domain_hi.y, model.domain_hi.z};
-  alignas(32) float l[8], h[8];
-  for (int k = 0; k < 8; ++k) {
-    const int d = k % 4;
-    const bool bounded = d < 3 && !model.periodic[d];
+  alignas(32) float l[2 * kPointFields], h[2 * kPointFields];
+  for (int k = 0; k < 2 * kPointFields; ++k) {
+    const int d = k % kPointFields;
+    const bool bounded = d != kPointRadius && !model.periodic[d];
     l[k] = bounded ? lo[d] : -INFINITY;
     h[k] = bounded ? hi[d] : INFINITY;
   }

@@ -57,9 +57,9 @@ inline void project_lanes(std::vector<PointRadius>& pos, const PositionBlock& P,
   constexpr int W = L::kWidth;
   float *pa[W], *pb[W];
   row_points<W>(pos, P, o, pa, pb);
-  F ta[4], tb[4];
+  F ta[kPointFields], tb[kPointFields];
   L::gather(pa, ta), L::gather(pb, tb);
-  const V xa{ta[0], ta[1], ta[2]}, xb{tb[0], tb[1], tb[2]};
+  const V xa{ta[kPointX], ta[kPointY], ta[kPointZ]}, xb{tb[kPointX], tb[kPointY], tb[kPointZ]};
   const V n{L::load(P.nx + o), L::load(P.ny + o), L::load(P.nz + o)};
   const F plane = L::load(P.plane + o), wa = L::load(P.wa + o), wb = L::load(P.wb + o), zero = L::splat(0.0f);
   const M pair = L::load(P.pair + o) > zero;
@@ -76,7 +76,7 @@ inline void project_lanes(std::vector<PointRadius>& pos, const PositionBlock& P,
   const F lambda = (plane - dist) / wsum;
   const V na = L::select(push, xa + (wa * lambda) * u, L::select(lift, xa - C * n, xa));
   const V nb = L::select(push, xb - (wb * lambda) * u, xb);
-  const F oa[4] = {na.x, na.y, na.z, ta[3]}, ob[4] = {nb.x, nb.y, nb.z, tb[3]};
+  const F oa[kPointFields] = {na.x, na.y, na.z, ta[kPointRadius]}, ob[kPointFields] = {nb.x, nb.y, nb.z, tb[kPointRadius]};
   L::scatter(ob, pb);  // b first: a wall row's b is the slab's dummy, never a grain
   L::scatter(oa, pa);
 }
@@ -91,9 +91,9 @@ inline F overlap_lanes(const std::vector<PointRadius>& pos, const PositionBlock&
   constexpr int W = L::kWidth;
   const float *pa[W], *pb[W];
   row_points<W>(pos, P, o, pa, pb);
-  F ta[4], tb[4];
+  F ta[kPointFields], tb[kPointFields];
   L::gather(pa, ta), L::gather(pb, tb);
-  const V xa{ta[0], ta[1], ta[2]}, xb{tb[0], tb[1], tb[2]};
+  const V xa{ta[kPointX], ta[kPointY], ta[kPointZ]}, xb{tb[kPointX], tb[kPointY], tb[kPointZ]};
   V d = xa - xb;
   if constexpr (Periodic) d = minimum_image(model, d);
   const V n{L::load(P.nx + o), L::load(P.ny + o), L::load(P.nz + o)};

@@ -38,6 +38,12 @@ struct alignas(16) PointRadius {  // 16 bytes: the position solver's view
   float radius;
 };
 
+// The floats of a BodyState and of a PointRadius in order, as their transposes give them.
+enum BodyField : int { kBodyVx, kBodyVy, kBodyVz, kBodyInvMass, kBodyWx, kBodyWy, kBodyWz, kBodyInvInertia, kBodyFields };
+enum PointField : int { kPointX, kPointY, kPointZ, kPointRadius, kPointFields };
+static_assert(sizeof(BodyState) == kBodyFields * sizeof(float), "BodyField follows BodyState");
+static_assert(sizeof(PointRadius) == kPointFields * sizeof(float), "PointField follows PointRadius");
+
 // Narrow-phase output, in canonical order (contacts.cpp, walls.cpp). b >= 0: a grain
 // pair; b < 0: grain a against wall part -(1 + b).
 // Eight 4-byte fields, 16-byte aligned: the row build reads eight of them as one 8x8

@@ -139,13 +139,13 @@ struct LaneBodies {
 
  private:
   PECLET_FORCE_INLINE static void gather(float* const p[kLanes], V8& v, F8& m, V8& w, F8& i) {
-    F8 t[8];
+    F8 t[kBodyFields];
     transpose8(p, t);
-    v = {t[0], t[1], t[2]}, m = t[3];
-    w = {t[4], t[5], t[6]}, i = t[7];
+    v = {t[kBodyVx], t[kBodyVy], t[kBodyVz]}, m = t[kBodyInvMass];
+    w = {t[kBodyWx], t[kBodyWy], t[kBodyWz]}, i = t[kBodyInvInertia];
   }
   PECLET_FORCE_INLINE static void scatter(float* const p[kLanes], V8 v, F8 m, V8 w, F8 i) {
-    const F8 t[8] = {v.x, v.y, v.z, m, w.x, w.y, w.z, i};
+    const F8 t[kBodyFields] = {v.x, v.y, v.z, m, w.x, w.y, w.z, i};  // in BodyField order
     untranspose8(t, p);
   }
 };
@@ -655,7 +655,7 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
         const std::int32_t k = contact[blk * kLanes - rows[p] + l];
         to[l] = reinterpret_cast<float*>(k >= 0 ? &s.contacts.impulse[k] : &padding);
       }
-      const F8 lanes[4] = {load8(B.lambda_n), load8(B.ltx), load8(B.lty), load8(B.ltz)};
+      const F8 lanes[kWarmStartFields] = {load8(B.lambda_n), load8(B.ltx), load8(B.lty), load8(B.ltz)};
       untranspose8x4(lanes, to);
     }
   });
