@@ -34,14 +34,16 @@ CArray<float> to_user(const Simulation& sim, const std::vector<T>& v, py::ssize_
   if (cols > 0) shape.push_back(cols);
   CArray<float> out(shape);
   float* o = out.mutable_data();
-  for (size_t i = 0; i < v.size(); ++i) std::memcpy(o + width * static_cast<size_t>(sim.state.ids[i]), &v[i], sizeof(T));
+  const auto& ids = sim.state.ids;
+  for (size_t i = 0; i < v.size(); ++i) std::memcpy(o + width * static_cast<size_t>(ids[i]), &v[i], sizeof(T));
   return out;
 }
 
 template <class T>
 void from_user(const Simulation& sim, std::vector<T>& dst, const float* a) {
   constexpr size_t width = sizeof(T) / sizeof(float);
-  for (size_t i = 0; i < dst.size(); ++i) std::memcpy(&dst[i], a + width * static_cast<size_t>(sim.state.ids[i]), sizeof(T));
+  const auto& ids = sim.state.ids;
+  for (size_t i = 0; i < dst.size(); ++i) std::memcpy(&dst[i], a + width * static_cast<size_t>(ids[i]), sizeof(T));
 }
 
 CArray<float> rows3(const Simulation& sim, const std::vector<Vec3>& v) { return to_user(sim, v, 3); }
@@ -180,7 +182,8 @@ void bind_dem(py::module_& m) {
       .def("get_positions", [](const Simulation& sim) { return rows3(sim, sim.state.x); })
       .def("get_velocities", [](const Simulation& sim) { return rows3(sim, sim.state.v); })
       .def("get_angular_velocities", [](const Simulation& sim) { return rows3(sim, sim.state.w); })
-      .def("set_velocities", [](Simulation& sim, const CArray<float>& a) { set_rows3(sim, sim.state.v, a, "velocities"); })
+      .def("set_velocities",
+           [](Simulation& sim, const CArray<float>& a) { set_rows3(sim, sim.state.v, a, "velocities"); })
       .def("set_angular_velocities",
            [](Simulation& sim, const CArray<float>& a) { set_rows3(sim, sim.state.w, a, "angular velocities"); })
       .def("get_orientations",
@@ -216,10 +219,11 @@ void bind_dem(py::module_& m) {
            })
       .def("get_inv_inertia",
            [](const Simulation& sim) {
-             std::vector<float> ii(sim.state.inv_mass.size());
+             const peclet::dem::State& state = sim.state;
+             std::vector<float> ii(state.inv_mass.size());
              for (size_t i = 0; i < ii.size(); ++i) {
                const float r = sim.radius_of(static_cast<std::int64_t>(i));
-               ii[i] = sim.state.inv_inertia.empty() ? 2.5f * sim.state.inv_mass[i] / (r * r) : sim.state.inv_inertia[i];
+               ii[i] = state.inv_inertia.empty() ? 2.5f * state.inv_mass[i] / (r * r) : state.inv_inertia[i];
              }
              return column(sim, ii);
            })

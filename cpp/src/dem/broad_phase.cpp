@@ -104,7 +104,8 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
       }
       idx[d] = k;
     }
-    grid.cell_of[i] = static_cast<std::int32_t>(idx[0] + grid.dims[0] * (idx[1] + static_cast<std::int64_t>(grid.dims[1]) * idx[2]));
+    const std::int64_t cell = idx[0] + grid.dims[0] * (idx[1] + static_cast<std::int64_t>(grid.dims[1]) * idx[2]);
+    grid.cell_of[i] = static_cast<std::int32_t>(cell);
   });
   // The counting sort without a copy of the offsets: counted two places up and summed,
   // cell_start[c + 1] is cell c's first slot, the cursor that the fill advances to its

@@ -33,7 +33,6 @@ inline bool finite3(Vec3 a) { return std::isfinite(a.x) && std::isfinite(a.y) &&
 // inside lo..hi, which hold -inf..inf on the periodic axes and for the radius. Tested on
 // lanes two grains at a time (their two position records in one register, each body
 // record in one); a block this cannot clear is looked at grain by grain, which decides.
-// (The per-grain test had been 1.2 % of a stirring step.)
 bool certainly_passes(const Scratch::Grains& grains, std::int64_t i0, std::int64_t i1, F8 lo, F8 hi) {
   const F8 zero = splat8(0.0f);
   const auto finite = [&](F8 x) { return abs8(x - x) <= zero; };  // inf - inf and NaN - NaN are NaN

@@ -125,7 +125,8 @@ void write_warm_memory(Simulation& sim) {
     const ContactPoint& c = contacts[n_pairs + j];
     const std::int32_t grain = rank[c.a];
     const bool next_of_grain = j > 0 && contacts[n_pairs + j - 1].a == c.a;
-    wall_entry[j] = next_of_grain ? wall_entry[j - 1] + 1 : warm.start[grain] + (pair_first[grain + 1] - pair_first[grain]);
+    const std::int32_t first_wall_entry = warm.start[grain] + (pair_first[grain + 1] - pair_first[grain]);
+    wall_entry[j] = next_of_grain ? wall_entry[j - 1] + 1 : first_wall_entry;
   }
   parallel_for(sim.threads, n_walls, [&](std::int64_t j) {
     write_entry(n_pairs + j, wall_entry[j], contacts[n_pairs + j].b);

@@ -24,9 +24,8 @@
 // mask at a time (8 bytes), with each slot's number of groups and each chunk's number of
 // pairs; the chunks' counts give every contact its place in the list, and the contact
 // arithmetic (for about one candidate in ten) expands the masks and writes each contact
-// there. Buffering whole contacts per chunk and concatenating them had cost a 32-byte
-// write and a copy per contact; without them the pair search takes 0.83 of its time, and
-// masks instead of the passing slots another 0.91 at one thread. With SSE2 the filter
+// there: no contact is buffered per chunk and copied (a 32-byte write and a copy per
+// contact), and a group is stored as a mask, not as its passing slots. With SSE2 the filter
 // tests four consecutive slots at once (eight with AVX2), read straight from the sorted
 // copies, which are structure-of-arrays for that (x, y, z, radius, reach; a group's worth
 // of padding), lane by lane with the scalar test's float operations in the scalar order,

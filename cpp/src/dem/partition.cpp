@@ -19,32 +19,24 @@
 // barriers.
 // Which thread takes which slab does not matter (the slabs share no grain), so the answer
 // is bit-identical for any thread count; how slabs are handed to threads for cache reuse
-// and balance is in step.h. The slab count depends on the grid only, never on the threads. A periodic z
-// axis needs an even count (the last slab touches the first); a grid too thin to split
-// runs as one slab.
+// and balance is in slab_schedule.h. The slab count depends on the grid only, never on
+// the threads. A periodic z axis needs an even count (the last slab touches the first); a
+// grid too thin to split runs as one slab.
 //
 // A slab's sweep order is its idle contacts, then the others, each in canonical order. A
 // contact is idle when it is still apart and brings no impulse from the last step
 // (warm_starts.cpp): it does nothing in a sweep unless its grains close the gap, and a
 // block of eight such rows skips the rest of its update (velocity_solver.cpp, "Idle
-// rows"). In the stirred column three in four contacts are idle; in canonical order they
-// were mixed with the others and one block in seven could be skipped, in this order 47 %
-// of the relax blocks and 75 % of the warm-start blocks are (velocity pass with the
-// warm-start match 0.85-0.89, position pass 0.85; the padding stays at 0.3 % of the
-// rows). It is a different Gauss-Seidel order, as deterministic as the canonical one: it
-// depends on the contacts and their warm starts.
+// rows"). In the stirred column three in four contacts are idle; mixed with the others in
+// canonical order they fill few blocks of their own, in this order they fill most of the
+// relax and warm-start blocks, for little more padding. It is a different Gauss-Seidel
+// order, as deterministic as the canonical one: it depends on the contacts and their warm
+// starts.
 //
 // Inside a slab, rows are packed into blocks of kLanes rows that share no grain, which the
-// velocity solver runs as one SIMD row per lane. In canonical order all contacts of a
-// grain are neighbours: solved one after another, each row waits for the previous one's
-// velocity update (a latency chain of a hundred cycles per row). Packing is greedy and
-// keeps each grain's rows in their sweep order: a contact goes to the oldest open block
-// that comes after every block already holding one of its grains, or opens a new one;
-// blocks more than 64 behind the newest are closed (padded). Rows that share no grain
-// commute, so the sweep computes exactly what the one-row-at-a-time Gauss-Seidel sweep in
-// that order computes, only with eight rows in flight; the packing depends on the contact
-// list and its warm starts only. (pack_blocks in step.h; the velocity solver packs its
-// impact rows the same way.)
+// velocity solver runs as one SIMD row per lane; the packing keeps each grain's rows in
+// their sweep order, so a sweep computes exactly what the one-row-at-a-time sweep in that
+// order computes (pack_blocks.h).
 #include <algorithm>
 #include <climits>
 #include <cstdint>
@@ -129,8 +121,9 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
   auto& slab_grains = partition.slab_grains;
   slab_grains.resize(static_cast<size_t>(n_contacts));
   // pack each slab into blocks, even slabs together, then odd slabs. Each step's packings
-  // (these, then the velocity pass's impact rows) take stamps of their own, two per slab,
-  // so the marks of earlier steps never match and need no reset, until the stamps run out.
+  // (these, then the velocity pass's impact rows) take stamps of their own, two per slab
+  // (pack_blocks.h), so the marks of earlier steps never match and need no reset, until
+  // the stamps run out.
   const std::int64_t n = sim.size();
   const std::int32_t stamps = 2 * n_slabs;
   if (partition.grain_marks.size() != static_cast<size_t>(n) + 2 || partition.next_stamp > INT32_MAX - stamps) {
@@ -149,7 +142,7 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
       // the slab's idle contacts forward from its start, the others backward from its end
       // (then reversed): one pass, in order. Each contact's grains are copied beside it as
       // it is placed, so the packer reads them in sweep order from one array instead of
-      // through the contact list (partition 0.80-0.82 of its time, the step 0.97-0.98)
+      // through the contact list
       const std::int64_t offset = pair_start[k] + wall_start[k];
       std::int32_t* contact = by_slab.data() + offset;
       std::pair<std::int32_t, std::int32_t>* grains = slab_grains.data() + offset;

@@ -15,7 +15,7 @@
 // Rows come in the velocity pass's grain-disjoint blocks, so a whole block (AVX2) or half
 // of one (SSE2) is tested at once on SIMD lanes, and most blocks, with no overlap left,
 // cost one test; in a periodic domain the lanes take the minimum image of each pair's
-// separation (step.h).
+// separation (periodic.h).
 #include <algorithm>
 #include <cmath>
 #include <vector>
@@ -76,7 +76,8 @@ inline void project_lanes(std::vector<PointRadius>& pos, const PositionBlock& P,
   const F lambda = (plane - dist) / wsum;
   const V na = L::select(push, xa + (wa * lambda) * u, L::select(lift, xa - C * n, xa));
   const V nb = L::select(push, xb - (wb * lambda) * u, xb);
-  const F oa[kPointFields] = {na.x, na.y, na.z, ta[kPointRadius]}, ob[kPointFields] = {nb.x, nb.y, nb.z, tb[kPointRadius]};
+  const F oa[kPointFields] = {na.x, na.y, na.z, ta[kPointRadius]};
+  const F ob[kPointFields] = {nb.x, nb.y, nb.z, tb[kPointRadius]};
   L::scatter(ob, pb);  // b first: a wall row's b is the slab's dummy, never a grain
   L::scatter(oa, pa);
 }
@@ -126,7 +127,8 @@ float largest_overlap(const Simulation& sim) {
   for_each_slab(sim, [&](int k) {
     CallLanes w = L::splat(0.0f);
     for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk)
-      for (int o = 0; o < kLanes; o += W) w = L::max(overlap_lanes<CallLanes, Periodic>(pos, blocks[blk], o, sim.model), w);
+      for (int o = 0; o < kLanes; o += W)
+        w = L::max(overlap_lanes<CallLanes, Periodic>(pos, blocks[blk], o, sim.model), w);
     alignas(32) float lanes[W];
     L::store(lanes, w);
     worst[static_cast<size_t>(k)] = *std::max_element(lanes, lanes + W);

@@ -39,7 +39,17 @@ struct alignas(16) PointRadius {  // 16 bytes: the position solver's view
 };
 
 // The floats of a BodyState and of a PointRadius in order, as their transposes give them.
-enum BodyField : int { kBodyVx, kBodyVy, kBodyVz, kBodyInvMass, kBodyWx, kBodyWy, kBodyWz, kBodyInvInertia, kBodyFields };
+enum BodyField : int {
+  kBodyVx,
+  kBodyVy,
+  kBodyVz,
+  kBodyInvMass,
+  kBodyWx,
+  kBodyWy,
+  kBodyWz,
+  kBodyInvInertia,
+  kBodyFields
+};
 enum PointField : int { kPointX, kPointY, kPointZ, kPointRadius, kPointFields };
 static_assert(sizeof(BodyState) == kBodyFields * sizeof(float), "BodyField follows BodyState");
 static_assert(sizeof(PointRadius) == kPointFields * sizeof(float), "PointField follows PointRadius");

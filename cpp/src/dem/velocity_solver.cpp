@@ -236,7 +236,7 @@ PECLET_FORCE_INLINE BlockLanes lanes_of_block(const RowBuild& build, std::int64_
 
 // The contacts' fields in lanes (the padding's are zeros), stored as grain pairs on every
 // lane; the wall and padding lanes are mended after (a branch per lane on the kind of
-// contact had waited for the contact's load).
+// contact would wait for the contact's load).
 PECLET_FORCE_INLINE void store_pair_rows(const F8 field[kContactFields], const Material& mat, RowBlock& B,
                                          ImpactBlock& I, PositionBlock& P) {
   store8(reinterpret_cast<float*>(B.a), field[kContactA]);
@@ -517,20 +517,21 @@ inline void relax_rolling(Scratch& s, const RowBlock& B, int l, RowRolling& x, f
 // The rows that take part in restitution, copied into blocks of their own ("Impacts" in
 // the essay): per slab, the rows that carried impulse and approach faster than the
 // resting threshold, in sweep order, packed grain-disjoint as the partition packs
-// contacts. s.restitution.rows names each lane's row (-1: padding), s.restitution.slab_rows each
-// slab's range.
+// contacts. restitution.rows names each lane's row (-1: padding), restitution.slab_rows
+// each slab's range.
 void gather_impacts(Simulation& sim, const StepContext& ctx) {
   Scratch& s = sim.scratch();
+  auto& restitution = s.restitution;
   const std::int64_t n = sim.size();
   const auto& rows = s.partition.slab_rows;
   const int n_slabs = static_cast<int>(rows.size()) - 1;
   const float threshold = ctx.rest_threshold;
   const auto lane = [&](std::int32_t row) { return std::pair{&s.rows.blocks[row / kLanes], row % kLanes}; };
-  s.restitution.packed.resize(static_cast<size_t>(std::max(n_slabs, 0)));
-  s.restitution.colliding.resize(s.restitution.packed.size());
-  // slabs of one parity share no grain, so they may pack at once (stamps: step.h)
+  restitution.packed.resize(static_cast<size_t>(std::max(n_slabs, 0)));
+  restitution.colliding.resize(restitution.packed.size());
+  // slabs of one parity share no grain, so they may pack at once (stamps: pack_blocks.h)
   sweep_slabs(sim, 1, [&](int p) {
-    auto& colliding = s.restitution.colliding[p];
+    auto& colliding = restitution.colliding[p];
     colliding.clear();
     // a block's colliding lanes as a bit mask, tested on the lanes, without a branch per
     // row: about one row in fourteen collides, in no pattern a predictor learns
@@ -547,21 +548,22 @@ void gather_impacts(Simulation& sim, const StepContext& ctx) {
           return std::pair{B->a[l], B->b[l] < n ? B->b[l] : -1};  // a wall's virtual body is no grain
         },
         [&](std::int64_t i) { return colliding[i]; }, s.partition.first_stamp + n_slabs + p, s.partition.grain_marks,
-        s.restitution.packed[p]);
+        restitution.packed[p]);
   });
-  auto& at = s.restitution.slab_rows;
+  auto& at = restitution.slab_rows;
   at.assign(static_cast<size_t>(std::max(n_slabs, 0)) + 1, 0);
-  for (int p = 0; p < n_slabs; ++p) at[p + 1] = at[p] + static_cast<std::int32_t>(s.restitution.packed[p].size());
-  s.restitution.rows.resize(static_cast<size_t>(at.back()));
-  for (int p = 0; p < n_slabs; ++p) std::copy(s.restitution.packed[p].begin(), s.restitution.packed[p].end(), s.restitution.rows.begin() + at[p]);
+  for (int p = 0; p < n_slabs; ++p) at[p + 1] = at[p] + static_cast<std::int32_t>(restitution.packed[p].size());
+  restitution.rows.resize(static_cast<size_t>(at.back()));
+  for (int p = 0; p < n_slabs; ++p)
+    std::copy(restitution.packed[p].begin(), restitution.packed[p].end(), restitution.rows.begin() + at[p]);
   const std::int64_t first_dummy = n + static_cast<std::int64_t>(s.contacts.list.size()) - s.contacts.n_pairs;
-  s.restitution.blocks.resize(s.restitution.rows.size() / kLanes);
-  s.restitution.impacts.resize(s.restitution.blocks.size());
+  restitution.blocks.resize(restitution.rows.size() / kLanes);
+  restitution.impacts.resize(restitution.blocks.size());
   const auto copy_block = [&](std::int64_t blk, std::int32_t slab) {
-    RowBlock& C = s.restitution.blocks[blk];
-    ImpactBlock& J = s.restitution.impacts[blk];
+    RowBlock& C = restitution.blocks[blk];
+    ImpactBlock& J = restitution.impacts[blk];
     for (int l = 0; l < kLanes; ++l) {
-      const std::int32_t row = s.restitution.rows[blk * kLanes + l];
+      const std::int32_t row = restitution.rows[blk * kLanes + l];
       if (row < 0) {  // padding: the slab's dummy body against itself, no mass
         C.a[l] = C.b[l] = static_cast<std::int32_t>(first_dummy + slab);
         C.nx[l] = C.ny[l] = C.nz[l] = C.ra[l] = C.rb[l] = C.ltx[l] = C.lty[l] = C.ltz[l] = 0.0f;
@@ -591,7 +593,8 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
   build_rows(sim, ctx);
   if (!ctx.dynamics) return;
   Scratch& s = sim.scratch();
-  const bool rolling = sim.model.material.rolling_friction > 0.0f;
+  const float mu_r = sim.model.material.rolling_friction;
+  const bool rolling = mu_r > 0.0f;
   // warm start: apply last step's impulses
   const auto& rows = s.partition.slab_rows;
   sweep_slabs(sim, 1, [&](int k) {
@@ -609,8 +612,7 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
     }
   });
   // sweeps stop early once no row changes a relative velocity by more than 2% of the
-  // resting threshold (what upstream's adaptive stop uses too); with no gravity they
-  // always run to the count
+  // resting threshold; with no gravity they always run to the count
   const F8 tol = splat8(0.02f * ctx.rest_threshold);
   sim.stats.relax_sweeps = sweep_slabs_until(sim, rows, sim.model.velocity_iterations, [&](int k) {
     bool moved = false;
@@ -618,7 +620,7 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
       RowBlock& B = s.rows.blocks[blk];
       moved |= relax_block(s, B, tol);
       if (rolling)
-        for (int l = 0; l < kLanes; ++l) relax_rolling(s, B, l, s.rows.rolling[blk * kLanes + l], sim.model.material.rolling_friction);
+        for (int l = 0; l < kLanes; ++l) relax_rolling(s, B, l, s.rows.rolling[blk * kLanes + l], mu_r);
     }
     return moved;
   });
@@ -635,7 +637,7 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
   // the impulses back to their rows, then every row's to its contact, over its warm start
   // (read by now), for the wall loads and the commit: a slab's rows hold a narrow range of
   // the contacts, so these writes stay close together (read through each contact's row,
-  // the commit had jumped through the blocks)
+  // the commit would jump through the blocks)
   s.contacts.impulse.resize(s.contacts.list.size());
   for_each_slab(sim, [&](int p) {
     for (std::int32_t i = impact_rows[p]; i < impact_rows[p + 1]; ++i) {

@@ -14,19 +14,20 @@
 // recursively, and stops at nodes that are a maximum in wall space (their free regions
 // are the union of their children's, which one value describes correctly). The free space
 // of a minimum is the intersection of its children's, so the parts are independent
-// constraints and a grain may touch several at once: the page's column becomes its side
-// (-capsule) and its floor (-box); its impeller becomes the shaft and four blades. The
-// minimum of the parts' values is the whole tree's value, so wall_sdf_at(), which
-// evaluates the whole tree, is what the narrow phase reads: bit for bit when the
-// operator nodes above the split carry identity frames (as in the page's trees), and up
+// constraints and a grain may touch several at once: the column of examples/stirred-column
+// becomes its side (-capsule) and its floor (-box); its impeller becomes the shaft and four
+// blades. The minimum of the parts' values is the whole tree's value, so wall_sdf_at(),
+// which evaluates the whole tree, is what the narrow phase reads: bit for bit when the
+// operator nodes above the split carry identity frames (as in that column's trees), and up
 // to the float rounding of frames composed in another order when they do not.
 //
 // Contacts are found on the start-of-step positions against the pose set by
 // set_wall_transform() for this step. Each stores the wall point and normal, the surface
 // velocity v = lin + ang x (p - centre) given by set_wall_velocity() (never inferred from
-// the transform, see the page), and the plane n . x >= n . p_wall + r that the position
-// pass enforces. A non-inverted part is culled by its bounding boxes with the contact
-// cutoff (radius + margin); an inverted part is evaluated in full.
+// the transform: a drum needs a velocity and no motion), and the plane
+// n . x >= n . p_wall + r that the position pass enforces. A non-inverted part is culled
+// by its bounding boxes with the contact cutoff (radius + margin); an inverted part is
+// evaluated in full.
 //
 // Block culling. Most grains are far from every part, but a container's inside is no box
 // to cull by. A part whose leaves are all exact distances is 1-Lipschitz: its value at a
@@ -36,13 +37,13 @@
 // occupied block, and where that value exceeds the block's largest cutoff by the half
 // diagonal (plus a float-rounding slack far above the actual rounding) no grain of the
 // block can touch the part and none evaluates it. The contacts are exactly the ones
-// a full evaluation finds (tests/dem/test_wall_search.py); for the page's column it makes
-// about 3x fewer evaluations. The grid keeps its size from step to step while the cells
-// allow, and a part that has not moved since the last step (a container, a floor) keeps
-// its values at the block centres: in the page's column the container's two parts are
-// evaluated at about 15 newly occupied blocks a step instead of all 2 300. A
-// culled part is not evaluated at those grains, so its NaN check (below) only covers the
-// grains it is evaluated for, as with the box culling.
+// a full evaluation finds (tests/dem/test_wall_search.py), from a fraction of the
+// evaluations. The grid keeps its size from step to step while the cells allow, and a part
+// that has not moved since the last step (a container, a floor) keeps its values at the
+// block centres: the stirred column's container is then evaluated only at the few blocks
+// that grains newly occupy, not at every occupied block. A culled part is not evaluated
+// at those grains, so its NaN check (below) only covers the grains it is evaluated for,
+// as with the box culling.
 #include <algorithm>
 #include <cmath>
 #include <string>
@@ -133,8 +134,8 @@ struct BlockGrid {
     return static_cast<std::int64_t>(cx) +
            dims[0] * (static_cast<std::int64_t>(cy) + dims[1] * static_cast<std::int64_t>(cz));
   }
-  // A block's coordinates on the grid, stepped along with its index (three 64-bit
-  // divisions per occupied block had been a third of the culling's time).
+  // A block's coordinates on the grid, stepped along with its index rather than divided
+  // out of it (three 64-bit divisions per occupied block).
   struct Coords {
     std::int64_t x, y, z;
   };
@@ -215,7 +216,7 @@ void bin_wall_blocks(Simulation& sim) {
   const std::int64_t n = sim.size();
   blocks.of_grain.resize(static_cast<size_t>(n));
   blocks.cutoff.assign(static_cast<size_t>(grid.count()), -INFINITY);
-  // through plain pointers (the vectors' own were reloaded after every store)
+  // through plain pointers (the vectors' own would be reloaded after every store)
   std::int64_t* block = blocks.of_grain.data();
   const PointRadius* pos = s.grains.pos.data();
   const float* reach = s.grid.reach.data();

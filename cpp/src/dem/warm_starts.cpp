@@ -2,7 +2,7 @@
 // Warm starts: last step's impulses found for this step's contacts.
 //
 // commit_step keeps every contact's converged impulses, CSR by grain in the new storage
-// order (step.cpp). Here each of this step's contacts looks its own up, by grain pair or
+// order (commit.cpp). Here each of this step's contacts looks its own up, by grain pair or
 // by grain and wall part, and gets a copy next to it in canonical order: zeros, and entry
 // -1, for none, with the tangential impulse oriented for its a. The memory keeps a pair
 // under last step's a, which is this step's a unless the two changed order (they swapped
@@ -13,9 +13,8 @@
 // still apart with no impulse to carry over is idle, and the idle rows are packed apart
 // from the others (partition.cpp). It runs over the contacts in canonical order,
 // which visits the memory's grains in ascending order, as it is stored; read from the
-// rows, in sweep order, it jumped through the memory and cost a third of the row build
-// (1.1 of 18.6 ms per stirring step at 1 thread, most of it waiting on memory). Only
-// rolling resistance goes back to the entry; the impulses are 16 bytes, which the row
+// rows, in sweep order, it would jump through the memory and wait on it. Only rolling
+// resistance goes back to the entry; the impulses are 16 bytes, which the row
 // build reads as one transpose (velocity_solver.cpp).
 #include "bits.h"
 #include "stages.h"
@@ -32,7 +31,7 @@ void match_warm_starts(Simulation& sim, const StepContext& ctx) {
   contacts.impulse.resize(static_cast<size_t>(n_contacts));
   contacts.warm_entry.resize(static_cast<size_t>(n_contacts));
   // A grain's first kGroup entries are tested at once (a padded group of lanes), without
-  // a branch on where the partner is: the loop's exit had missed about once a contact.
+  // a branch on where the partner is: the loop's exit would miss about once a contact.
   // The lowest hit is the first match, as the scan in order finds it.
   const WarmStartMemory& warm = sim.state.warm;
   constexpr int group = WarmStartMemory::kGroup;
