@@ -2,10 +2,12 @@
 // The scratch: what a step rebuilds from the model and the state, grouped by the stage
 // that fills it, and the records the stages work on.
 //
-// Nothing here outlives a step's meaning: a checkpoint leaves it out and the next step
-// rebuilds it. It is kept between steps only so that its memory is not reallocated (and,
-// for the wall search's block values, so that values of a wall part that has not moved
-// are not evaluated again; they are exact, so keeping them changes no result).
+// A checkpoint leaves it out and the next step rebuilds it: nothing here changes what a
+// later step computes. It is kept between steps so that its memory is not reallocated, so
+// that the wall search's values of a part that has not moved are not evaluated again
+// (they are exact, so keeping them changes no result), and because the last step's
+// contacts, their impulses and the commit's renumbering are what get_contacts reports
+// (Simulation::last_contacts, while contacts_committed holds).
 //
 // The solvers' copies. The velocity solver's whole view of a grain is packed into one
 // 32-byte BodyState (velocity, inverse mass, angular velocity, inverse inertia): a
