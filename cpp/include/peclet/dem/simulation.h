@@ -16,11 +16,11 @@
 // and what a step reports.
 //
 // What a step reports is neither model nor state: no step reads it. The rule for it:
-// - results (wall loads, largest overlap) describe the last *committed* step. The stages
-//   compute them into the scratch and commit_step publishes them, so a refused step leaves
-//   them as they were. A checkpoint carries them, so that a loaded simulation reads the
-//   same; a rank of a domain decomposition would hold its own share, to be summed (loads)
-//   or maxed (overlap) across ranks.
+// - results (wall loads, largest overlap) describe the last *committed* step: the loads
+//   accumulate in the scratch, and commit_step publishes them with the overlap it
+//   measures, so a refused step leaves them as they were. A checkpoint carries them, so
+//   that a loaded simulation reads the same; a rank of a domain decomposition would hold
+//   its own share, to be summed (loads) or maxed (overlap) across ranks.
 // - stats are the solver's counts and stage times as the stages run (for performance
 //   work), and the step counter; the bindings put the counts back after a refused step.
 #pragma once
