@@ -31,6 +31,7 @@ from typing import Callable
 
 import numpy as np
 
+from peclet._validate import finite_float
 from peclet.core import geom
 
 __all__ = ["WallTree", "column", "pitched_blade_impeller", "drum", "hopper", "lattice_fill",
@@ -107,11 +108,9 @@ class WallTree(tuple):
         return -d if self.invert else d
 
 
-def _positive(name: str, value: float) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return v
+def _size(name: str, value) -> float:
+    """A length of a builder's geometry: finite and > 0."""
+    return finite_float(name, value, minimum=0.0, strict_minimum=True)
 
 
 # -- builders --------------------------------------------------------------------------------------
@@ -124,7 +123,7 @@ def column(radius: float, height: float, bottom: float = 0.0) -> WallTree:
     inverted. The wall splits into two constraints (side, floor/lid), so a grain in the
     corner feels both. The distance is exact inside.
     """
-    r, h = _positive("radius", radius), _positive("height", height)
+    r, h = _size("radius", radius), _size("height", height)
     b = geom.SceneBuilder()
     mid = [0.0, float(bottom) + 0.5 * h, 0.0]
     side = b.add_leaf("capsule", [r, h], translation=mid)
@@ -149,11 +148,11 @@ def pitched_blade_impeller(n_blades: int, tip_radius: float, hub_radius: float, 
     n = int(n_blades)
     if n < 1 or n != n_blades:
         raise ValueError(f"n_blades must be a whole number >= 1, got {n_blades!r}")
-    tip, hub = _positive("tip_radius", tip_radius), float(hub_radius)
+    tip, hub = _size("tip_radius", tip_radius), float(hub_radius)
     if not 0 <= hub < tip:
         raise ValueError(f"need 0 <= hub_radius < tip_radius, got {hub_radius} and {tip_radius}")
-    t_b, w_b = _positive("blade_half_thickness", blade_half_thickness), _positive("blade_half_width", blade_half_width)
-    r_s, l_s = _positive("shaft_radius", shaft_radius), _positive("shaft_half_length", shaft_half_length)
+    t_b, w_b = _size("blade_half_thickness", blade_half_thickness), _size("blade_half_width", blade_half_width)
+    r_s, l_s = _size("shaft_radius", shaft_radius), _size("shaft_half_length", shaft_half_length)
     pitch = math.radians(float(pitch_deg))
     y_s = l_s if shaft_center_y is None else float(shaft_center_y)
     half_len = 0.5 * (tip - hub)
@@ -176,7 +175,7 @@ def drum(radius: float, length: float, center=(0.0, 0.0, 0.0)) -> WallTree:
     A drum is a body of revolution, so spin it with ``set_wall_velocity`` alone (angular
     velocity along z about ``center``); its geometry need not move.
     """
-    r, ln = _positive("radius", radius), _positive("length", length)
+    r, ln = _size("radius", radius), _size("length", length)
     c = [float(v) for v in np.asarray(center, dtype=np.float64).reshape(3)]
     b = geom.SceneBuilder()
     side = b.add_leaf("capsule", [r, ln], translation=c, rotation=list(quat_about((1.0, 0.0, 0.0), 0.5 * math.pi)))
@@ -202,14 +201,14 @@ def hopper(silo_radius: float, silo_height: float, orifice_radius: float, *, wal
     "outside the metal": fill the silo with ``lattice_fill(..., region=...)`` (or a box
     within ``silo_radius / sqrt(2)``), and keep the domain around the whole hopper.
     """
-    R, H = _positive("silo_radius", silo_radius), _positive("silo_height", silo_height)
-    r_o = _positive("orifice_radius", orifice_radius)
+    R, H = _size("silo_radius", silo_radius), _size("silo_height", silo_height)
+    r_o = _size("orifice_radius", orifice_radius)
     if r_o >= R:
         raise ValueError(f"orifice_radius {r_o} must be below silo_radius {R}")
-    w = 0.2 * R if wall_thickness is None else _positive("wall_thickness", wall_thickness)
-    t = 0.1 * R if floor_thickness is None else _positive("floor_thickness", floor_thickness)
-    Rb = R if bin_radius is None else _positive("bin_radius", bin_radius)
-    Hb = H if bin_height is None else _positive("bin_height", bin_height)
+    w = 0.2 * R if wall_thickness is None else _size("wall_thickness", wall_thickness)
+    t = 0.1 * R if floor_thickness is None else _size("floor_thickness", floor_thickness)
+    Rb = R if bin_radius is None else _size("bin_radius", bin_radius)
+    Hb = H if bin_height is None else _size("bin_height", bin_height)
     plate_out = max(R, Rb) + w
     b = geom.SceneBuilder()
     # silo tube, reaching down over the plate's edge: y in [-t, H]
@@ -330,8 +329,8 @@ def lattice_fill(sim, walls=None, lo=(0.0, 0.0, 0.0), hi=(1.0, 1.0, 1.0), radius
     fill that is meant to keep few); and when the fill would exceed the capacity. Returns the added centres (float32, (N, 3)).
     """
     base_radius = float(sim._sim.base_radius * sim._sim.global_scale)
-    r = base_radius if radius is None else _positive("radius", radius)
-    d = 2.05 * r if spacing is None else _positive("spacing", spacing)
+    r = base_radius if radius is None else _size("radius", radius)
+    d = 2.05 * r if spacing is None else _size("spacing", spacing)
     j = float(jitter)
     if not (math.isfinite(j) and j >= 0):
         raise ValueError(f"jitter must be >= 0, got {jitter!r}")

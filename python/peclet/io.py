@@ -36,6 +36,8 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from peclet._validate import index
+
 __all__ = ["VTKWriter", "mesh_wall", "wall_bounds", "write_pvd"]
 
 _BUILTIN_FIELDS = ("velocity", "angular_velocity", "speed", "radius", "id")
@@ -167,10 +169,8 @@ class VTKWriter:
         elif walls is None:
             self.walls = []
         else:
-            self.walls = [int(w) for w in ([walls] if np.isscalar(walls) else walls)]
-        for w in self.walls:
-            if not 0 <= w < sim.num_walls:
-                raise IndexError(f"wall {w} does not exist ({sim.num_walls} walls)")
+            self.walls = [index("wall", w, sim.num_walls, f"{sim.num_walls} walls")
+                          for w in ([walls] if np.isscalar(walls) else walls)]
         self.wall_box = wall_box
         self.wall_resolution = int(wall_resolution)
         self.frames = 0

@@ -7,9 +7,8 @@ from typing import NamedTuple
 import numpy as np
 
 from peclet import _peclet
-from peclet._validate import (F32_MAX, finite_float, float_array, float_vector, int_array, unit_quaternion,
-                              whole_number)
-from peclet.core.geom import _node_arrays, _root
+from peclet._validate import (F32_MAX, at_least, finite_float, flag, float_array, float_vector, index, int_array,
+                              node_arrays, tree_root, unit_quaternion, whole_number)
 from peclet.core.geom.mesh import check_wall_scale
 from peclet.dem import _advice
 
@@ -64,19 +63,6 @@ class Contacts(NamedTuple):
     def force(self) -> np.ndarray:
         """The whole contact force on ``i`` (M, 3): normal and tangential."""
         return self.force_normal[:, None] * self.normal + self.force_tangential
-
-
-def _flag(name, value) -> bool:
-    if not isinstance(value, (bool, np.bool_, int, np.integer)) or int(value) not in (0, 1):
-        raise TypeError(f"{name} must be True or False, got {value!r}")
-    return bool(value)
-
-
-def _refuse_below(name: str, a: np.ndarray, minimum: float, *, strict: bool) -> None:
-    bad = a <= minimum if strict else a < minimum
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise ValueError(f"{name} must be {'>' if strict else '>='} {minimum}, got {float(a[i])} for grain {i}")
 
 
 def _check_radii(base: float, global_scale: float, scales: np.ndarray) -> None:
@@ -159,7 +145,7 @@ class Simulation:
 
     def enable_periodicity(self, px: bool, py: bool, pz: bool) -> None:
         """Make domain axes periodic: grains leaving one face re-enter at the other."""
-        self._sim.set_periodic(_flag("px", px), _flag("py", py), _flag("pz", pz))
+        self._sim.set_periodic(flag("px", px), flag("py", py), flag("pz", pz))
 
     def set_gravity(self, gx: float, gy: float, gz: float) -> None:
         self._sim.set_gravity((finite_float("gx", gx), finite_float("gy", gy), finite_float("gz", gz)))
@@ -294,7 +280,7 @@ class Simulation:
         scales = (np.ones(k, np.float32) if radii is None
                   else self._scales_of("radii", float_array("radii", radii, (k,))))
         im = np.ones(k, np.float32) if inv_mass is None else float_array("inv_mass", inv_mass, (k,))
-        _refuse_below("inv_mass", im, 0.0, strict=False)
+        at_least("inv_mass", im, 0.0, strict=False)
         self._sim.add_grains(pos, vel, np.zeros((k, 3), np.float32), scales, im)
         self._masses_set |= inv_mass is not None
         self._placement_checked = False
@@ -347,7 +333,7 @@ class Simulation:
         set_density gives a material's masses. The moment of inertia
         follows the mass and radius as a solid sphere's unless set_inv_inertia is called."""
         im = self._per_grain("inv_mass", inv_mass)
-        _refuse_below("inv_mass", im, 0.0, strict=False)
+        at_least("inv_mass", im, 0.0, strict=False)
         self._sim.set_inv_mass(im)
         self._masses_set = True
         self._placement_checked = False
@@ -376,7 +362,7 @@ class Simulation:
             self._sim.set_inv_inertia(None)
             return
         ii = self._per_grain("inv_inertia", inv_inertia)
-        _refuse_below("inv_inertia", ii, 0.0, strict=False)
+        at_least("inv_inertia", ii, 0.0, strict=False)
         self._sim.set_inv_inertia(ii)
 
     def get_inv_inertia(self) -> np.ndarray:
@@ -385,7 +371,7 @@ class Simulation:
     def set_scales(self, scales) -> None:
         """Per-grain radius factors (N,): radius_i = base radius * global scale * scale_i."""
         sc = self._per_grain("scales", scales)
-        _refuse_below("scales", sc, 0.0, strict=True)
+        at_least("scales", sc, 0.0, strict=True)
         _check_radii(self._sim.base_radius, self._sim.global_scale, sc)
         self._sim.set_scales(sc)
 
@@ -402,7 +388,7 @@ class Simulation:
     def _scales_of(self, name: str, r: np.ndarray) -> np.ndarray:
         """Radii as the scales of the base radius the core keeps, refused if not positive or
         if float32 cannot hold them."""
-        _refuse_below(name, r, 0.0, strict=True)
+        at_least(name, r, 0.0, strict=True)
         base = float(self._sim.base_radius) * float(self._sim.global_scale)
         sc = r.astype(np.float64) / base
         with np.errstate(over="ignore", under="ignore"):
@@ -510,10 +496,7 @@ class Simulation:
         return self._sim.num_walls
 
     def _wall(self, wall) -> int:
-        w = whole_number("wall", wall)
-        if not 0 <= w < self._sim.num_walls:
-            raise IndexError(f"wall {w} does not exist ({self._sim.num_walls} walls)")
-        return w
+        return index("wall", wall, self._sim.num_walls, f"{self._sim.num_walls} walls")
 
     def add_analytic_wall(self, node_ints, node_reals, root: int, invert: bool, restitution: float,
                           friction: float) -> int:
@@ -523,9 +506,10 @@ class Simulation:
         positive where grains live. ``restitution`` and ``friction`` are grain-wall.
         Returns the wall index.
         """
-        ni, nr = _node_arrays(node_ints, node_reals)  # the geometry layer's checks and messages
-        check_wall_scale(ni, nr, _root(root, ni.size // 3), self._sim.get_domain())  # mesh units vs the domain
-        wall = self._sim.add_analytic_wall(ni, nr, _root(root, ni.size // 3), _flag("invert", invert),
+        ni, nr = node_arrays(node_ints, node_reals)
+        r = tree_root(root, ni)
+        check_wall_scale(ni, nr, r, self._sim.get_domain())  # mesh units vs the domain
+        wall = self._sim.add_analytic_wall(ni, nr, r, flag("invert", invert),
                                            finite_float("restitution", restitution, minimum=0.0, maximum=1.0),
                                            finite_float("friction", friction, minimum=0.0))
         self._placement_checked = False

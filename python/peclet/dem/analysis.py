@@ -28,6 +28,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from peclet._validate import float_array
+
 __all__ = [
     "LaceyBinning", "MixingResult", "lacey_index", "ashton_valentin_index", "relative_standard_deviation",
     "MeridionalMap", "meridional_average", "KineticEnergy", "kinetic_energy", "peak_speed",
@@ -46,10 +48,7 @@ def _axis_index(axis) -> int:
 
 
 def _points(name, a) -> np.ndarray:
-    arr = np.asarray(a, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise ValueError(f"{name} must have shape (N, 3), got {arr.shape}")
-    return arr
+    return float_array(name, a, (None, 3), dtype=np.float64)
 
 
 def _cylindrical(positions, axis: int, origin) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -42,14 +42,13 @@ with a message naming the offending node or argument.
 
 from __future__ import annotations
 
-import math
-import numbers
 from typing import Sequence
 
 import numpy as np
 
 from peclet import _peclet
-from peclet._validate import finite_float, whole_number
+from peclet._validate import (F32_MAX, F32_TINY, finite_float, float_array, float_or_infinity, float_vector, index,
+                              node_arrays, tree_root, unit_quaternion, whole_number)
 
 from .mesh import MeshLeaves
 
@@ -67,82 +66,6 @@ _UNION, _INTERSECTION, _DIFFERENCE = 32, 33, 34
 OPERATORS = {"union": _UNION, "intersection": _INTERSECTION, "difference": _DIFFERENCE}
 
 
-_F32_MAX = float(np.finfo(np.float32).max)
-_F32_TINY = float(np.finfo(np.float32).tiny)
-
-
-def _real_array(name: str, value, *, ndim: int) -> np.ndarray:
-    """`value` as an array of real numbers (ints or floats, not copied); bool, complex,
-    object and str refused."""
-    try:
-        arr = np.asarray(value)
-    except Exception as exc:  # noqa: BLE001 - ragged or unconvertible input is the caller's error
-        raise TypeError(f"{name} must be an array of real numbers ({exc})") from exc
-    if arr.dtype.kind not in "fiu":
-        raise TypeError(f"{name} must hold real numbers, got dtype {arr.dtype}")
-    if arr.ndim != ndim:
-        raise ValueError(f"{name} must be a {ndim}-D array, got shape {arr.shape}")
-    return arr
-
-
-def _to_float32(name: str, arr: np.ndarray, *, allow_nonfinite: bool = False) -> np.ndarray:
-    """C-contiguous float32 version of a real array (no copy if it already is one),
-    refusing values float32 cannot hold rather than rounding them to infinity."""
-    if arr.dtype.kind != "f":
-        return np.ascontiguousarray(arr, dtype=np.float32)   # any integer fits in float32's range
-    finite = np.isfinite(arr)
-    if not allow_nonfinite and not finite.all():
-        bad = np.argwhere(~finite)[0]
-        raise ValueError(f"{name} holds a non-finite value {arr[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
-    if arr.dtype.itemsize <= 4:
-        return np.ascontiguousarray(arr, dtype=np.float32)
-    big = finite & (np.abs(arr) > _F32_MAX)
-    if big.any():
-        bad = np.argwhere(big)[0]
-        raise ValueError(f"{name} value {arr[tuple(bad)]} at index {tuple(int(i) for i in bad)} "
-                         f"overflows float32")
-    return np.ascontiguousarray(arr, dtype=np.float32)
-
-
-def _points(points) -> np.ndarray:
-    arr = _real_array("points", points, ndim=2)
-    if arr.shape[1] != 3:
-        raise ValueError(f"points must have shape (N, 3), got {arr.shape}")
-    return _to_float32("points", arr)
-
-
-def _node_arrays(node_ints, node_reals) -> tuple[np.ndarray, np.ndarray]:
-    try:
-        ni = np.asarray(node_ints)
-    except Exception as exc:  # noqa: BLE001
-        raise TypeError(f"node_ints must be an integer array ({exc})") from exc
-    if ni.dtype.kind not in "iu":
-        raise TypeError(f"node_ints must be an integer array, got dtype {ni.dtype}")
-    if ni.ndim != 1:
-        raise ValueError(f"node_ints must be a 1-D array (3 values per node), got shape {ni.shape}")
-    if ni.size == 0:
-        raise ValueError("node_ints is empty: the tree has no nodes")
-    if ni.size % 3:
-        raise ValueError(f"node_ints must hold 3 values per node [kind, left, right], got {ni.size} values")
-    i32 = np.iinfo(np.int32)
-    if ni.min() < i32.min or ni.max() > i32.max:
-        raise ValueError("node_ints holds values outside the int32 range")
-    nr = _real_array("node_reals", node_reals, ndim=1)
-    n = ni.size // 3
-    if nr.size != 16 * n:
-        raise ValueError(f"node_reals must hold 16 values per node: {n} nodes need {16 * n}, got {nr.size}")
-    # non-finite values are reported by the compiler, which names the node and the slot
-    return (np.ascontiguousarray(ni, dtype=np.int32),
-            _to_float32("node_reals", nr, allow_nonfinite=True))
-
-
-def _root(root, n_nodes: int) -> int:
-    idx = whole_number("root", root)
-    if not 0 <= idx < n_nodes:
-        raise IndexError(f"root {idx} does not exist (the tree has {n_nodes} nodes)")
-    return idx
-
-
 class Scene:
     """A compiled CSG tree: evaluates signed distance and gradient in batches (GIL released).
 
@@ -155,8 +78,8 @@ class Scene:
     """
 
     def __init__(self, node_ints, node_reals, root: int):
-        ni, nr = _node_arrays(node_ints, node_reals)
-        self._program = _core.Program(ni, nr, _root(root, ni.size // 3))
+        ni, nr = node_arrays(node_ints, node_reals)
+        self._program = _core.Program(ni, nr, tree_root(root, ni))
 
     def evaluate(self, points, *, threads: int = 1, cutoff: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (M,) and gradient (M, 3) at points (M, 3), as float32.
@@ -166,8 +89,8 @@ class Scene:
         does: a value below ``cutoff`` is bit-identical to the full evaluation, a value at
         or above it is only guaranteed to be at or above it (with a zero gradient if culled).
         """
-        pts = _points(points)
-        c = _cutoff(cutoff)
+        pts = float_array("points", points, (None, 3))
+        c = float_or_infinity("cutoff", cutoff)
         return self._program.evaluate(pts, whole_number("threads", threads, minimum=1), c)
 
     def distance(self, points, *, threads: int = 1) -> np.ndarray:
@@ -184,8 +107,7 @@ class Scene:
         Never composed onto a previous placement, so repeated calls do not drift and
         ``place()`` with no arguments restores the authored pose exactly.
         """
-        t = _float32_vector("translation", translation, 3)
-        self._program.place(t, _unit_quaternion(rotation))
+        self._program.place(float_vector("translation", translation, 3), unit_quaternion("rotation", rotation))
 
     @property
     def bounds(self):
@@ -214,34 +136,6 @@ class Scene:
         return self._program.stack_depth
 
 
-def _cutoff(value) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.number)):
-        raise TypeError(f"cutoff must be a real number, got {type(value).__name__}")
-    c = float(value)
-    if math.isnan(c):
-        raise ValueError("cutoff must not be NaN")
-    return c
-
-
-def _float32_vector(name: str, value, length: int) -> tuple[float, ...]:
-    """`length` finite real numbers that fit in float32."""
-    if isinstance(value, (str, bytes)):
-        raise TypeError(f"{name} must be {length} real numbers, got a string")
-    arr = _real_array(name, value, ndim=1)
-    if arr.shape != (length,):
-        raise ValueError(f"{name} must be {length} real numbers, got {len(arr)}: {value!r}")
-    _to_float32(name, arr)          # raises on non-finite values and float32 overflow
-    return tuple(float(c) for c in arr)
-
-
-def _unit_quaternion(rotation) -> tuple[float, float, float, float]:
-    q = _float32_vector("rotation", rotation, 4)
-    n = math.sqrt(sum(c * c for c in q))
-    if not n > 1e-12:
-        raise ValueError(f"rotation quaternion (x, y, z, w) must be non-zero, got {rotation!r}")
-    return tuple(c / n for c in q)  # type: ignore[return-value]
-
-
 #: upstream kinds peclet refuses, with the reason
 _REFUSED = {
     "grid": "grid leaves (upstream kind 0) carry samples: use SceneBuilder.add_grid or add_grid_from",
@@ -265,11 +159,11 @@ class SceneBuilder(MeshLeaves):
         return len(self._ints)
 
     def _frame(self, translation, rotation, scale) -> list[float]:
-        t = [0.0, 0.0, 0.0] if translation is None else list(_float32_vector("translation", translation, 3))
-        q = [0.0, 0.0, 0.0, 1.0] if rotation is None else list(_unit_quaternion(rotation))
+        t = [0.0, 0.0, 0.0] if translation is None else list(float_vector("translation", translation, 3))
+        q = [0.0, 0.0, 0.0, 1.0] if rotation is None else list(unit_quaternion("rotation", rotation))
         s = 1.0 if scale is None else finite_float("scale", scale, minimum=0.0, strict_minimum=True)
-        if not _F32_TINY <= s <= _F32_MAX:
-            raise ValueError(f"scale {s} is outside the float32 range [{_F32_TINY:.3g}, {_F32_MAX:.3g}]")
+        if not F32_TINY <= s <= F32_MAX:
+            raise ValueError(f"scale {s} is outside the float32 range [{F32_TINY:.3g}, {F32_MAX:.3g}]")
         return t + q + [s]
 
     def add_leaf(self, kind: str, params: Sequence[float], translation=None, rotation=None,
@@ -287,23 +181,23 @@ class SceneBuilder(MeshLeaves):
             raise ValueError(f"unknown primitive kind {kind!r}; known kinds: {', '.join(sorted(KINDS))}")
         code = KINDS[kind]
         count = _core.leaf_param_count(code)
-        if isinstance(params, (str, bytes)):
-            raise TypeError(f"params of a {kind} must be a sequence of {count} numbers, got a string")
-        p = _real_array(f"params of a {kind}", params, ndim=1)
+        p = float_array(f"params of a {kind}", params, (None,))
         if len(p) != count:
             raise ValueError(f"a {kind} takes {count} parameter(s), got {len(p)}")
-        p = _to_float32(f"params of a {kind}", p)
         _core.validate_leaf_params(code, [float(v) for v in p])
         reals = [float(v) for v in p] + [0.0] * (8 - count) + self._frame(translation, rotation, scale)
         self._ints.append((code, -1, -1))
         self._reals.append(reals)
         return len(self._ints) - 1
 
+    def _node(self, value, name: str) -> int:
+        """The index of a node this builder holds (a wrong type names ``name``)."""
+        i = whole_number(name, value)
+        return index("node", i, len(self._ints), f"the builder has {len(self._ints)} nodes")
+
     def _add_op(self, code: int, a: int, b: int, translation, rotation, scale) -> int:
         for name, node in (("a", a), ("b", b)):
-            idx = whole_number(name, node)
-            if not 0 <= idx < len(self._ints):
-                raise IndexError(f"node {idx} does not exist (the builder has {len(self._ints)} nodes)")
+            self._node(node, name)
         reals = [0.0] * 8 + self._frame(translation, rotation, scale)
         self._ints.append((code, int(a), int(b)))
         self._reals.append(reals)
@@ -336,9 +230,7 @@ class SceneBuilder(MeshLeaves):
 
     def compile(self, root: int) -> Scene:
         """The tree under ``root``, compiled for evaluation."""
-        idx = whole_number("root", root)
-        if not 0 <= idx < len(self._ints):
-            raise IndexError(f"node {idx} does not exist (the builder has {len(self._ints)} nodes)")
+        idx = self._node(root, "root")
         ni, nr, _, _ = self.encode()
         return Scene(ni, nr, idx)
 
