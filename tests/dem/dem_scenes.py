@@ -8,7 +8,6 @@ count produces the same bits, so a result measured at one thread holds at all of
 
 from __future__ import annotations
 
-import hashlib
 import math
 from types import SimpleNamespace
 
@@ -16,6 +15,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from peclet import dem
+from peclet.dem import state_digest
 from peclet.core import geom
 
 G = 9.81
@@ -105,19 +105,6 @@ def one_grain_on_floor(kind="half_space", radius=0.5, restitution=0.0, friction=
 
 # -- independent measurements ---------------------------------------------------------------
 
-def kinetic_energy(sim) -> float:
-    """Translational plus rotational KE in double precision, masses and inertias as the
-    solver reports them (grains of zero inverse mass excluded)."""
-    v = np.asarray(sim.get_velocities(), np.float64)
-    w = np.asarray(sim.get_angular_velocities(), np.float64)
-    im = np.asarray(sim.get_inv_mass(), np.float64)
-    ii = np.asarray(sim.get_inv_inertia(), np.float64)
-    live = im > 0
-    trans = 0.5 * np.sum((v[live] ** 2).sum(axis=1) / im[live])
-    rot = 0.5 * np.sum((w[live] ** 2).sum(axis=1) / ii[live])
-    return float(trans + rot)
-
-
 def largest_pair_overlap(positions, radii) -> float:
     """Largest r_i + r_j - |x_i - x_j| over all grain pairs (0 if none overlap)."""
     x = np.asarray(positions, np.float64)
@@ -127,18 +114,6 @@ def largest_pair_overlap(positions, radii) -> float:
         return 0.0
     d = np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1)
     return float(max(0.0, np.max(r[pairs[:, 0]] + r[pairs[:, 1]] - d)))
-
-
-def state_digest(sim) -> str:
-    """sha256 of the positions, velocities, spins and orientations (float32 bytes) and of
-    the last step's force and torque on every wall (float64 bytes: a reduction)."""
-    h = hashlib.sha256()
-    for a in (sim.get_positions(), sim.get_velocities(), sim.get_angular_velocities(), sim.get_orientations()):
-        h.update(np.ascontiguousarray(a, dtype=np.float32).tobytes())
-    for w in range(sim.num_walls):
-        h.update(np.asarray(sim.get_wall_force(w), np.float64).tobytes())
-        h.update(np.asarray(sim.get_wall_torque(w, (0.0, 0.0, 0.0)), np.float64).tobytes())
-    return h.hexdigest()
 
 
 # -- the page's Step 7 reduced column ---------------------------------------------------------

@@ -11,8 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dem_scenes import G, add_wall, flat_cylinder_tree, kinetic_energy, largest_pair_overlap, new_sim
+from dem_scenes import G, add_wall, flat_cylinder_tree, largest_pair_overlap, new_sim
 from peclet import dem
+from peclet.dem.analysis import kinetic_energy
 
 RP = 0.4
 R_CYL, H_CYL = 6.0, 12.0
@@ -65,7 +66,7 @@ def settled_bed():
 
 def test_settled_bed_is_at_rest(settled_bed):
     sim, _, masses, _ = settled_bed
-    per_grain = kinetic_energy(sim) / len(masses)
+    per_grain = kinetic_energy(sim).total / len(masses)
     scale = masses.mean() * G * RP  # the energy of lifting a grain by one radius
     assert per_grain < 1e-3 * scale, f"KE per grain {per_grain:.3e} vs m g r {scale:.3f}: not settled"
 

@@ -18,7 +18,8 @@ import pytest
 
 import peclet
 from peclet import dem
-from dem_scenes import column_digest_run, periodic_box_scene, state_digest
+from dem_scenes import column_digest_run, periodic_box_scene
+from peclet.dem import state_digest
 
 DT = 2e-3
 

@@ -1,7 +1,7 @@
 """The determinism contract: same build, same inputs, the same bits at every thread count.
 
 Each run is summarised by a sha256 over the positions, velocities, spins and orientations
-and the last step's wall forces and torques (dem_scenes.state_digest). The page's Step 7
+and the last step's wall forces and torques (peclet.dem.state_digest). The page's Step 7
 column (shortened: 100 settling + 100 stirring steps) is run at 1, 2, 3 and 4 threads in
 this process through set_num_threads and twice at one thread; fresh interpreters whose
 thread count comes from OMP_NUM_THREADS (1 to 4, capped at the cores) run 50 + 50 steps; a fully periodic box does the same for contacts
@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 import peclet
-from dem_scenes import column_digest_run, periodic_box_scene, state_digest
+from dem_scenes import column_digest_run, periodic_box_scene
+from peclet.dem import state_digest
 
 SETTLE, STIR = 100, 100
 CHILD_SETTLE, CHILD_STIR = 50, 50  # shorter: each child pays for its own start-up

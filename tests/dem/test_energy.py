@@ -1,10 +1,10 @@
 """No free energy: a closed box of colliding grains never gains kinetic energy.
 
 Without gravity and with motionless walls nothing does work on the grains, so the total
-kinetic energy (translational plus rotational, I = 2/5 m r^2 as reported by
-get_inv_inertia) may only fall from one step to the next: every contact impulse is
-dissipative or, at e = 1 without friction, conservative. The only allowance is float32
-rounding of the state, relative 1e-5 per step.
+kinetic energy (translational plus rotational with the inertia get_inv_inertia reports:
+peclet.dem.analysis.kinetic_energy) may only fall from one step to the next: every
+contact impulse is dissipative or, at e = 1 without friction, conservative. The only
+allowance is float32 rounding of the state, relative 1e-5 per step.
 """
 
 from __future__ import annotations
@@ -12,8 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dem_scenes import add_wall, kinetic_energy, new_sim
+from dem_scenes import add_wall, new_sim
 from peclet.core import geom
+from peclet.dem.analysis import kinetic_energy
 
 R = 0.5
 HALF = 5.0  # the box's inner half extent
@@ -60,10 +61,10 @@ def test_closed_box_never_gains_kinetic_energy(e, mu):
     failures = []
     for seed in SEEDS:
         sim, wall = closed_box(e, mu, seed=seed)
-        ke = [kinetic_energy(sim)]
+        ke = [kinetic_energy(sim).total]
         for _ in range(500):
             sim.step(2e-3)
-            ke.append(kinetic_energy(sim))
+            ke.append(kinetic_energy(sim).total)
         ke = np.array(ke)
         gain = np.diff(ke) / ke[:-1]
         worst = int(np.argmax(gain))
@@ -106,18 +107,18 @@ def test_simultaneous_impacts_never_gain_energy(angle, e, mu):
     sim.set_material_params(e, 0.0, mu)
     sim.set_positions(p.astype(np.float32))
     sim.set_velocities(v.astype(np.float32))
-    k0 = kinetic_energy(sim)
+    k0 = kinetic_energy(sim).total
     sim.step(2e-3)
-    k1 = kinetic_energy(sim)
+    k1 = kinetic_energy(sim).total
     assert k1 <= k0 * (1 + ROUNDING), f"KE {k0:.6f} -> {k1:.6f} ({(k1 - k0) / k0:+.3e}) in one step"
 
 
 def test_closed_box_cools_with_inelastic_contacts():
     """Sanity of the measurement: e = 0.5 with friction removes most of the energy."""
     sim, _ = closed_box(0.5, 0.3)
-    k0 = kinetic_energy(sim)
+    k0 = kinetic_energy(sim).total
     sim.run(500, 2e-3)
-    assert kinetic_energy(sim) < 0.3 * k0
+    assert kinetic_energy(sim).total < 0.3 * k0
 
 
 @pytest.mark.parametrize("offset", [0.0, 0.3, 0.6, 0.9])
@@ -131,11 +132,11 @@ def test_isolated_elastic_frictionless_binary_collision_conserves_energy(offset)
     v1, v2 = np.array([3.0, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0])
     sim.set_positions(np.array([[-1.5, 0.0, 0.0], [1.5, b, 0.0]], np.float32))
     sim.set_velocities(np.array([v1, v2], np.float32))
-    k0 = kinetic_energy(sim)
+    k0 = kinetic_energy(sim).total
     for _ in range(1500):
         sim.step(1e-3)
-        assert kinetic_energy(sim) <= k0 * (1 + ROUNDING)
-    assert kinetic_energy(sim) == pytest.approx(k0, rel=1e-4)
+        assert kinetic_energy(sim).total <= k0 * (1 + ROUNDING)
+    assert kinetic_energy(sim).total == pytest.approx(k0, rel=1e-4)
     n = np.array([np.sqrt(d * d - b * b), b, 0.0]) / d
     dv = np.dot(v1 - v2, n) * n
     v = sim.get_velocities().astype(np.float64)
@@ -152,10 +153,10 @@ def test_isolated_binary_collision_with_friction_never_gains_energy(e):
     sim.set_positions(np.array([[-1.5, 0.0, 0.0], [1.5, 0.45, 0.2]], np.float32))
     sim.set_velocities(np.array([[3.0, 0.5, 0.0], [-1.0, 0.0, 0.3]], np.float32))
     sim.set_angular_velocities(np.array([[0.0, 4.0, 7.0], [-5.0, 0.0, 2.0]], np.float32))
-    ke = [kinetic_energy(sim)]
+    ke = [kinetic_energy(sim).total]
     for _ in range(1500):
         sim.step(1e-3)
-        ke.append(kinetic_energy(sim))
+        ke.append(kinetic_energy(sim).total)
     gain = np.diff(ke) / np.array(ke[:-1])
     assert gain.max() < ROUNDING, f"largest step gain {gain.max():.3e}"
     assert ke[-1] < ke[0] * (1 - 1e-3), "friction and restitution removed no energy: no collision?"

@@ -23,7 +23,8 @@ from pathlib import Path
 import pytest
 
 import peclet
-from dem_scenes import column_digest_run, periodic_box_scene, state_digest
+from dem_scenes import column_digest_run, periodic_box_scene
+from peclet.dem import state_digest
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]

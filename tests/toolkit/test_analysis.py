@@ -274,3 +274,12 @@ def test_analysis_is_an_attribute_of_peclet_dem():
     code = "import peclet.dem as d; print(d.analysis.__name__)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "peclet.dem.analysis"
+
+
+def test_kinetic_energy_uses_a_user_set_inertia():
+    sim = dem.Simulation(2)
+    sim.set_sphere_shape(0.4)
+    sim.set_positions([[0, 0, 0], [2, 0, 0]])
+    sim.set_angular_velocities([[0, 0, 10.0], [0, 3.0, 0]])
+    sim.set_inv_inertia([4.0, 0.5])      # I = 0.25 and 2, not the solid sphere's 0.064
+    assert an.kinetic_energy(sim).rotational == pytest.approx(0.5 * 0.25 * 100 + 0.5 * 2.0 * 9, rel=1e-6)

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from peclet import dem
+from peclet.dem import analysis
 from peclet.builders import quat_about, quat_mul, rotate
 from peclet.core import geom
 
@@ -99,16 +100,6 @@ def cylinder_lattice(radius: float, y0: float, y1: float, spacing: float, rng: n
     return p
 
 
-def kinetic_energy(sim: dem.Simulation) -> float:
-    """Translational plus rotational kinetic energy (solid spheres unless set otherwise)."""
-    v = np.asarray(sim.get_velocities(), float)
-    w = np.asarray(sim.get_angular_velocities(), float)
-    im = np.asarray(sim.get_inv_mass(), float)
-    m = np.where(im > 0, 1.0 / np.where(im > 0, im, 1.0), 0.0)
-    r = np.asarray(sim.get_radii(), float)
-    return float(0.5 * (m * (v * v).sum(1)).sum() + 0.5 * (0.4 * m * r * r * (w * w).sum(1)).sum())
-
-
 def settle(sim: dem.Simulation, dt: float, *, max_time: float, check_every: float = 1.0,
            speed: float = 0.01, min_time: float = 0.0) -> float:
     """Run until 95 % of the free grains are slower than ``speed`` (sqrt(g d)), or max_time.
@@ -155,16 +146,11 @@ def line_fit(x, y) -> LineFit:
 
 
 def lacey_index(tracer: np.ndarray, bins: np.ndarray, n_bins: int, min_per_bin: int = 20):
-    """Lacey (1954) index M = (s0^2 - s^2) / (s0^2 - sr^2) over fixed bins.
-
-    ``tracer``: bool per grain; ``bins``: bin index per grain. Bins with fewer than
-    ``min_per_bin`` grains are left out. Returns (M, bins used, mean grains per bin).
-    """
-    p = float(tracer.mean())
+    """Lacey's index (peclet.dem.analysis.lacey_index) over fixed bins, from a bin index
+    per grain: ``tracer`` bool per grain, ``bins`` its bin. Bins with fewer than
+    ``min_per_bin`` grains are left out. Returns (M, bins used, mean grains per bin)."""
     n = np.bincount(bins, minlength=n_bins)
     k = np.bincount(bins, weights=tracer.astype(float), minlength=n_bins)
-    ok = n >= min_per_bin
-    x = k[ok] / n[ok]
-    s0 = p * (1.0 - p)
-    sr = s0 / float(n[ok].mean())
-    return float((s0 - x.var(ddof=1)) / (s0 - sr)), int(ok.sum()), float(n[ok].mean())
+    used = n >= min_per_bin
+    return (analysis.lacey_index(n, k, float(tracer.mean()), min_per_bin), int(used.sum()),
+            float(n[used].mean()))
