@@ -1,8 +1,9 @@
 """Scenes shared by the benchmarks: the stirred column of the gallery page and a periodic bed.
 
 Nothing here imports peclet. A caller hands in the ``SceneBuilder`` class and a
-``Simulation`` class (or an adapter with the same spellings, see ``_upstream.py``), so the
-very same scene is built for this project and for upstream peclet-dem.
+``Simulation`` class (or an adapter with the same spellings, see
+``tools/perf/_upstream.py``), so the very same scene is built for this project and for
+upstream peclet-dem.
 
 The column is the page's (examples/stirred-column/index.qmd): grain radius 0.4, a flat
 bottomed cylinder of radius 20 and height 24 written as capsule ∩ box and inverted into

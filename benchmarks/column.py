@@ -19,9 +19,9 @@ of single steps (the percentile is the least disturbed by other load on a shared
 but it flatters the faster code; ratios use the means), the per-stage breakdown from
 ``stage_times()`` and what is outside the solver (the wall calls and Python).
 
-With ``--upstream PYTHON`` the same scene runs in upstream peclet-dem (``_upstream.py``, a
-subprocess per thread count) between two blocks of this project's repeats, and the
-ratio upstream / peclet is printed per phase and thread count.
+With ``--upstream PYTHON`` the same scene runs in upstream peclet-dem
+(``tools/perf/_upstream.py``, a subprocess per thread count) between two blocks of this
+project's repeats, and the ratio upstream / peclet is printed per phase and thread count.
 
 "others" is how many cores other processes kept busy during a repeat (/proc/stat minus this
 process and its children): 0 on an idle machine. Results go to
@@ -44,7 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+HERE = Path(__file__).resolve().parent
+sys.path[:0] = [str(HERE), str(HERE.parent / "tools" / "perf")]
 import _machine  # noqa: E402
 import _scene  # noqa: E402
 
@@ -162,13 +163,13 @@ def run_peclet_block(pc, args, raw, label):
 
 
 def upstream_state(cache_dir, fill, settle_steps, threads):
-    """Where upstream's settled column is cached (it has no checkpoint: _upstream.py)."""
+    """Where upstream's settled column is cached (it has no checkpoint: tools/perf/_upstream.py)."""
     return cache_dir / (f"upstream-column-{hashlib.sha256(fill.tobytes()).hexdigest()[:12]}"
                         f"-settled{settle_steps}-{threads}t.npz")
 
 
 def upstream_spec(col, fill_path, state, phases, settle_steps, steps, warmup, repeats, **extra):
-    """The JSON spec _upstream.py reads."""
+    """The JSON spec tools/perf/_upstream.py reads."""
     return {"column": json.loads(json.dumps(asdict(col), default=list)), "fill": str(fill_path),
             "phases": phases, "settle_steps": settle_steps, "steps": steps, "warmup": warmup,
             "repeats": repeats, "settled_state": str(state), **extra}
@@ -184,7 +185,7 @@ def upstream_env(threads):
 def run_upstream(args, col, fill, cache_dir):
     """Upstream, one subprocess per thread count; returns {phase: {threads: [rep, ...]}}."""
     out = {"settle": {}, "stir": {}, "versions": {}, "load": {}, "other_cores": {}}
-    adapter = Path(__file__).resolve().parent / "_upstream.py"
+    adapter = HERE.parent / "tools" / "perf" / "_upstream.py"
     with tempfile.TemporaryDirectory() as tmp:
         fill_path = Path(tmp) / "fill.npy"
         np.save(fill_path, fill)

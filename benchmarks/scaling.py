@@ -21,8 +21,8 @@ is reset at that moment. The Simulation is created with capacity = N. Per grain:
 point's delta / N, and the slope of delta against N (the marginal cost of a grain,
 free of fixed overheads). Cost: ms/step and ns per grain-step (ms/step * 1e6 / N).
 
-The default sizes (10^3 .. 3*10^5, 2 threads) take about 3-5 minutes on an idle 2-core
-machine. Results: ``benchmarks/results/<hostname>-scaling.json``.
+Results: ``benchmarks/results/<hostname>-scaling.json``, rendered into docs/performance.md
+by tools/perf/render_performance.py.
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+HERE = Path(__file__).resolve().parent
+sys.path[:0] = [str(HERE), str(HERE.parent / "tools" / "perf")]
 import _machine  # noqa: E402
 import _scene  # noqa: E402
 

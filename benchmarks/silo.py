@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
+sys.path[:0] = [str(HERE), str(HERE.parent / "tools" / "perf")]
 import _machine  # noqa: E402
 
 RESULTS = HERE / "results"

@@ -31,6 +31,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE.parents[1] / "tools" / "perf"))   # _machine
 import _liggghts  # noqa: E402
 
 SEGMENTS = 192          # polygon sides of the circles: the orifice's area is 0.99982 of the circle's

@@ -1,13 +1,13 @@
 """Run the benchmark column with upstream peclet-dem, in the interpreter of its own venv.
 
-    OMP_NUM_THREADS=2 /tmp/upstream-venv/bin/python benchmarks/_upstream.py --spec SPEC.json
+    OMP_NUM_THREADS=2 /tmp/upstream-venv/bin/python tools/perf/_upstream.py --spec SPEC.json
 
-``column.py --upstream PYTHON`` starts this script once per thread count (upstream's
+``benchmarks/column.py --upstream PYTHON`` starts this script once per thread count (upstream's
 Kokkos fixes its thread count when it initialises, so one process cannot time both) and
 reads back one line ``RESULT {json}``; ``lockstep.py`` starts it with ``"serve": "stir"``
 (or ``"settle"``) in the spec and hands it stirring steps (or settling steps from the fill)
 a few at a time. The scene and the timed loops are those of
-``_scene.py``, unchanged; ``UpstreamSimulation`` translates this project's spellings
+``benchmarks/_scene.py``, unchanged; ``UpstreamSimulation`` translates this project's spellings
 into upstream's:
 
 =========================================  ==============================================
@@ -38,7 +38,7 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, os.pardir, "benchmarks"))
 import _scene  # noqa: E402
 
 

@@ -1,4 +1,10 @@
-"""Machine facts, load average and result files for the benchmarks (Linux /proc based)."""
+"""Machine facts, load average and result files for the benchmarks and the measuring tools.
+
+benchmarks/column.py and scaling.py (what a user runs) and the development tools beside
+this file (lockstep.py, compare_builds.py) share it; everything is read from Linux's /proc.
+Results are written to benchmarks/results, where tools/perf/render_performance.py reads
+them for docs/performance.md.
+"""
 
 from __future__ import annotations
 
@@ -12,8 +18,9 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-RESULTS = HERE / "results"
-CACHE = HERE / ".cache"
+ROOT = HERE.parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+CACHE = ROOT / "benchmarks" / ".cache"
 
 
 def cpu_model() -> str:
@@ -136,8 +143,8 @@ def wait_until_idle(pid: int, skip: int | None = None, give_up: float = 0.1, pol
     `give_up` seconds; returns the seconds waited.
 
     A code's worker threads may spin after its call returns (upstream's libgomp waits up
-    to 300 000 pauses, about 7 ms here; peclet's crew yields for up to 2 ms), taking a
-    core from whatever runs next. Programs that take turns on the cores wait for this
+    to 300 000 pauses; peclet's crew spins, then yields until it sleeps), taking a core
+    from whatever runs next. Programs that take turns on the cores wait for this
     before each turn, so neither code's spin is charged to the other.
     """
     t0 = time.perf_counter()

@@ -1,20 +1,21 @@
 #!/usr/bin/env python3
-"""Benchmark: peclet and upstream stepping the page's column in turn, for a ratio that holds.
+"""peclet and upstream stepping the page's column in turn, for a ratio that holds (development).
 
-    .venv/bin/python benchmarks/lockstep.py --upstream /tmp/upstream-venv/bin/python
+    .venv/bin/python tools/perf/lockstep.py --upstream /tmp/upstream-venv/bin/python
     ... --threads 2 --rounds 40 --peclet-steps 20
     ... --phase settle                     # the 700 settling steps from the fill
 
-On a shared VM the host's load moves a step's time by 20-40 % within minutes, and
-``column.py --upstream`` times the two codes minutes apart, so one run's ratio can be off
-by a third. Here both stir at once in separate processes that take turns: each round,
+On a shared VM the host's load moves a step's time by tens of per cent within minutes,
+and ``benchmarks/column.py --upstream`` times the two codes minutes apart, so one run's
+ratio can be far off. Here both stir at once in separate processes that take turns: each round,
 upstream runs one stirring step and peclet ``--peclet-steps`` (about as long), and the
 round's ratio is upstream's step over peclet's mean step. Whatever the host does during a
 round falls on both. A turn starts only once the other code's threads are idle: after a
-2-thread step upstream's libgomp thread keeps spinning for about 7 ms, which had slowed
-the start of peclet's turn (about 10 % of its time at 2 threads), and peclet's crew yields
-for up to 2 ms. Printed per thread count: the median step of each code over the
-rounds and the median of the rounds' ratios. Both start from their own settled column
+2-thread step upstream's libgomp thread keeps spinning, and peclet's crew spins and yields
+before it sleeps, either of which would take a core from the start of the other's turn.
+Printed per thread count: the median step of each code over the rounds and the median of
+the rounds' ratios; written to ``benchmarks/results/<hostname>-lockstep-<phase>.json``,
+which tools/perf/render_performance.py renders into docs/performance.md. Both start from their own settled column
 (column.py's caches, made here if missing) and stir ``--warmup`` untimed steps first;
 peclet stirs more steps than upstream in the same rounds, so the two drift apart in
 impeller angle, which the stirring cost does not depend on once the blades have cut in.
@@ -46,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
+sys.path[:0] = [str(HERE), str(HERE.parents[1] / "benchmarks")]
 import _machine  # noqa: E402
 import _scene  # noqa: E402
 from column import Peclet, upstream_env, upstream_spec, upstream_state  # noqa: E402
@@ -94,6 +95,25 @@ def stop_server(up):
     up.wait()
 
 
+def summary(ours, theirs, ratios, load0, t0) -> dict:
+    """One thread count's rounds: each code's median step, the rounds' ratios, the load."""
+    med = statistics.median
+    return {"peclet_ms": 1e3 * med(ours), "upstream_ms": 1e3 * med(theirs), "ratio_median": med(ratios),
+            "ratio_quartiles": [float(np.percentile(ratios, 25)), float(np.percentile(ratios, 75))],
+            "rounds": len(ratios), "seconds": round(time.time() - t0, 1), "load": [load0, _machine.load()]}
+
+
+def write_results(args, pc, per_threads: dict) -> None:
+    """benchmarks/results/<hostname>-lockstep-<phase>.json, for render_performance.py."""
+    if args.no_write:
+        return
+    info = {"machine": _machine.machine(), "git": _machine.git_state(), "peclet": pc.version,
+            "peclet_simd": pc.simd, "note": args.note, "grains": int(len(pc.fill)), "phase": args.phase,
+            "args": {k: v for k, v in vars(args).items() if k != "upstream"}, "threads": per_threads}
+    name = f"{info['machine']['hostname']}-lockstep-{args.phase}.json"
+    print(f"wrote {_machine.write_json(_machine.RESULTS / name, info)}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
@@ -107,6 +127,8 @@ def main(argv=None) -> int:
     ap.add_argument("--settle-steps", type=int, default=700, help="settle: steps from the fill (700)")
     ap.add_argument("--segment", type=int, default=10, help="settle: upstream's steps per round (10)")
     ap.add_argument("--copies", type=int, default=8, help="settle: peclet's simulations per round (8)")
+    ap.add_argument("--no-write", action="store_true", help="print only")
+    ap.add_argument("--note", default="", help="free text stored in the JSON (e.g. the commit built)")
     args = ap.parse_args(argv)
     for name in ("rounds", "peclet_steps", "settle_steps", "segment", "copies"):
         if getattr(args, name) < 1:
@@ -122,6 +144,7 @@ def main(argv=None) -> int:
         sim.save_checkpoint(ckpt)
     print(f"stirred column: {len(pc.fill)} grains, {_machine.cpu_model()}, nproc {os.cpu_count()}; "
           f"{args.rounds} rounds of 1 upstream step and {args.peclet_steps} peclet steps")
+    results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for threads in (int(t) for t in args.threads.split(",")):
             up = upstream_server(args.upstream, col, pc.fill, threads, args.warmup, tmp)
@@ -138,11 +161,12 @@ def main(argv=None) -> int:
                 theirs.append(u)
                 ratios.append(u / p)
             stop_server(up)
-            med = statistics.median
-            print(f"threads {threads}: peclet {1e3 * med(ours):.2f} ms/step, upstream {1e3 * med(theirs):.2f}; "
-                  f"upstream / peclet, median of rounds {med(ratios):.1f}x "
-                  f"(quartiles {np.percentile(ratios, 25):.1f}..{np.percentile(ratios, 75):.1f}); "
-                  f"{time.time() - t0:.0f} s, load {load0[0]} -> {_machine.load()[0]}; {spin_note(spins)}", flush=True)
+            r = results[str(threads)] = summary(ours, theirs, ratios, load0, t0)
+            print(f"threads {threads}: peclet {r['peclet_ms']:.2f} ms/step, upstream {r['upstream_ms']:.2f}; "
+                  f"upstream / peclet, median of rounds {r['ratio_median']:.1f}x "
+                  f"(quartiles {r['ratio_quartiles'][0]:.1f}..{r['ratio_quartiles'][1]:.1f}); "
+                  f"{r['seconds']:.0f} s, load {load0[0]} -> {_machine.load()[0]}; {spin_note(spins)}", flush=True)
+    write_results(args, pc, results)
     return 0
 
 
@@ -152,6 +176,7 @@ def settle_in_lockstep(args, col, pc):
     print(f"stirred column: {len(pc.fill)} grains, {_machine.cpu_model()}, nproc {os.cpu_count()}; "
           f"settling {rounds * args.segment} steps from the fill, {args.segment} a round: "
           f"upstream once, peclet on {args.copies} identical copies")
+    results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for threads in (int(t) for t in args.threads.split(",")):
             up = upstream_server(args.upstream, col, pc.fill, threads, 0, tmp, phase="settle")
@@ -172,17 +197,19 @@ def settle_in_lockstep(args, col, pc):
             stop_server(up)
             first = np.asarray(copies[0].get_positions())
             same = all(np.array_equal(first, np.asarray(sim.get_positions())) for sim in copies[1:])
-            med = statistics.median
             third = max(1, rounds // 3)
+            r = results[str(threads)] = summary(ours, theirs, ratios, load0, t0)
+            r["whole_settle_ratio"] = sum(theirs) / sum(ours)
             print(f"threads {threads}: settle {1e3 * float(np.mean(ours)):.2f} ms/step, upstream "
                   f"{1e3 * float(np.mean(theirs)):.2f}; upstream / peclet, whole settle "
-                  f"{sum(theirs) / sum(ours):.1f}x (first third {sum(theirs[:third]) / sum(ours[:third]):.1f}x, "
-                  f"last {sum(theirs[-third:]) / sum(ours[-third:]):.1f}x), median of rounds {med(ratios):.1f}x "
-                  f"(quartiles {np.percentile(ratios, 25):.1f}..{np.percentile(ratios, 75):.1f}); "
-                  f"copies {'identical' if same else 'DIFFER'}; {time.time() - t0:.0f} s, "
+                  f"{r['whole_settle_ratio']:.1f}x (first third {sum(theirs[:third]) / sum(ours[:third]):.1f}x, "
+                  f"last {sum(theirs[-third:]) / sum(ours[-third:]):.1f}x), median of rounds "
+                  f"{r['ratio_median']:.1f}x (quartiles {r['ratio_quartiles'][0]:.1f}..{r['ratio_quartiles'][1]:.1f}); "
+                  f"copies {'identical' if same else 'DIFFER'}; {r['seconds']:.0f} s, "
                   f"load {load0[0]} -> {_machine.load()[0]}; {spin_note(spins)}", flush=True)
             if not same:
                 return 1
+    write_results(args, pc, results)
     return 0
 
 

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
-"""Benchmark: builds of peclet against each other on the same stirring steps, in turn.
+"""Builds of peclet against each other on the same stirring steps, in turn (development).
 
     tools/dev_build.sh mine                      # and a baseline, e.g. from a git worktree
-    .venv/bin/python benchmarks/compare_builds.py /path/to/base/stage build/dev-mine/stage
+    .venv/bin/python tools/perf/compare_builds.py /path/to/base/stage build/dev-mine/stage
     ... --threads 1 --repeats 6 --steps 100      # defaults: 2 threads, 5 repeats, 100 steps
 
 A build is a directory that holds an importable ``peclet`` (tools/dev_build.sh stages one).
@@ -10,9 +10,11 @@ Every repeat runs each build once, in turn, in a fresh interpreter: the page's c
 settled (column.py's cached checkpoint, made here with the first build if missing),
 stirred 200 untimed steps, then ``--steps`` timed stirring steps with both wall calls
 before each, as on the page. Printed per build: the median and the minimum over repeats
-of the mean ms/step, the median of every stage's ``stage_times()`` per step, and a hash of
-the positions, velocities and spins after the timed steps. Builds that claim to compute
-the same thing must print the same hash, at any thread count. Taking the builds in turn
+of the mean ms/step, the median of every stage's ``stage_times()`` per step, and the state
+digest after the timed steps (``peclet.dem.state_digest``, loaded from this checkout's
+source so that any two builds, older ones included, are hashed by the same function).
+Builds that claim to compute the same thing must print the same digest, at any thread
+count. Taking the builds in turn
 cancels slow drifts of a shared machine's load, not its noise: compare medians of several
 repeats.
 
@@ -31,7 +33,7 @@ it resolves about 1 % (two runs of a build against itself gave 0.992-1.001).
 from __future__ import annotations
 
 import argparse
-import hashlib
+import importlib.util
 import json
 import os
 import statistics
@@ -40,10 +42,20 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
+sys.path[:0] = [str(HERE), str(HERE.parents[1] / "benchmarks")]
 import _machine  # noqa: E402
 
+DIGEST_SOURCE = HERE.parents[1] / "python" / "peclet" / "dem" / "_digest.py"
+
 WARM_STIR_STEPS = 200  # untimed stirring before the window: the impeller has cut into the bed
+
+
+def state_digest(sim) -> str:
+    """peclet.dem.state_digest as this checkout defines it, whatever the build under test."""
+    spec = importlib.util.spec_from_file_location("peclet_state_digest", DIGEST_SOURCE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.state_digest(sim)[:16]
 
 
 def worker(threads: int, steps: int) -> dict:
@@ -55,12 +67,9 @@ def worker(threads: int, steps: int) -> dict:
     pc, col, sim = stirred_sim(threads)
     sim.reset_stage_times()
     seconds, _ = _scene.stir_steps(sim, pc.w_imp, col, steps, WARM_STIR_STEPS * col.omega * col.dt)
-    digest = hashlib.sha256()
-    for a in (sim.get_positions(), sim.get_velocities(), sim.get_angular_velocities()):
-        digest.update(np.ascontiguousarray(a).tobytes())
     return {"ms_per_step": 1e3 * float(np.mean(seconds)),
             "stages": {k: 1e3 * v / steps for k, v in sim.stage_times().items()},
-            "hash": digest.hexdigest()[:16], "module": pc.module}
+            "hash": state_digest(sim), "module": pc.module}
 
 
 def stirred_sim(threads: int):
@@ -90,8 +99,6 @@ def stirred_sim(threads: int):
 def lockstep_worker(threads: int) -> None:
     """Steps the stirred column on request: reads a step count per line, answers each with
     the steps' wall-clock seconds and stage seconds; an empty line ends it with the hash."""
-    import numpy as np
-
     import _scene
 
     pc, col, sim = stirred_sim(threads)
@@ -106,10 +113,7 @@ def lockstep_worker(threads: int) -> None:
             after = sim.stage_times()
             out.append({"seconds": float(seconds[0]), "stages": {k: after[k] - before[k] for k in after}})
         print(json.dumps(out), flush=True)
-    digest = hashlib.sha256()
-    for a in (sim.get_positions(), sim.get_velocities(), sim.get_angular_velocities()):
-        digest.update(np.ascontiguousarray(a).tobytes())
-    print(json.dumps({"hash": digest.hexdigest()[:16]}), flush=True)
+    print(json.dumps({"hash": state_digest(sim)}), flush=True)
 
 
 def interleave(builds: list, threads: int, steps: int, k: int) -> int:
