@@ -54,9 +54,12 @@ $(LAB): $(INSTALLED)
 lab: $(LAB)
 	$(VENV)/bin/jupyter lab $(LAB_ARGS)
 
+# the page's column at 1 and 2 threads (benchmarks/results/<host>-column.json) and the silo
+# discharge (benchmarks/silo.py), then docs/performance.md's tables rendered from the results
 bench: $(INSTALLED)
 	$(VPY) benchmarks/column.py
 	$(VPY) benchmarks/silo.py
+	$(VPY) tools/perf/render_performance.py
 
 clean:
 	rm -rf build $(VENV)
