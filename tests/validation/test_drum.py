@@ -9,6 +9,9 @@ import pytest
 from peclet.validation import drum as Dr
 from peclet.validation._common import DT
 
+# the published cases at reduced size: the slow tier (`pytest -m "not slow"` leaves them out)
+pytestmark = pytest.mark.slow
+
 LOW = (1e-2, 1e-3, 1e-4)   # one drum, each Fr continuing from the previous state
 HIGH = (0.3, 3.0)          # a fresh drum, upwards
 DRUM = dict(radius=12.0, length=6.0)
@@ -53,22 +56,25 @@ def test_centrifuges_well_above_critical_with_rolling_resistance():
     assert s.regime == "centrifuging", s
 
 
-# The rise across the rolling decade is about the size of one drum's scatter: over windows
-# of 40 time units six fills (seeds 11-16) rose by -0.34, 1.43, 1.78, 2.50, 0.16 and 1.28
-# degrees, so a single drum passed or failed by the luck of its trajectory (seed 11 rose
-# on one CPU and fell on another, the solver's bits unchanged). Over 120 the Fr = 1e-2 flow
-# is established (seed 11's angle there: 29.4 deg over 40, 30.5 over 120) and the same fills
-# rose by 1.01, 1.37, 1.30, 3.05, 0.78 and 1.94; their mean is what the check reads, with
-# its standard error.
 RISE_SEEDS = range(11, 17)
 RISE_WINDOW = 120.0
 
 
 def test_dynamic_angle_rises_with_froude():
-    rises = []
-    for seed in RISE_SEEDS:
-        fast, slow = Dr.sweep((1e-2, 1e-3), drum=Dr.Drum(seed=seed, **DRUM), min_time=RISE_WINDOW)
-        rises.append(fast.angle_deg - slow.angle_deg)
+    """The dynamic angle rises across the rolling decade (Fr 1e-3 -> 1e-2): the mean rise
+    of six fills (seeds 11-16) over windows of 120 time units must reach MIN_RISE_DEG and
+    two standard errors.
+
+    The rise is about the size of one drum's scatter: over windows of 40 units the same
+    fills rose by -0.34, 1.43, 1.78, 2.50, 0.16 and 1.28 degrees, so a single drum passed
+    or failed by the luck of its trajectory (seed 11 rose on one CPU and fell on another,
+    the solver's bits unchanged). Over 120 the Fr = 1e-2 flow is established and the fills
+    rise by 1.01, 1.37, 1.30, 3.05, 0.78 and 1.94: mean 1.57, standard error 0.34 (4.7
+    standard errors). The fills run side by side in processes of one thread each
+    (Dr.angle_rises): the same bits as one after another at any thread count, so the
+    same rises and the same standard error, with each core busy on fills of its own.
+    """
+    rises = Dr.angle_rises(RISE_SEEDS, window=RISE_WINDOW, **DRUM)
     mean = float(np.mean(rises))
     standard_error = float(np.std(rises, ddof=1)) / np.sqrt(len(rises))
     assert mean >= Dr.MIN_RISE_DEG, rises

@@ -31,7 +31,11 @@ cascading are one continuous flowing regime here).
 
 from __future__ import annotations
 
+import functools
 import math
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -216,3 +220,29 @@ def sweep(froudes, *, radius: float = 12.0, length: float = 6.0, dt: float = DT,
             args["transient_angle"] = max(args.get("transient_angle", 0.15), SPIN_UP_ANGLE)
         out.append(d.run(fr, **args))
     return out
+
+
+def angle_rise(seed: int, *, radius: float = 12.0, length: float = 6.0, window: float = 120.0,
+               threads: int | None = None) -> float:
+    """The rise of the dynamic angle across the rolling decade in one fill: the drum of
+    fill ``seed`` spun at Fr = 1e-2, then at 1e-3 from that state, each for a transient
+    and a measuring window of at least ``window`` time units; 1e-2's angle minus 1e-3's."""
+    fast, slow = sweep((1e-2, 1e-3), drum=Drum(radius, length, seed=seed, threads=threads), min_time=window)
+    return fast.angle_deg - slow.angle_deg
+
+
+def angle_rises(seeds, *, processes: int | None = None, **kw) -> list[float]:
+    """:func:`angle_rise` of each fill, in ``processes`` processes (default: one per core)
+    of one thread each. A drum of a thousand grains keeps two threads poorly busy, and
+    the results do not depend on the thread count, so separate fills side by side give
+    the same numbers sooner. The processes are spawned, so a script calling this must
+    do so under ``if __name__ == "__main__":``."""
+    seeds = list(seeds)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    n = max(1, min(processes or cores, len(seeds)))
+    one = functools.partial(angle_rise, threads=1, **kw)
+    if n == 1:
+        return [one(s) for s in seeds]
+    # spawn, not fork: the parent may hold a crew of threads, which a forked child must not inherit
+    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return list(pool.map(one, seeds))
