@@ -8,6 +8,9 @@ import pytest
 from peclet.validation import hopper as H
 from peclet.validation._common import DT, RADIUS
 
+# the published cases at reduced size: the slow tier (`pytest -m "not slow"` leaves them out)
+pytestmark = pytest.mark.slow
+
 SILO_RADIUS, FILL = 10.0, 12.0
 ORIFICES = (5.0, 6.0, 8.0, 10.0, 12.0)
 TIMES = dict(t_transient=3.0, t_measure=12.0)

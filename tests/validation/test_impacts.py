@@ -8,6 +8,9 @@ import pytest
 from peclet.validation import impacts as I
 from peclet.validation._common import DT
 
+# the published cases at reduced size: the slow tier (`pytest -m "not slow"` leaves them out)
+pytestmark = pytest.mark.slow
+
 DTS = [DT, DT / 2]
 
 

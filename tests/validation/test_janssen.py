@@ -8,6 +8,9 @@ import pytest
 
 from peclet.validation import janssen as J
 
+# the published cases at reduced size: the slow tier (`pytest -m "not slow"` leaves them out)
+pytestmark = pytest.mark.slow
+
 COLUMN = dict(column_radius=4.0, fill_height=32.0, batch_height=4.0)
 CONVERGED = (8, 8)
 _cache = {}

@@ -7,6 +7,9 @@ import pytest
 
 from peclet.validation import mixer as M
 
+# the published cases at reduced size: the slow tier (`pytest -m "not slow"` leaves them out)
+pytestmark = pytest.mark.slow
+
 _cache = {}
 
 

@@ -12,6 +12,10 @@ from peclet.validation import repose as R
 from peclet.validation._common import DT, ITERATIONS, RADIUS, add_wall, new_simulation, set_grains
 
 MANY_SWEEPS = (32, 32)
+
+# the published cases at reduced size: the slow tier (`pytest -m "not slow"` leaves them out)
+pytestmark = pytest.mark.slow
+
 _cache = {}
 
 

@@ -1,8 +1,17 @@
-"""Validation cases: set-ups and measurements shared by tests/validation and docs/validation.
+"""The published validation cases, as a user can rerun them.
 
-Each case module states its law, its source and its tolerances next to the code that
-builds the scene and measures the number, so the tests (reduced sizes) and the docs page
-(docs/validation/index.qmd, larger sizes) cannot drift apart:
+This package ships in the wheel on purpose: it is how anyone checks peclet against the
+published laws of granular flow on their own machine, at the sizes they choose, with the
+same code the project's evidence comes from. Each case module states its law, its source
+(``SOURCE``) and its tolerances (module constants) next to the code that builds the scene
+and measures the number, so the tests (tests/validation, reduced sizes), the docs page
+(docs/validation/index.qmd, larger sizes) and a user's rerun cannot drift apart::
+
+    from peclet.validation import repose
+    heap = repose.lifted_cylinder(friction=0.5, rolling=0.1)
+    print(heap.angle_deg, "+-", heap.angle_std, "deg;", repose.SOURCE)
+
+The cases:
 
 =========  ==========================================================================
 module     case
