@@ -143,7 +143,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--sizes", type=_sizes, default=None, help="grain counts, e.g. 1e3,1e4,1e5")
-    ap.add_argument("--big", action="store_true", help="add 10^6 grains (several minutes more)")
+    ap.add_argument("--big", action="store_true", help="add 10^6 grains")
     ap.add_argument("--threads", default="2", help="thread counts, e.g. 1,2 (default 2)")
     ap.add_argument("--scenes", default="bed,column", help="bed, column or both")
     ap.add_argument("--settle", type=int, default=200, help="untimed-for-cost settling steps (200)")

@@ -23,7 +23,7 @@ or its surface velocity has changed since the last frame (the mesh carries the v
 otherwise the .pvd points at the previous file. Wall meshes carry ``surface_velocity``,
 the velocity field grains in contact feel.
 
-The datasets are written by meshio (no VTK build needed: design brief, peers §4.5); the
+The datasets are written by meshio (no VTK build needed); the
 .pvd index is a few lines of XML, rewritten after every frame, so a run that dies still
 leaves a readable series.
 """

@@ -1,4 +1,4 @@
-"""What the API calls mean, as BRIEF.md section 1 states them."""
+"""What the API calls mean, as the Simulation docstrings and docs/solver.md state them."""
 
 from __future__ import annotations
 

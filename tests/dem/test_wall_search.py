@@ -3,7 +3,7 @@
 The solver culls that search (bounding boxes, blocks of grains, values kept at block
 centres for walls that stand still); none of it may change which contacts a step has.
 The reference here is independent of all of it: each wall's SDF at every grain
-(``wall_sdf_at``) against the contact criterion of BRIEF.md, gap below the grain's reach
+(``wall_sdf_at``) against the contact criterion of docs/solver.md, gap below the grain's reach
 ``min(1.5 |v + g dt| dt + 0.025 r, r)``, in float32 as the solver computes it.
 """
 

@@ -14,7 +14,7 @@ from skimage import measure
 import georef as ref
 from peclet.core import geom
 
-# the page's dimensions (seed/stirred-column-page.txt, step 1)
+# the page's dimensions (examples/stirred-column/index.qmd, step 1)
 R_COL, H_COL, R_IMP, Y_IMP = 20.0, 24.0, 16.0, 3.5
 PITCH = np.deg2rad(45.0)
 R_HUB, T_B, W_B = 1.2, 0.35, 1.8

@@ -110,7 +110,7 @@ def test_hopper_distances_are_exact_at_the_orifice():
 
 
 def test_naive_joined_voids_show_the_false_lid_the_hopper_avoids():
-    # the trap (design brief §2): a container made by inverting a union of voids, with the
+    # the trap (docs/geometry.md): a container made by inverting a union of voids, with the
     # orifice void overlapping the silo by only `ov`, reads about ov/2 at the junction,
     # where the true clearance is the orifice radius
     ov = 0.2

@@ -59,7 +59,7 @@ def test_builders_hopper_flows_like_the_exact_silo(beverloo_runs):
 
 @pytest.mark.parametrize("overlap, blocked", [(0.5, True), (2.0, False)])
 def test_joined_voids_need_more_than_a_grain_diameter_of_overlap(overlap, blocked):
-    # BRIEF.md section 2: min() across a thin joint reads as a lid; along the axis the wall
+    # docs/geometry.md: min() across a thin joint reads as a lid; along the axis the wall
     # SDF must stay above a grain radius for grains to pass
     _, sdf = H.lid_profile(SILO_RADIUS, 6.0, overlap)
     assert (sdf.min() < RADIUS) == blocked, sdf.min()

@@ -58,7 +58,7 @@ def test_base_load_follows_the_saturating_law(mu_w):
 
 
 def test_settled_column_presses_with_its_weight():
-    # floor plus wall friction carry the weight (the brief's guardrail)
+    # floor plus wall friction carry the weight: the forces balance the bed's weight
     r = column(0.2)
     assert abs(r.weight_check - 1.0) <= 0.03, r.weight_check
 

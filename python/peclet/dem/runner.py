@@ -8,8 +8,8 @@ back to Python only to sample. The chunk ends at the next sample of the callback
 
 Moving walls are the exception: ``set_wall_transform`` and ``set_wall_velocity`` must be
 called before every step, so a ``before_step`` hook forces chunks of one step. That costs
-one Python call per step (a few microseconds: negligible beside a step of a bed of
-thousands of grains, noticeable for a few hundred). A wall whose motion is a body of
+one Python call per step: negligible beside a step of a bed of thousands of grains,
+noticeable for a few hundred. A wall whose motion is a body of
 revolution turning in place (a drum) needs no hook: give it a velocity once. The hook's
 ``i`` counts the steps of this call; a pose that must carry on across calls is a
 function of ``sim.time``.

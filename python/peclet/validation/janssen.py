@@ -10,7 +10,7 @@ is sigma(z) = rho_b g lambda (1 - exp(-z / lambda)), with the saturation length
 
 The base carries the apparent mass M_a = M_sat (1 - exp(-M / M_sat)) of a filled mass M,
 with M_sat = rho_b (pi D^2 / 4) lambda. K is not a universal constant; the survey's band
-is K ~ 0.4-0.9 (dem-peers.md 3.4), and lambda must scale as 1 / mu_w.
+is K ~ 0.4-0.9, and lambda must scale as 1 / mu_w.
 
 Protocol. Janssen's law holds where the wall friction is fully mobilised, and in a poured
 column it is not: while it is built, the grains come to rest against the wall with the
