@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -154,3 +157,24 @@ def lacey_index(tracer: np.ndarray, bins: np.ndarray, n_bins: int, min_per_bin: 
     used = n >= min_per_bin
     return (analysis.lacey_index(n, k, float(tracer.mean()), min_per_bin), int(used.sum()),
             float(n[used].mean()))
+
+
+def side_by_side(function, calls, processes: int | None = None) -> list:
+    """``[function(**kw, threads=1) for kw in calls]``, the calls in ``processes`` processes
+    (default: one per core) of one thread each.
+
+    A validation case of a thousand grains keeps two threads poorly busy, and the results
+    do not depend on the thread count (the determinism contract), so independent runs
+    side by side give the same numbers sooner. ``function`` must be importable (a
+    module-level function of a case module). The processes are spawned, not forked (a
+    parent holding a crew of threads must not be copied), so a script calling this must
+    do so under ``if __name__ == "__main__":``.
+    """
+    calls = [dict(kw, threads=1) for kw in calls]
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    n = max(1, min(processes or cores, len(calls)))
+    if n == 1:
+        return [function(**kw) for kw in calls]
+    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(function, **kw) for kw in calls]
+        return [f.result() for f in futures]

@@ -31,11 +31,7 @@ cascading are one continuous flowing regime here).
 
 from __future__ import annotations
 
-import functools
 import math
-import multiprocessing
-import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,7 +39,7 @@ import numpy as np
 from peclet.core import geom
 from peclet.validation._common import (BULK_FRICTION, BULK_RESTITUTION, D, DT, G, ITERATIONS, RADIUS, add_wall,
                                        line_fit, new_simulation, polydisperse_radii, qaxis, set_grains,
-                                       settle)
+                                       settle, side_by_side)
 
 SOURCE = "Mellmann, Powder Technol. 118 (2001) 251"
 
@@ -232,17 +228,6 @@ def angle_rise(seed: int, *, radius: float = 12.0, length: float = 6.0, window: 
 
 
 def angle_rises(seeds, *, processes: int | None = None, **kw) -> list[float]:
-    """:func:`angle_rise` of each fill, in ``processes`` processes (default: one per core)
-    of one thread each. A drum of a thousand grains keeps two threads poorly busy, and
-    the results do not depend on the thread count, so separate fills side by side give
-    the same numbers sooner. The processes are spawned, so a script calling this must
-    do so under ``if __name__ == "__main__":``."""
-    seeds = list(seeds)
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    n = max(1, min(processes or cores, len(seeds)))
-    one = functools.partial(angle_rise, threads=1, **kw)
-    if n == 1:
-        return [one(s) for s in seeds]
-    # spawn, not fork: the parent may hold a crew of threads, which a forked child must not inherit
-    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn")) as pool:
-        return list(pool.map(one, seeds))
+    """:func:`angle_rise` of each fill, side by side in processes of one thread each
+    (``_common.side_by_side``: the same numbers as one after another)."""
+    return side_by_side(angle_rise, [dict(kw, seed=s) for s in seeds], processes)
