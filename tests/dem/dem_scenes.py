@@ -142,8 +142,9 @@ def impeller_tree(c=COLUMN):
     return b, root
 
 
-def column_scene(threads=None, c=COLUMN):
-    """The page's reduced column before settling: (sim, column wall, impeller wall)."""
+def column_scene(threads=None, c=COLUMN, seed=7):
+    """The page's reduced column before settling: (sim, column wall, impeller wall); `seed`
+    jitters the lattice fill (the page's is 7)."""
     sim = dem.Simulation(20000)
     if threads is not None:
         sim.set_num_threads(threads)
@@ -159,7 +160,7 @@ def column_scene(threads=None, c=COLUMN):
     sim.set_material_params(c.RESTITUTION, 0.0, c.FRICTION)
     sim.set_solver_iterations(4, 4)
     # a jittered cubic lattice, clipped to the column and cleared around the impeller
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(seed)
     spacing = 2.05 * c.RP
     xs = np.arange(-c.R_COL + 1.2 * c.RP, c.R_COL - 1.2 * c.RP, spacing)
     ys = np.arange(1.2 * c.RP, 6.0, spacing)

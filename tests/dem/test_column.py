@@ -95,14 +95,26 @@ def test_stirring_overlap_below_five_percent(column_run):
         f"while stirring: grain-grain {pair:.3e} ({pair / C.RP:.2%} of r), max_overlap() {reported:.3e}"
 
 
+#: the median per-sample peak speed over the tip speed: the measured scatter's band (below)
+PEAK_RATIO_BAND = (1.05, 1.23)
+
+
 def test_median_peak_speed_is_the_tip_speed(column_run):
     """The page's guardrail: the fastest grain of a typical sample moves about as fast as
-    the blade tip omega R_IMP, the fastest point of the machine driving it."""
+    the blade tip omega R_IMP, the fastest point of the machine driving it.
+
+    Measured over eight fills of this column (lattice jitter seeds 1-8; the test's is 7):
+    1.102 to 1.168, mean 1.138, standard deviation 0.022 (seed 7: 1.137). The band is the
+    mean +- 4 standard deviations: a solver that flings grains faster (an energy leak) or
+    drags them slower than that fails. Above 1, as the page's full column is (1.08):
+    grains leave a turning blade faster than its tip (ISSUES.md).
+    """
     tip = C.OMEGA * C.R_IMP
     peaks = _series(column_run.stir, "peak_speed")[1:]
     ratio = float(np.median(peaks) / tip)
-    assert 0.8 <= ratio <= 1.3, (f"median per-sample peak speed / tip speed = {ratio:.3f} "
-                                 f"(worst sample {peaks.max() / tip:.3f})")
+    lo, hi = PEAK_RATIO_BAND
+    assert lo <= ratio <= hi, (f"median per-sample peak speed / tip speed = {ratio:.3f} "
+                               f"(worst sample {peaks.max() / tip:.3f})")
 
 
 def test_impeller_torque_still_and_turning(column_run):
