@@ -9,21 +9,28 @@ import pytest
 
 from peclet.core import geom
 from peclet.validation import repose as R
-from peclet.validation._common import DT, ITERATIONS, RADIUS, add_wall, new_simulation, set_grains
-
-MANY_SWEEPS = (32, 32)
+from peclet.validation._common import DT, ITERATIONS, RADIUS, add_wall, new_simulation, set_grains, side_by_side
 
 # the published cases at reduced size: the slow tier (`pytest -m "not slow"` leaves them out)
 pytestmark = pytest.mark.slow
 
+MANY_SWEEPS = (32, 32)
+SLIDING_SEEDS = range(3, 15)
+#: every heap this module reads, (mu, mu_r, dt, seed, sweeps), the longest first
+HEAPS = [(0.5, 0.1, DT / 2, 3, ITERATIONS), (0.5, 0.1, DT / 2, 4, ITERATIONS),
+         (0.5, 0.0, DT, 3, MANY_SWEEPS), (0.5, 0.0, DT, 4, MANY_SWEEPS),
+         (0.5, 0.0, DT, 3, ITERATIONS), (0.5, 0.0, DT, 4, ITERATIONS),
+         *[(mu, 0.1, DT, s, ITERATIONS) for s in SLIDING_SEEDS for mu in (0.2, 0.5)]]
 _cache = {}
 
 
 def heap(mu, mu_r, dt=DT, seed=3, iterations=ITERATIONS):
-    key = (mu, mu_r, dt, seed, iterations)
-    if key not in _cache:
-        _cache[key] = R.lifted_cylinder(mu, mu_r, dt=dt, seed=seed, iterations=iterations)
-    return _cache[key]
+    """One of HEAPS; the first call makes them all, side by side on the cores."""
+    if not _cache:
+        made = side_by_side(R.lifted_cylinder, [dict(friction=mu, rolling=mu_r, dt=dt, seed=seed, iterations=it)
+                                                for mu, mu_r, dt, seed, it in HEAPS])
+        _cache.update(zip(HEAPS, made))
+    return _cache[(mu, mu_r, dt, seed, iterations)]
 
 
 @pytest.mark.xfail(strict=True, reason=(
@@ -81,10 +88,29 @@ def test_angle_rises_with_rolling_resistance():
     assert a1 - a0 >= R.MIN_RISE_ROLLING, (a0, a1)
 
 
+#: the smallest mean rise from mu = 0.2 to 0.5 (mu_r = 0.1) over SLIDING_SEEDS: twice the
+#: standard error of that mean as measured (see the test)
+MIN_RISE_SLIDING = 0.85
+
+
 def test_angle_rises_with_sliding_friction():
-    # with rolling resistance, so that sliding friction is what holds the slope
-    a_low, a_high = heap(0.2, 0.1).angle_deg, heap(0.5, 0.1).angle_deg
-    assert a_high > a_low, (a_low, a_high)
+    """With rolling resistance (mu_r = 0.1), so that sliding friction is what holds the
+    slope, the angle rises from mu = 0.2 to 0.5: the mean rise over twelve fills (seeds
+    3-14) must reach MIN_RISE_SLIDING and two standard errors of its own.
+
+    One heap's rise is about the size of its scatter: the twelve fills rose by 1.30,
+    0.52, 1.70, 2.20, 2.72, -0.29, 4.46, 0.64, -0.14, 0.59, 3.18 and 0.06 degrees
+    (mu = 0.2: 19.2 +- 1.5 deg over the fills, mu = 0.5: 20.6 +- 0.8), standard
+    deviation 1.5, so a single heap (the test's seed 3 alone, as before, asserting only
+    a_high > a_low) passed or failed by its packing: two of the twelve fall. Their mean
+    is 1.41 with a standard error of 0.43 (3.3 standard errors); the first six alone
+    gave 1.36 and 0.45. MIN_RISE_SLIDING is twice that standard error.
+    """
+    rises = [heap(0.5, 0.1, seed=s).angle_deg - heap(0.2, 0.1, seed=s).angle_deg for s in SLIDING_SEEDS]
+    mean = float(np.mean(rises))
+    standard_error = float(np.std(rises, ddof=1)) / np.sqrt(len(rises))
+    assert mean >= MIN_RISE_SLIDING, rises
+    assert mean >= 2.0 * standard_error, rises  # a rise, not scatter
 
 
 def test_angle_converged_in_dt():
