@@ -14,20 +14,19 @@ of the mean ms/step, the median of every stage's ``stage_times()`` per step, and
 digest after the timed steps (``peclet.dem.state_digest``, loaded from this checkout's
 source so that any two builds, older ones included, are hashed by the same function).
 Builds that claim to compute the same thing must print the same digest, at any thread
-count. Taking the builds in turn
-cancels slow drifts of a shared machine's load, not its noise: compare medians of several
-repeats.
+count. Taking the builds in turn cancels slow drifts of a shared machine's load, not its
+noise: compare medians of several repeats.
 
     ... --interleave 2 BASE/stage build/dev-mine/stage   # two builds, in lockstep
 
-On a shared VM the same build's step time swings by 20-30 % within a minute, so runs of
-100 steps cannot resolve a change of 1-3 %. ``--interleave K`` keeps one worker per
+On a shared VM the same build's step time swings by tens of per cent within a minute, so
+runs of 100 steps cannot resolve a change of a few per cent. ``--interleave K`` keeps one worker per
 build alive, both at the same stirred state, and hands them K steps in turn until each
 has run ``--steps``, each turn once the other's crew has stopped spinning: only one works
 at a time, and the noise of any moment falls on both builds alike. Printed: each build's
 median step, the median of B / A over neighbouring steps (the i-th step of A with the
-i-th of B), the same per stage, and the hashes (which must agree). On the page's column
-it resolves about 1 % (two runs of a build against itself gave 0.992-1.001).
+i-th of B), the same per stage, and the digests (which must agree). On the page's column
+it resolves about 1 % (a build against itself reads within 1 % of 1).
 """
 
 from __future__ import annotations
