@@ -6,15 +6,13 @@ the weight of the grains, the same run at another thread count.
 
 from __future__ import annotations
 
-import hashlib
-import warnings
-
 import numpy as np
 import pytest
 
 import georef as ref
 from peclet import dem
 from peclet.core import geom
+from peclet.dem import state_digest
 
 trimesh = pytest.importorskip("trimesh")
 G = 9.81
@@ -40,17 +38,6 @@ def new_sim(capacity, lo, hi, radius, threads=1):
 def add(sim, b, root, invert, e=0.2, mu=0.5):
     ni, nr, _, _ = b.encode()                         # the page's path, unchanged
     return sim.add_analytic_wall(ni, nr, root, invert, e, mu)
-
-
-def digest(sim) -> str:
-    h = hashlib.sha256()
-    for a in (sim.get_positions(), sim.get_velocities(), sim.get_angular_velocities()):
-        h.update(np.ascontiguousarray(a, np.float32).tobytes())
-    with warnings.catch_warnings():   # loads hashed to compare runs, not read as forces
-        warnings.simplefilter("ignore", dem.UnitMassWarning)
-        for w in range(sim.num_walls):
-            h.update(np.asarray(sim.get_wall_force(w), np.float64).tobytes())
-    return h.hexdigest()
 
 
 def test_moved_mesh_wall_is_the_moved_box():
@@ -150,7 +137,7 @@ def test_moving_mesh_wall_is_identical_at_every_thread_count():
             sim.set_wall_velocity(w, (0, 0, 0), (0, 2.0, 0), (0, 0, 0))
             sim.step(2e-3)
         assert sim.stats()["wall_contacts"] > 0
-        runs.append(digest(sim))
+        runs.append(state_digest(sim))
     assert runs[0] == runs[1]
 
 
