@@ -15,6 +15,7 @@ two builds, older ones included, with the same function.
 from __future__ import annotations
 
 import hashlib
+import warnings
 
 import numpy as np
 
@@ -47,7 +48,19 @@ def state_digest(sim, walls: bool = True) -> str:
     for a in (sim.get_positions(), sim.get_velocities(), sim.get_angular_velocities(), sim.get_orientations()):
         h.update(np.ascontiguousarray(a, dtype=np.float32).tobytes())
     if walls:
+        _hash_wall_loads(h, sim)
+    return h.hexdigest()
+
+
+def _hash_wall_loads(h, sim) -> None:
+    """The loads are hashed, not read as forces: the once-per-simulation advice that they
+    are per unit grain mass (UnitMassWarning, a UserWarning) is neither shown nor spent
+    here, so the user's own first read of a force still gets it."""
+    warned = getattr(sim, "_unit_mass_warned", None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
         for w in range(sim.num_walls):
             h.update(np.asarray(sim.get_wall_force(w), np.float64).tobytes())
             h.update(np.asarray(sim.get_wall_torque(w, (0.0, 0.0, 0.0)), np.float64).tobytes())
-    return h.hexdigest()
+    if warned is not None:
+        sim._unit_mass_warned = warned
