@@ -31,7 +31,7 @@ from typing import Callable
 
 import numpy as np
 
-from peclet._validate import finite_float
+from peclet._validate import finite_float, float_vector, whole_number
 from peclet.core import geom
 
 __all__ = ["WallTree", "column", "pitched_blade_impeller", "drum", "hopper", "lattice_fill",
@@ -331,17 +331,13 @@ def lattice_fill(sim, walls=None, lo=(0.0, 0.0, 0.0), hi=(1.0, 1.0, 1.0), radius
     base_radius = float(sim._sim.base_radius * sim._sim.global_scale)
     r = base_radius if radius is None else _size("radius", radius)
     d = 2.05 * r if spacing is None else _size("spacing", spacing)
-    j = float(jitter)
-    if not (math.isfinite(j) and j >= 0):
-        raise ValueError(f"jitter must be >= 0, got {jitter!r}")
-    lo_ = np.asarray(lo, dtype=np.float64).reshape(3)
-    hi_ = np.asarray(hi, dtype=np.float64).reshape(3)
-    if not (np.isfinite(lo_).all() and np.isfinite(hi_).all()):
-        raise ValueError(f"lo {lo_} and hi {hi_} must be finite")
+    j = finite_float("jitter", jitter, minimum=0.0)
+    lo_ = np.array(float_vector("lo", lo, 3))
+    hi_ = np.array(float_vector("hi", hi, 3))
     if (hi_ < lo_).any():
         raise ValueError(f"hi {hi_} must not be below lo {lo_}")
-    if count is not None and (int(count) != count or count < 1):
-        raise ValueError(f"count must be a whole number >= 1, got {count!r}")
+    if count is not None:
+        count = whole_number("count", count, minimum=1)
     dom_lo, dom_hi = (np.asarray(v, dtype=np.float64) for v in sim.get_domain())
     periodic = np.array(_periodic_axes(sim))
     period = dom_hi - dom_lo

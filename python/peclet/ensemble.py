@@ -65,6 +65,8 @@ import uuid
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
 
+from peclet._validate import whole_number
+
 __all__ = ["sweep", "grid", "derive_seed", "run_key", "code_version", "run_threads", "local_client",
            "available_cores", "RESERVED_COLUMNS"]
 
@@ -224,9 +226,9 @@ def local_client(threads_per_run: int = 1, n_workers: int | None = None):
     its HTTP server (the dashboard, where bokeh is installed: ``client.dashboard_link``) on
     a free port, so it needs no network and clashes with no other cluster's port."""
     distributed = _require("distributed")
-    t = _positive_int("threads_per_run", threads_per_run)
+    t = whole_number("threads_per_run", threads_per_run, minimum=1)
     most = max(1, available_cores() // t)
-    n = most if n_workers is None else _positive_int("n_workers", n_workers)
+    n = most if n_workers is None else whole_number("n_workers", n_workers, minimum=1)
     cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                        dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
     client = distributed.Client(cluster)
@@ -235,12 +237,6 @@ def local_client(threads_per_run: int = 1, n_workers: int | None = None):
     finally:
         client.close()
         cluster.close()
-
-
-def _positive_int(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
-    return int(value)
 
 
 # -- one run, on a worker ------------------------------------------------------------------------
@@ -425,7 +421,7 @@ def sweep(fn: Callable[[dict], Mapping], params, *, client=None, executor=None, 
         bad = sorted(set(r) & set(RESERVED_COLUMNS))
         if bad:
             raise ValueError(f"parameter set {i} uses the sweep's column names {bad}")
-    threads = 1 if threads_per_run is None else _positive_int("threads_per_run", threads_per_run)
+    threads = 1 if threads_per_run is None else whole_number("threads_per_run", threads_per_run, minimum=1)
     if not callable(fn):
         raise TypeError(f"fn must be callable, got {type(fn).__name__}")
 

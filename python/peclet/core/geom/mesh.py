@@ -26,14 +26,15 @@ import os
 import numpy as np
 
 from peclet import _peclet
-from peclet._validate import finite_float, float_array, int_array, whole_number
+from peclet._validate import (INTS_PER_NODE, REALS_PER_NODE, finite_float, flag, float_array, int_array,
+                              whole_number)
 
 __all__ = ["MeshLeaves", "check_wall_scale", "leaf_triangles"]
 
 _core = _peclet.geom
 
 GRID, MESH, DATA = 0, 13, 14
-_RECORD = 16  # reals per node, and so floats per data record
+_RECORD = REALS_PER_NODE  # a data record fills a node's reals
 _MAX_COUNT = 1 << 24  # float32 integers are exact below this
 #: a mesh or grid wall whose box spans more than this many domains is refused as a unit slip
 _MAX_DOMAINS = 100.0
@@ -85,12 +86,12 @@ class MeshLeaves:
         blocks = self._payloads()
         if not blocks:
             return ni, nr
-        n = ni.size // 3
+        n = ni.size // INTS_PER_NODE
         headers, at = [], n
         for _, _, records in blocks:
             headers.append(at)
             at += 1 + len(records)
-        ints = ni.reshape(n, 3).copy()
+        ints = ni.reshape(n, INTS_PER_NODE).copy()
         leaves = (ints[:, 0] == MESH) | (ints[:, 0] == GRID)
         ints[leaves, 1] = np.asarray(headers, np.int32)[ints[leaves, 1]]
         rows_i, rows_r = [ints], [nr.reshape(n, _RECORD)]
@@ -149,8 +150,7 @@ class MeshLeaves:
         if bad.any():
             face, corner = (int(i) for i in np.argwhere(bad)[0])
             raise ValueError(f"face {face} names vertex {int(f[face, corner])}, out of range [0, {len(v)})")
-        if not isinstance(open_surface, (bool, np.bool_)):
-            raise TypeError(f"open_surface must be True or False, got {type(open_surface).__name__}")
+        open_surface = flag("open_surface", open_surface)
         sheet = finite_float("thickness", thickness, minimum=0.0)
         if sheet and not open_surface:
             raise ValueError("thickness is the half thickness of an open surface; a closed mesh has none "
