@@ -18,6 +18,7 @@ import pytest
 
 import meshref
 from peclet.core import geom
+from peclet.dem import analysis
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "dem"))
 import dem_scenes as ds  # noqa: E402
@@ -31,26 +32,13 @@ SAMPLE = 100
 N_CSG = 4
 
 
-def lacey(q, tracer, r_edges, y_edges):
-    r = np.hypot(q[:, 0], q[:, 2])
-    nr, ny = len(r_edges) - 1, len(y_edges) - 1
-    b = np.clip(np.digitize(r, r_edges) - 1, 0, nr - 1) * ny + np.clip(np.digitize(q[:, 1], y_edges) - 1, 0, ny - 1)
-    n = np.bincount(b, minlength=nr * ny)
-    k = np.bincount(b, weights=tracer.astype(float), minlength=nr * ny)
-    ok = n >= 30
-    x = k[ok] / n[ok]
-    p = tracer.mean()
-    s0 = p * (1 - p)
-    return (s0 - x.var(ddof=1)) / (s0 - s0 / n[ok].mean())
-
-
-def stir(sim, w_imp, tracer, edges):
+def stir(sim, w_imp, binning):
     theta, curve, torque = 0.0, [], []
     for i in range(STIR):
         theta = ds.stir_step(sim, w_imp, theta)
         torque.append(sim.get_wall_torque(w_imp, (0.0, 0.0, 0.0))[1])
         if (i + 1) % SAMPLE == 0:
-            curve.append(lacey(sim.get_positions(), tracer, *edges))
+            curve.append(binning.index(sim.get_positions()).M)
     return np.array(curve), float(np.mean(torque))
 
 
@@ -60,7 +48,7 @@ def test_stl_impeller_reproduces_the_csg_run(tmp_path):
         sim.step(C.DT)
     q0, v0, w0 = sim.get_positions().copy(), sim.get_velocities().copy(), sim.get_angular_velocities().copy()
     tracer = q0[:, 1] < np.median(q0[:, 1])
-    edges = (np.sqrt(np.linspace(0, C.R_COL ** 2, 5)), np.linspace(q0[:, 1].min() - 1e-6, q0[:, 1].max() + 1e-6, 5))
+    binning = analysis.LaceyBinning.equal_area(q0, tracer, C.R_COL, 4, 4, min_per_bin=30)
 
     # the impeller as an STL file, and its deviation from the analytic impeller
     b, root = ds.impeller_tree()
@@ -85,7 +73,7 @@ def test_stl_impeller_reproduces_the_csg_run(tmp_path):
     curves, torques = [], []
     for k in range(N_CSG):
         s, w = restart(k)
-        c, t = stir(s, w, tracer, edges)
+        c, t = stir(s, w, binning)
         curves.append(c)
         torques.append(t)
     curves, torques = np.array(curves), np.array(torques)
@@ -110,7 +98,7 @@ def test_stl_impeller_reproduces_the_csg_run(tmp_path):
     s.set_inv_mass(np.ones(len(q0), np.float32))
     s.set_velocities(v0)
     s.set_angular_velocities(w0)
-    c_mesh, t_mesh = stir(s, w_mesh, tracer, edges)
+    c_mesh, t_mesh = stir(s, w_mesh, binning)
 
     mean, sd = curves.mean(axis=0), curves.std(axis=0, ddof=1)
     t_mean, t_sd = torques.mean(), torques.std(ddof=1)
