@@ -92,8 +92,9 @@ def test_drum_at_a_rolling_froude_number_rolls_at_a_plausible_angle():
 @pytest.mark.slow
 def test_repose_angle_of_spheres_without_rolling_resistance_is_low():
     r = bulk.repose_angle({"mu": 0.5, "mu_r": 0.0, "tube_radius": 6.0, "fill_height": 12.0, "seed": 5})
-    # published 20-25 deg for monodisperse spheres (Zhou et al. 2002), widened by this small
-    # heap's scatter (about 2 deg per heap) and the case's known low reading (ISSUES.md:
-    # 16.9 deg at mu 0.5); a heap that stood as a column or flowed flat would be far outside
+    # theta_r = 19.3 deg for mu = 0.5 spheres without rolling resistance (Silbert et al.,
+    # Phys. Rev. E 64 (2001) 051302), widened by this small heap's scatter (about 2 deg per
+    # heap) and the case's known low reading (ISSUES.md: 16.9 deg at mu 0.5); a heap that
+    # stood as a column or flowed flat would be far outside
     assert 12.0 <= r["angle_deg"] <= 27.0, r
     assert r["heap_radius"] > 6.0            # it spread beyond the tube

@@ -38,7 +38,7 @@ def test_beverloo_free_exponent(beverloo_runs):
 
 
 def test_flow_rate_independent_of_fill_height():
-    # beds deeper than 1.2 silo diameters (the survey's condition), in a narrower silo
+    # beds deeper than 1.2 silo diameters (Janssen saturation; Nedderman 1992), in a narrower silo
     rates = [H.discharge(H.FILL_ORIFICE, silo_radius=H.FILL_SILO_RADIUS, fill_height=h, **H.FILL_TIMES).rate
              for h in H.FILL_HEIGHTS]
     assert abs(rates[1] - rates[0]) / (0.5 * (rates[0] + rates[1])) <= H.FILL_TOL, rates

@@ -4,7 +4,7 @@ What is published (Mellmann, Powder Technol. 118 (2001) 251): with
 Fr = omega^2 R / g, a partly filled drum passes from slumping (Fr ~ 1e-5 - 1e-3) to
 rolling (1e-4 - 1e-2), cascading (1e-3 - 0.1), cataracting (0.1 - 1) and centrifuging
 (Fr >= 1). The ranges overlap and depend on the fill and the wall friction. The
-pass criteria of the survey: no centrifuging below Fr ~ 0.5-1, the dynamic angle of
+pass criteria here: no centrifuging below Fr ~ 0.5-1, the dynamic angle of
 repose rises with Fr through the rolling range, and the slumping-to-rolling transition
 appears.
 
@@ -57,7 +57,7 @@ FLOW_SPEED = 0.05         # a grain flows if it moves this fast relative to the 
 SLUMP_FLOWING = 0.01      # slumping: at some moment fewer than 1 % of the grains flow
 #: the dynamic angle must rise across the rolling range (Fr 1e-3 -> 1e-2) by at least this
 MIN_RISE_DEG = 1.0
-#: no centrifuging at or below this Fr (survey: 0.5-1)
+#: no centrifuging at or below this Fr (Mellmann: centrifuging from Fr ~ 1)
 NO_CENTRIFUGE_BELOW = 0.5
 #: no slip: mu_w = 1 exceeds tan(angle), so in the rolling regime the wall contacts must
 #: stick: the contact points of the wall layer move with the drum surface within this

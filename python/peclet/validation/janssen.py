@@ -9,8 +9,8 @@ is sigma(z) = rho_b g lambda (1 - exp(-z / lambda)), with the saturation length
     lambda = D / (4 mu_w K).
 
 The base carries the apparent mass M_a = M_sat (1 - exp(-M / M_sat)) of a filled mass M,
-with M_sat = rho_b (pi D^2 / 4) lambda. K is not a universal constant; the survey's band
-is K ~ 0.4-0.9, and lambda must scale as 1 / mu_w.
+with M_sat = rho_b (pi D^2 / 4) lambda. K is not a universal constant; the band this case
+accepts is K ~ 0.4-0.9, and lambda must scale as 1 / mu_w.
 
 Protocol. Janssen's law holds where the wall friction is fully mobilised, and in a poured
 column it is not: while it is built, the grains come to rest against the wall with the
@@ -52,7 +52,7 @@ from peclet.validation._common import (BULK_FRICTION, BULK_RESTITUTION, D, DT, G
 SOURCE = ("Janssen (1895); Vanel & Clement, Eur. Phys. J. B 11 (1999) 525; "
           "Landry, Grest, Silbert & Plimpton, Phys. Rev. E 67 (2003) 041303")
 
-#: the survey's band for the Janssen ratio K
+#: the band this case accepts for the Janssen ratio K
 K_BAND = (0.4, 0.9)
 #: lambda(mu_w_low) / lambda(mu_w_high) against mu_w_high / mu_w_low: agree within this
 SCALING_TOL = 0.25

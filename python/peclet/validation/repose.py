@@ -6,11 +6,10 @@ al., Powder Technol. 125 (2002) 45; Ai, Chen, Rotter & Ooi, Powder Technol. 206 
 269); calibrated DEM of real materials spans 34-47 degrees as mu, mu_r and e vary. For
 spheres without rolling resistance these studies give no angle to compare with: Zhou et
 al. (2001) find that sliding and rolling friction are what forms a pile at all, and the
-correlation of Zhou et al. (2002), theta ~ mu_s^0.27 mu_r^0.22, vanishes at mu_r = 0. (The
-20-25 degrees this case quoted before came from a survey's recollection, without a
-source.) The measurement for such spheres is the angle at which a flowing layer comes to
-rest on a rough incline: theta_r = 19.3 degrees for monodisperse spheres of mu = 0.5 with
-no rolling resistance, steady flow lasting up to about 26 degrees (Silbert, Ertas, Grest,
+correlation of Zhou et al. (2002), theta ~ mu_s^0.27 mu_r^0.22, vanishes at mu_r = 0.
+The measurement for such spheres is the angle at which a flowing layer comes to rest on
+a rough incline: theta_r = 19.3 degrees for monodisperse spheres of mu = 0.5 with no
+rolling resistance, steady flow lasting up to about 26 degrees (Silbert, Ertas, Grest,
 Halsey, Levine & Plimpton, Phys. Rev. E 64 (2001) 051302). The surface of a heap left by
 a collapsing column is such a layer come to rest, so that is the reference here.
 
