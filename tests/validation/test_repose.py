@@ -11,8 +11,9 @@ from peclet.core import geom
 from peclet.validation import repose as R
 from peclet.validation._common import DT, ITERATIONS, RADIUS, add_wall, new_simulation, set_grains, side_by_side
 
-# the published cases at reduced size: the slow tier (`pytest -m "not slow"` leaves them out)
-pytestmark = pytest.mark.slow
+# the heaps (the published case at reduced size) are the slow tier (`pytest -m "not slow"`
+# leaves them out); the grain in a groove, one grain and its closed forms, is not
+heap_test = pytest.mark.slow
 
 MANY_SWEEPS = (32, 32)
 SLIDING_SEEDS = range(3, 15)
@@ -33,6 +34,7 @@ def heap(mu, mu_r, dt=DT, seed=3, iterations=ITERATIONS):
     return _cache[(mu, mu_r, dt, seed, iterations)]
 
 
+@heap_test
 @pytest.mark.xfail(strict=True, reason=(
     "mu = 0.5, mu_r = 0: measured 16.9 +- 2.5 deg (mean +- sector std, 1 962 grains; over seeds "
     "3-8 17.0 +- 0.6, standard error) vs theta_r = 19.3 deg of Silbert et al. (2001), band "
@@ -45,6 +47,7 @@ def test_no_rolling_resistance_angle_matches_the_incline_angle_of_repose():
     assert lo <= h.angle_deg <= hi, (h.angle_deg, h.angle_std)
 
 
+@heap_test
 def test_no_rolling_resistance_angle_does_not_depend_on_the_sweeps():
     # an under-resolved friction network would let the heap slump further at few sweeps;
     # seeds 3, 4: the mean change from 4 to 32 sweeps must stay within the dt tolerance
@@ -83,6 +86,7 @@ def test_a_grain_in_a_groove_rolls_or_slides_as_the_closed_form(mu, tilt_deg):
     assert groove_acceleration(mu, tilt_deg) == pytest.approx(expected, rel=1e-3)
 
 
+@heap_test
 def test_angle_rises_with_rolling_resistance():
     a0, a1 = heap(0.5, 0.0).angle_deg, heap(0.5, 0.1).angle_deg
     assert a1 - a0 >= R.MIN_RISE_ROLLING, (a0, a1)
@@ -93,6 +97,7 @@ def test_angle_rises_with_rolling_resistance():
 MIN_RISE_SLIDING = 0.85
 
 
+@heap_test
 def test_angle_rises_with_sliding_friction():
     """With rolling resistance (mu_r = 0.1), so that sliding friction is what holds the
     slope, the angle rises from mu = 0.2 to 0.5: the mean rise over twelve fills (seeds
@@ -113,6 +118,7 @@ def test_angle_rises_with_sliding_friction():
     assert mean >= 2.0 * standard_error, rises  # a rise, not scatter
 
 
+@heap_test
 def test_angle_converged_in_dt():
     # two heaps (two seeds) at each step: one small heap scatters by about the tolerance
     a = [heap(0.5, 0.1, seed=s).angle_deg for s in (3, 4)]
