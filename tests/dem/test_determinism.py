@@ -80,6 +80,7 @@ def child_runs():
     return out
 
 
+@pytest.mark.slow   # interpreters that each build and run the column; the in-process thread counts are fast
 def test_column_identical_in_subprocesses_with_omp_num_threads(child_runs):
     reference = column_digest_run(1, CHILD_SETTLE, CHILD_STIR)
     digests = {t: r["digest"] for t, r in child_runs.items()}
@@ -88,6 +89,7 @@ def test_column_identical_in_subprocesses_with_omp_num_threads(child_runs):
         f"; in-process 1 thread: {reference[:12]}"
 
 
+@pytest.mark.slow   # the same interpreters
 def test_default_thread_count_is_omp_num_threads_capped_at_cores(child_runs):
     if not peclet._peclet.has_openmp:
         pytest.skip("serial build: one thread whatever OMP_NUM_THREADS says")

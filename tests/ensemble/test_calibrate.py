@@ -22,6 +22,10 @@ pd = pytest.importorskip("pandas")
 
 from peclet import calibrate as cal  # noqa: E402
 
+#: the tests that run a calibration (Gaussian-process fits over several rounds) are the slow
+#: tier; the refusals of bad input are not
+calibration = pytest.mark.slow
+
 TRUE = {"mu": 0.45, "mu_r": 0.08}
 RANGES = {"mu": (0.1, 0.9), "mu_r": (0.0, 0.3)}
 NOISE = 0.8       # seed-to-seed scatter of a synthetic run
@@ -60,6 +64,7 @@ def two_targets():
                            n_initial=12, rounds=3, batch=4, seed=0)
 
 
+@calibration
 def test_recovers_the_true_parameters_within_their_uncertainty(two_targets):
     res, warned = two_targets
     std = linearised_std()                          # mu 0.045, mu_r 0.017
@@ -72,6 +77,7 @@ def test_recovers_the_true_parameters_within_their_uncertainty(two_targets):
     assert warned == []                             # both targets move with both parameters
 
 
+@calibration
 def test_reported_uncertainty_matches_the_linearised_posterior(two_targets):
     res, _ = two_targets
     std = linearised_std()
@@ -80,6 +86,7 @@ def test_reported_uncertainty_matches_the_linearised_posterior(two_targets):
         assert 0.6 * std[j] <= res.std[p] <= 2.5 * std[j], (p, res.std[p], std[j])
 
 
+@calibration
 def test_history_and_convergence_record_every_round(two_targets):
     res, _ = two_targets
     h = res.history
@@ -98,6 +105,7 @@ def test_history_and_convergence_record_every_round(two_targets):
         assert 0.4 * NOISE < res.surrogates[t].noise_std < 1.6 * NOISE
 
 
+@calibration
 def test_the_surrogates_predict_the_response(two_targets):
     res, _ = two_targets
     # where the refinement rounds ran (around the truth) the mean response is pinned by the
@@ -122,6 +130,7 @@ def test_the_surrogates_predict_the_response(two_targets):
         assert np.sqrt(np.mean(err ** 2)) <= 2 * NOISE, t
 
 
+@calibration
 def test_a_target_insensitive_to_a_parameter_is_reported():
     exact = response(**TRUE)
     res, warned = run_calibration({"angle": (exact["angle"], TOL), "rate": (exact["rate"], TOL),
@@ -133,6 +142,7 @@ def test_a_target_insensitive_to_a_parameter_is_reported():
     assert (res.sensitivity.loc[["angle", "rate"]] > 1.0).all().all()
 
 
+@calibration
 def test_one_target_for_two_parameters_is_not_unique():
     # the heap angle alone: every (mu, mu_r) on the line 10 mu + 45 mu_r + ... = const fits
     exact = response(**TRUE)
@@ -147,6 +157,7 @@ def test_one_target_for_two_parameters_is_not_unique():
     assert np.quantile(miss, 0.9) <= 3 * math.hypot(TOL, NOISE)
 
 
+@calibration
 def test_a_target_out_of_reach_is_reported():
     res, warned = run_calibration({"angle": (80.0, TOL), "rate": (40.0, TOL)}, n_initial=8, rounds=0, seed=3)
     assert any("'angle' = 80 is out of reach" in w for w in warned), warned

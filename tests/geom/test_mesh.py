@@ -171,6 +171,7 @@ def impeller_ref(p):
     return impeller_parts(np.asarray(p, float)).min(axis=0)
 
 
+@pytest.mark.slow   # a marching-cubes mesh of the whole impeller and its deviation, point by point
 def test_impeller_mesh_matches_the_csg_impeller_to_its_own_deviation(tmp_path):
     """The page's impeller exported by marching cubes (shaft cut at y = 8): its SDF agrees with
     the analytic tree's to the mesh's deviation from the analytic surface, measured both

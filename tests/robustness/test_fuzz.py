@@ -106,6 +106,7 @@ def _small_sim():
 PROBES = np.random.default_rng(11).uniform(-25.0, 25.0, (64, 3)).astype(np.float32)
 
 
+@pytest.mark.slow   # EXAMPLES random trees, each compiled into a wall; the bit flips below stay fast
 @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(arrays=node_arrays(), invert=st.booleans(), e=st.floats(0, 1), mu=st.floats(0, 2))
 def test_add_analytic_wall_raw_arrays(arrays, invert, e, mu):

@@ -69,7 +69,12 @@ def test_the_docs_have_examples_and_follow_the_convention():
             assert lang in ("", "python", "py", "sh", "bash", "text", "cpp", "toml", "yaml"), (p.name, lang)
 
 
-@pytest.mark.parametrize("doc", [p for p in DOCS if p.name != "toolkit.md" and python_blocks(p)],
+#: docs whose examples run many simulations (a sweep, a calibration): the slow tier
+SLOW_DOCS = {"ensemble.md"}
+
+
+@pytest.mark.parametrize("doc", [pytest.param(p, marks=pytest.mark.slow) if p.name in SLOW_DOCS else p
+                                 for p in DOCS if p.name != "toolkit.md" and python_blocks(p)],
                          ids=lambda p: p.name)
 def test_doc_examples_run(doc, tmp_path, monkeypatch):
     run_doc(doc, tmp_path, monkeypatch)
