@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -143,6 +144,7 @@ def test_gradient_matches_reference_differences(tree, seed):
     assert (err[ok] <= tol[ok]).all(), f"gradient off by {err[ok].max():.3g}"
 
 
+@pytest.mark.slow   # each example compiles and evaluates the tree four times
 @SETTINGS
 @given(trees, trees, st.integers(0, 2**32 - 1))
 def test_encode_round_trip(tree, other, seed):

@@ -322,7 +322,8 @@ class SimulationCalls(RuleBasedStateMachine):
 
 SimulationCalls.TestCase.settings = settings(max_examples=STATEFUL_EXAMPLES, stateful_step_count=40, deadline=None,
                                              suppress_health_check=[HealthCheck.too_slow])
-test_random_call_sequences = SimulationCalls.TestCase
+# STATEFUL_EXAMPLES sequences of 40 calls: the slow tier
+test_random_call_sequences = pytest.mark.slow(SimulationCalls.TestCase)
 
 
 @pytest.mark.parametrize("seed", range(4))
