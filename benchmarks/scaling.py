@@ -21,8 +21,8 @@ is reset at that moment. The Simulation is created with capacity = N. Per grain:
 point's delta / N, and the slope of delta against N (the marginal cost of a grain,
 free of fixed overheads). Cost: ms/step and ns per grain-step (ms/step * 1e6 / N).
 
-The default sizes (10^3 .. 3*10^5, 2 threads) take about 3-5 minutes on an idle 2-core
-machine. Results: ``benchmarks/results/<hostname>-scaling.json``.
+Results: ``benchmarks/results/<hostname>-scaling.json``, rendered into docs/performance.md
+by tools/perf/render_performance.py.
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+HERE = Path(__file__).resolve().parent
+sys.path[:0] = [str(HERE), str(HERE.parent / "tools" / "perf")]
 import _machine  # noqa: E402
 import _scene  # noqa: E402
 
@@ -142,7 +143,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--sizes", type=_sizes, default=None, help="grain counts, e.g. 1e3,1e4,1e5")
-    ap.add_argument("--big", action="store_true", help="add 10^6 grains (several minutes more)")
+    ap.add_argument("--big", action="store_true", help="add 10^6 grains")
     ap.add_argument("--threads", default="2", help="thread counts, e.g. 1,2 (default 2)")
     ap.add_argument("--scenes", default="bed,column", help="bed, column or both")
     ap.add_argument("--settle", type=int, default=200, help="untimed-for-cost settling steps (200)")

@@ -23,7 +23,7 @@ or its surface velocity has changed since the last frame (the mesh carries the v
 otherwise the .pvd points at the previous file. Wall meshes carry ``surface_velocity``,
 the velocity field grains in contact feel.
 
-The datasets are written by meshio (no VTK build needed: design brief, peers §4.5); the
+The datasets are written by meshio (no VTK build needed); the
 .pvd index is a few lines of XML, rewritten after every frame, so a run that dies still
 leaves a readable series.
 """
@@ -35,6 +35,8 @@ import os
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
+
+from peclet._validate import index
 
 __all__ = ["VTKWriter", "mesh_wall", "wall_bounds", "write_pvd"]
 
@@ -167,10 +169,8 @@ class VTKWriter:
         elif walls is None:
             self.walls = []
         else:
-            self.walls = [int(w) for w in ([walls] if np.isscalar(walls) else walls)]
-        for w in self.walls:
-            if not 0 <= w < sim.num_walls:
-                raise IndexError(f"wall {w} does not exist ({sim.num_walls} walls)")
+            self.walls = [index("wall", w, sim.num_walls, f"{sim.num_walls} walls")
+                          for w in ([walls] if np.isscalar(walls) else walls)]
         self.wall_box = wall_box
         self.wall_resolution = int(wall_resolution)
         self.frames = 0

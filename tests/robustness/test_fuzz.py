@@ -106,6 +106,7 @@ def _small_sim():
 PROBES = np.random.default_rng(11).uniform(-25.0, 25.0, (64, 3)).astype(np.float32)
 
 
+@pytest.mark.slow   # EXAMPLES random trees, each compiled into a wall; the bit flips below stay fast
 @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(arrays=node_arrays(), invert=st.booleans(), e=st.floats(0, 1), mu=st.floats(0, 2))
 def test_add_analytic_wall_raw_arrays(arrays, invert, e, mu):
@@ -321,7 +322,8 @@ class SimulationCalls(RuleBasedStateMachine):
 
 SimulationCalls.TestCase.settings = settings(max_examples=STATEFUL_EXAMPLES, stateful_step_count=40, deadline=None,
                                              suppress_health_check=[HealthCheck.too_slow])
-test_random_call_sequences = SimulationCalls.TestCase
+# STATEFUL_EXAMPLES sequences of 40 calls: the slow tier
+test_random_call_sequences = pytest.mark.slow(SimulationCalls.TestCase)
 
 
 @pytest.mark.parametrize("seed", range(4))

@@ -8,6 +8,9 @@ import pytest
 from peclet.validation import hopper as H
 from peclet.validation._common import DT, RADIUS
 
+# the published cases at reduced size: the slow tier (`pytest -m "not slow"` leaves them out)
+pytestmark = pytest.mark.slow
+
 SILO_RADIUS, FILL = 10.0, 12.0
 ORIFICES = (5.0, 6.0, 8.0, 10.0, 12.0)
 TIMES = dict(t_transient=3.0, t_measure=12.0)
@@ -35,7 +38,7 @@ def test_beverloo_free_exponent(beverloo_runs):
 
 
 def test_flow_rate_independent_of_fill_height():
-    # beds deeper than 1.2 silo diameters (the survey's condition), in a narrower silo
+    # beds deeper than 1.2 silo diameters (Janssen saturation; Nedderman 1992), in a narrower silo
     rates = [H.discharge(H.FILL_ORIFICE, silo_radius=H.FILL_SILO_RADIUS, fill_height=h, **H.FILL_TIMES).rate
              for h in H.FILL_HEIGHTS]
     assert abs(rates[1] - rates[0]) / (0.5 * (rates[0] + rates[1])) <= H.FILL_TOL, rates
@@ -56,7 +59,7 @@ def test_builders_hopper_flows_like_the_exact_silo(beverloo_runs):
 
 @pytest.mark.parametrize("overlap, blocked", [(0.5, True), (2.0, False)])
 def test_joined_voids_need_more_than_a_grain_diameter_of_overlap(overlap, blocked):
-    # BRIEF.md section 2: min() across a thin joint reads as a lid; along the axis the wall
+    # docs/geometry.md: min() across a thin joint reads as a lid; along the axis the wall
     # SDF must stay above a grain radius for grains to pass
     _, sdf = H.lid_profile(SILO_RADIUS, 6.0, overlap)
     assert (sdf.min() < RADIUS) == blocked, sdf.min()

@@ -8,6 +8,9 @@ import pytest
 
 from peclet.validation import janssen as J
 
+# the published cases at reduced size: the slow tier (`pytest -m "not slow"` leaves them out)
+pytestmark = pytest.mark.slow
+
 COLUMN = dict(column_radius=4.0, fill_height=32.0, batch_height=4.0)
 CONVERGED = (8, 8)
 _cache = {}
@@ -55,7 +58,7 @@ def test_base_load_follows_the_saturating_law(mu_w):
 
 
 def test_settled_column_presses_with_its_weight():
-    # floor plus wall friction carry the weight (the brief's guardrail)
+    # floor plus wall friction carry the weight: the forces balance the bed's weight
     r = column(0.2)
     assert abs(r.weight_check - 1.0) <= 0.03, r.weight_check
 

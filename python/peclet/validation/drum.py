@@ -4,7 +4,7 @@ What is published (Mellmann, Powder Technol. 118 (2001) 251): with
 Fr = omega^2 R / g, a partly filled drum passes from slumping (Fr ~ 1e-5 - 1e-3) to
 rolling (1e-4 - 1e-2), cascading (1e-3 - 0.1), cataracting (0.1 - 1) and centrifuging
 (Fr >= 1). The ranges overlap and depend on the fill and the wall friction. The
-pass criteria of the survey: no centrifuging below Fr ~ 0.5-1, the dynamic angle of
+pass criteria here: no centrifuging below Fr ~ 0.5-1, the dynamic angle of
 repose rises with Fr through the rolling range, and the slumping-to-rolling transition
 appears.
 
@@ -39,7 +39,7 @@ import numpy as np
 from peclet.core import geom
 from peclet.validation._common import (BULK_FRICTION, BULK_RESTITUTION, D, DT, G, ITERATIONS, RADIUS, add_wall,
                                        line_fit, new_simulation, polydisperse_radii, qaxis, set_grains,
-                                       settle)
+                                       settle, side_by_side)
 
 SOURCE = "Mellmann, Powder Technol. 118 (2001) 251"
 
@@ -57,7 +57,7 @@ FLOW_SPEED = 0.05         # a grain flows if it moves this fast relative to the 
 SLUMP_FLOWING = 0.01      # slumping: at some moment fewer than 1 % of the grains flow
 #: the dynamic angle must rise across the rolling range (Fr 1e-3 -> 1e-2) by at least this
 MIN_RISE_DEG = 1.0
-#: no centrifuging at or below this Fr (survey: 0.5-1)
+#: no centrifuging at or below this Fr (Mellmann: centrifuging from Fr ~ 1)
 NO_CENTRIFUGE_BELOW = 0.5
 #: no slip: mu_w = 1 exceeds tan(angle), so in the rolling regime the wall contacts must
 #: stick: the contact points of the wall layer move with the drum surface within this
@@ -216,3 +216,18 @@ def sweep(froudes, *, radius: float = 12.0, length: float = 6.0, dt: float = DT,
             args["transient_angle"] = max(args.get("transient_angle", 0.15), SPIN_UP_ANGLE)
         out.append(d.run(fr, **args))
     return out
+
+
+def angle_rise(seed: int, *, radius: float = 12.0, length: float = 6.0, window: float = 120.0,
+               threads: int | None = None) -> float:
+    """The rise of the dynamic angle across the rolling decade in one fill: the drum of
+    fill ``seed`` spun at Fr = 1e-2, then at 1e-3 from that state, each for a transient
+    and a measuring window of at least ``window`` time units; 1e-2's angle minus 1e-3's."""
+    fast, slow = sweep((1e-2, 1e-3), drum=Drum(radius, length, seed=seed, threads=threads), min_time=window)
+    return fast.angle_deg - slow.angle_deg
+
+
+def angle_rises(seeds, *, processes: int | None = None, **kw) -> list[float]:
+    """:func:`angle_rise` of each fill, side by side in processes of one thread each
+    (``_common.side_by_side``: the same numbers as one after another)."""
+    return side_by_side(angle_rise, [dict(kw, seed=s) for s in seeds], processes)
