@@ -4,6 +4,7 @@ add_library(peclet_core STATIC
   src/geom/csg_eval.cpp
   src/geom/mesh_sdf.cpp
   src/geom/grid_sdf.cpp
+  src/geom/closest_point.cpp
   src/dem/simulation.cpp
   src/dem/model.cpp
   src/dem/step.cpp

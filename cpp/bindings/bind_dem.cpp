@@ -13,6 +13,7 @@
 
 #include "arrays.h"
 #include "peclet/dem/simulation.h"
+#include "peclet/geom/closest_point.h"
 
 namespace py = pybind11;
 using peclet::Quat;
@@ -303,6 +304,45 @@ void bind_dem(py::module_& m) {
                });
              }
              return out;
+           })
+      .def("wall_distance_at",
+           [](const Simulation& s, int wall, const CArray<float>& pts, float reach) {
+             check_wall(s, wall);
+             require_shape(pts, "points", -1, 3);
+             if (!(reach > 0.0f)) throw std::invalid_argument("reach must be > 0");
+             const std::int64_t n = pts.shape(0);
+             CArray<float> out(n);
+             CArray<float> normal({n, static_cast<std::int64_t>(3)});
+             const float* in = pts.data();
+             float* o = out.mutable_data();
+             float* g = normal.mutable_data();
+             const auto& w = s.walls[wall];
+             {
+               py::gil_scoped_release release;
+               peclet::parallel_blocks(s.threads, n, 256, [&](std::int64_t, std::int64_t lo, std::int64_t hi) {
+                 peclet::geom::EvalScratch es;
+                 peclet::geom::ExactScratch xs;
+                 w.full.make_scratch(es);
+                 for (std::int64_t i = lo; i < hi; ++i) {
+                   const peclet::Vec3 x{in[3 * i], in[3 * i + 1], in[3 * i + 2]};
+                   peclet::Vec3 gi;
+                   float d = w.full.evaluate(x, &gi, INFINITY, es);
+                   if (peclet::geom::refines(w.full, d >= 0.0f)) d = peclet::geom::exact_distance(w.full, x, d, reach, &gi, xs);
+                   const float sign = w.invert ? -1.0f : 1.0f;
+                   o[i] = sign * d;
+                   g[3 * i] = sign * gi.x;
+                   g[3 * i + 1] = sign * gi.y;
+                   g[3 * i + 2] = sign * gi.z;
+                 }
+               });
+             }
+             return py::make_tuple(out, normal);
+           },
+           py::arg("wall"), py::arg("points"), py::arg("reach") = INFINITY)
+      .def("wall_leaves_exact",
+           [](const Simulation& s, int wall) {
+             check_wall(s, wall);
+             return s.walls[wall].full.all_leaves_exact();
            })
       .def("get_contacts",
            [](const Simulation& sim) {

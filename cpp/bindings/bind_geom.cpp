@@ -10,6 +10,7 @@
 
 #include "arrays.h"
 #include "peclet/core/parallel.h"
+#include "peclet/geom/closest_point.h"
 #include "peclet/geom/csg.h"
 #include "peclet/geom/mesh_sdf.h"
 
@@ -129,6 +130,43 @@ void bind_geom(py::module_& m) {
             return py::make_tuple(val, grad);
           },
           py::arg("points").noconvert(), py::arg("threads") = 1, py::arg("cutoff") = INFINITY)
+      .def(
+          "evaluate_exact",
+          [](const CsgProgram& p, const CArray<float>& pts, int threads, float reach) {
+            require_shape(pts, "points", -1, 3);
+            if (threads < 1) throw std::invalid_argument("threads must be >= 1");
+            if (!(reach > 0.0f)) throw std::invalid_argument("reach must be > 0");
+            const std::int64_t n = pts.shape(0);
+            CArray<float> val(n);
+            CArray<float> grad({n, static_cast<std::int64_t>(3)});
+            const float* in = pts.data();
+            float* v = val.mutable_data();
+            float* g = grad.mutable_data();
+            {
+              py::gil_scoped_release release;
+              peclet::ThreadPolicy pol{std::min(threads, peclet::max_hardware_threads())};
+              peclet::parallel_blocks(pol, n, 256, [&](std::int64_t, std::int64_t lo, std::int64_t hi) {
+                peclet::geom::EvalScratch es;
+                peclet::geom::ExactScratch xs;
+                p.make_scratch(es);
+                for (std::int64_t i = lo; i < hi; ++i) {
+                  const Vec3 x{in[3 * i], in[3 * i + 1], in[3 * i + 2]};
+                  Vec3 gi;
+                  v[i] = p.evaluate(x, &gi, INFINITY, es);
+                  if (peclet::geom::refines(p, v[i] >= 0.0f))
+                    v[i] = peclet::geom::exact_distance(p, x, v[i], reach, &gi, xs);
+                  g[3 * i] = gi.x;
+                  g[3 * i + 1] = gi.y;
+                  g[3 * i + 2] = gi.z;
+                }
+              });
+            }
+            return py::make_tuple(val, grad);
+          },
+          py::arg("points").noconvert(), py::arg("threads") = 1, py::arg("reach") = INFINITY)
+      .def("has_max_node", &CsgProgram::has_max_node, py::arg("outside"))
+      .def("refines", [](const CsgProgram& p, bool outside) { return peclet::geom::refines(p, outside); },
+           py::arg("outside"))
       .def_property_readonly("num_nodes", &CsgProgram::num_nodes)
       .def_property_readonly("num_leaves", &CsgProgram::num_leaves)
       .def_property_readonly("stack_depth", &CsgProgram::value_depth)

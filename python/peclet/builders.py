@@ -13,20 +13,23 @@ needs (containers are inverted solids)::
 Every tree is in the page's convention: the y axis is up and is the axis of columns,
 impellers and silos; a drum turns about z.
 
-Joining regions without a false lid. Inside a union, ``min`` is only a bound on the
-distance, so a container made by inverting a union of void regions (a silo void plus an
-orifice void) reads too small a distance where the voids meet, a lid that can stop grains
-dead. :func:`hopper` avoids the trap by construction: it is a union of
-*solid* pieces (tube, floor plate with a hole, bin), each an exact primitive, and grains
-live outside all of them, where ``min`` of exact distances is exact. The orifice is the
-hole of a ``hollow_cylinder`` plate, whose distance is exact everywhere, so nothing sits
-across it. Containers that are a single convex void (column, drum) are inverted
-intersections, which are exact on the inside.
+Joining regions. Inside a union, ``min`` is only a bound on the distance, so a container
+made by inverting a union of void regions (a silo void plus an orifice void) has a bound
+that reads too small a distance where the voids meet (a false lid). The
+narrow phase no longer reads that bound: it resolves such contacts to the true nearest
+point of the wall (``docs/geometry.md``). The builders still join *solid* pieces where they
+can: :func:`hopper` is a union of exact primitives (tube, floor plate with a hole, bin),
+with grains outside all of them, where ``min`` of exact distances is exact, so its
+``wall_sdf`` (and a fill's clearance) reads the true distance and no contact needs the
+exact search. Containers that are a single convex void (column, drum) are inverted
+intersections, which are exact on the inside. :func:`conical_hopper` needs a difference
+for its funnel, whose bound is exact on the funnel's faces and resolved at its rims.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -34,8 +37,8 @@ import numpy as np
 from peclet._validate import finite_float, float_vector, whole_number
 from peclet.core import geom
 
-__all__ = ["WallTree", "column", "pitched_blade_impeller", "drum", "hopper", "lattice_fill",
-           "quat_about", "quat_mul", "rotate"]
+__all__ = ["WallTree", "column", "pitched_blade_impeller", "drum", "hopper", "ConicalHopper", "conical_hopper",
+           "lattice_fill", "quat_about", "quat_mul", "rotate"]
 
 
 # -- quaternions (x, y, z, w), the encoding's order -----------------------------------------
@@ -70,16 +73,19 @@ def rotate(q, v) -> np.ndarray:
 # -- the returned tree ----------------------------------------------------------------------------
 
 class WallTree(tuple):
-    """``(node_ints int32, node_reals float32, root)`` plus ``builder`` and ``invert``."""
+    """``(node_ints int32, node_reals float32, root)`` plus ``builder``, ``invert`` and, for
+    builders that return one, a ``geometry`` record of the shape's dimensions."""
 
     builder: geom.SceneBuilder
     invert: bool
+    geometry: object
 
-    def __new__(cls, builder: geom.SceneBuilder, root: int, invert: bool):
+    def __new__(cls, builder: geom.SceneBuilder, root: int, invert: bool, geometry=None):
         ni, nr, _, _ = builder.encode()
         self = super().__new__(cls, (np.asarray(ni, np.int32), np.asarray(nr, np.float32), int(root)))
         self.builder = builder
         self.invert = bool(invert)
+        self.geometry = geometry
         return self
 
     @property
@@ -103,9 +109,20 @@ class WallTree(tuple):
         return geom.Scene(self[0], self[1], self[2])
 
     def wall_sdf(self, points) -> np.ndarray:
-        """The wall SDF at points (M, 3): positive where grains may be, as the wall would read it."""
+        """The wall SDF at points (M, 3): positive where grains may be; the tree's min / max,
+        a lower bound of the distance (``Simulation.wall_sdf_at``)."""
         d = self.scene().distance(points)
         return -d if self.invert else d
+
+    def wall_distance(self, points) -> np.ndarray:
+        """The distance to the wall at points (M, 3), positive where grains may be: what the
+        narrow phase reads (``Simulation.wall_distance_at``)."""
+        d = self.scene().distance_exact(points)
+        return -d if self.invert else d
+
+    def check(self, region, grain_radius: float, travel_per_step: float, **options):
+        """The tree's :meth:`~peclet.core.geom.Scene.check` on the grains' side."""
+        return self.scene().check(region, grain_radius, travel_per_step, invert=self.invert, **options)
 
 
 def _size(name: str, value) -> float:
@@ -195,9 +212,9 @@ def hopper(silo_radius: float, silo_height: float, orifice_radius: float, *, wal
     ``y = -floor_thickness - bin_height``. Walls are ``wall_thickness`` thick (default
     ``silo_radius / 5``). The top is open unless ``lid``.
 
-    The wall is a union of exact solid pieces, not inverted (see the module notes on the
-    false-lid trap): grains live outside the metal, and the distance there is exact, so
-    grains see the orifice at its true size. The region outside the silo is also
+    The wall is a union of exact solid pieces, not inverted (see the module notes): grains
+    live outside the metal, and its SDF there is the exact distance, so even ``wall_sdf``
+    sees the orifice at its true size. The region outside the silo is also
     "outside the metal": fill the silo with ``lattice_fill(..., region=...)`` (or a box
     within ``silo_radius / sqrt(2)``), and keep the domain around the whole hopper.
     """
@@ -224,6 +241,86 @@ def hopper(silo_radius: float, silo_height: float, orifice_radius: float, *, wal
     if lid:
         root = b.add_union(root, b.add_leaf("cylinder", [R + w, 0.5 * w], translation=[0.0, H + 0.5 * w, 0.0]))
     return WallTree(b, root, invert=False)
+
+
+@dataclass(frozen=True)
+class ConicalHopper:
+    """The dimensions of a :func:`conical_hopper` (axis y, lengths in the caller's units)."""
+
+    silo_radius: float
+    silo_height: float       # of the cylindrical part, above the cone
+    orifice_radius: float
+    half_angle_deg: float    # of the cone, from the axis
+    wall_thickness: float
+    cone_height: float       # the orifice is at y = 0, the cone's top (and the silo's bottom) at cone_height
+
+    @property
+    def top(self) -> float:
+        return self.cone_height + self.silo_height
+
+    def inner_radius(self, y) -> np.ndarray:
+        """The radius of the hopper's inside at height y (0 below the orifice and above the top)."""
+        y = np.asarray(y, dtype=np.float64)
+        r = np.where(y < self.cone_height, self.orifice_radius + y * math.tan(math.radians(self.half_angle_deg)),
+                     self.silo_radius)
+        return np.where((y >= 0.0) & (y <= self.top), r, 0.0)
+
+    def inside(self, points, clearance: float = 0.0) -> np.ndarray:
+        """Which points (M, 3) lie inside the hopper at least ``clearance`` from its wall and
+        from the orifice's and the top's planes (a mask for ``lattice_fill(region=...)``)."""
+        p = np.asarray(points, dtype=np.float64)
+        rho, y = np.hypot(p[:, 0], p[:, 2]), p[:, 1]
+        a = math.radians(self.half_angle_deg)
+        # clear of the silo's side and of the funnel's face, each as a whole line
+        return ((y >= clearance) & (y <= self.top - clearance) & (rho <= self.silo_radius - clearance)
+                & (rho <= self.orifice_radius + y * math.tan(a) - clearance / math.cos(a)))
+
+
+def conical_hopper(silo_radius: float, silo_height: float, orifice_radius: float, half_angle_deg: float = 30.0,
+                   *, wall_thickness: float | None = None, lid: bool = False) -> WallTree:
+    """A silo ending in a conical hopper with a circular orifice at its apex end (axis y).
+
+    The hopper's inside narrows from ``silo_radius`` to ``orifice_radius`` at ``half_angle_deg``
+    from the axis: the orifice is the plane y = 0, the cone's top is at ``cone_height = (silo_radius
+    - orifice_radius) / tan(half_angle)``, and the cylindrical silo above it is ``silo_height``
+    tall (open at the top unless ``lid``). Walls are ``wall_thickness`` thick, measured normal to
+    them (default ``silo_radius / 10``). Returns the tree (not inverted: grains live outside the
+    metal) with its dimensions as ``.geometry`` (a :class:`ConicalHopper`: ``inside(points,
+    clearance)`` masks a fill).
+
+    The funnel is ``difference(outer cone, inner cone)``: a difference is a maximum, whose value
+    is only a bound on the distance near the rims (the inner cone's end faces read as lids
+    across the orifice, the outer cone's rims as walls that are not there). The narrow phase
+    resolves every contact there to the true nearest point of the funnel (``docs/geometry.md``),
+    so the grains see the orifice at its true size. The inner cone still reaches far past the
+    outer cone's ends (below the orifice until its radius has halved, above the cone's top by the
+    wall thickness, inside the tube), so that its end faces lie beyond a grain's reach and only
+    contacts at the rims pay for the exact search (``geometry.check`` shows where). The
+    silo is a ``hollow_cylinder`` tube (exact everywhere), joined to the funnel by a union of
+    solids, which the solver splits into two constraints.
+    """
+    R, H = _positive("silo_radius", silo_radius), _positive("silo_height", silo_height)
+    r_o = _positive("orifice_radius", orifice_radius)
+    if r_o >= R:
+        raise ValueError(f"orifice_radius {r_o} must be below silo_radius {R}")
+    a = float(half_angle_deg)
+    if not (math.isfinite(a) and 0.0 < a < 90.0):
+        raise ValueError(f"half_angle_deg must be strictly between 0 and 90, got {half_angle_deg!r}")
+    w = 0.1 * R if wall_thickness is None else _positive("wall_thickness", wall_thickness)
+    ta = math.tan(math.radians(a))
+    hc = (R - r_o) / ta
+    dr = w / math.cos(math.radians(a))        # horizontal width of a wall w thick normal to it
+    below = 0.5 * r_o / ta                    # the inner cone's reach below the orifice: to half its radius
+    above = w                                 # and above the cone's top, inside the silo's tube
+    b = geom.SceneBuilder()
+    outer = b.add_leaf("cone", [r_o + dr, R + dr, 0.5 * hc], translation=[0.0, 0.5 * hc, 0.0])
+    inner = b.add_leaf("cone", [r_o - below * ta, R + above * ta, 0.5 * (hc + below + above)],
+                       translation=[0.0, 0.5 * (hc + above - below), 0.0])
+    root = b.add_difference(outer, inner)
+    root = b.add_union(root, b.add_leaf("hollow_cylinder", [R + w, H, w], translation=[0.0, hc + 0.5 * H, 0.0]))
+    if lid:
+        root = b.add_union(root, b.add_leaf("cylinder", [R + w, 0.5 * w], translation=[0.0, hc + H + 0.5 * w, 0.0]))
+    return WallTree(b, root, invert=False, geometry=ConicalHopper(R, H, r_o, a, w, hc))
 
 
 # -- filling ------------------------------------------------------------------------------------

@@ -152,6 +152,59 @@ def test_grains_discharge_through_the_hopper_orifice():
     assert (r < R).all() and (Q[:, 1] > -T - H).all()
 
 
+def _polygon_distance(q, corners):
+    """Distance from rows of q (N, 2) to the boundary of a convex polygon, and inside-ness."""
+    d = np.full(len(q), np.inf)
+    inside = np.ones(len(q), bool)
+    for a, b in zip(corners, corners[1:] + corners[:1]):
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        e = b - a
+        t = np.clip((q - a) @ e / (e @ e), 0.0, 1.0)
+        d = np.minimum(d, np.linalg.norm(q - (a + t[:, None] * e), axis=1))
+        inside &= (e[0] * (q[:, 1] - a[1]) - e[1] * (q[:, 0] - a[0])) >= 0     # counter-clockwise
+    return d, inside
+
+
+def test_conical_hopper_distances_are_exact():
+    # the meridian profile is the funnel (a parallelogram) and the tube (a rectangle): on the
+    # grains' side the distance is the nearer of the two polygons' boundaries
+    R, H, r_o, w = 4.0, 5.0, 1.5, 0.4
+    tree = builders.conical_hopper(R, H, r_o, 30.0, wall_thickness=w)
+    g = tree.geometry
+    ta = math.tan(math.radians(30.0))
+    assert g.cone_height == pytest.approx((R - r_o) / ta) and g.top == pytest.approx(g.cone_height + H)
+    hc, dr = g.cone_height, w / math.cos(math.radians(30.0))
+    funnel = [(r_o, 0.0), (r_o + dr, 0.0), (R + dr, hc), (R, hc)]
+    tube = [(R, hc), (R + w, hc), (R + w, hc + H), (R, hc + H)]
+    rng = np.random.default_rng(2)
+    rho, phi, y = rng.uniform(0, 6, 20000), rng.uniform(0, 2 * np.pi, 20000), rng.uniform(-3, hc + H + 2, 20000)
+    pts = np.column_stack([rho * np.cos(phi), y, rho * np.sin(phi)]).astype(np.float32)
+    q = np.column_stack([np.hypot(pts[:, 0], pts[:, 2]), pts[:, 1]]).astype(np.float64)
+    (df, inf_), (dt, int_) = _polygon_distance(q, funnel), _polygon_distance(q, tube)
+    free = ~inf_ & ~int_
+    want = np.minimum(df, dt)[free]
+    got = tree.wall_distance(pts)[free]
+    np.testing.assert_allclose(got, want, atol=2e-5)
+    sim = dem.Simulation(1)
+    wall = tree.add_to(sim, 0.0, 0.0)
+    np.testing.assert_allclose(sim.wall_distance_at(wall, pts[free]), want, atol=2e-5)
+    # the bound is lower near the rims, never higher
+    assert (tree.wall_sdf(pts)[free] <= got + 1e-5).all() and (tree.wall_sdf(pts)[free] < got - 0.1).any()
+    # inside(points, clearance) is the hopper's inside at that clearance from the wall
+    ok = g.inside(pts, clearance=0.3)
+    assert ok.sum() > 1000 and (tree.wall_distance(pts[ok]) >= 0.3 - 1e-5).all()
+    assert not g.inside(np.array([[0.0, -0.1, 0.0], [0.0, g.top + 0.1, 0.0], [R - 0.1, hc + 1, 0.0]]), 0.2).any()
+
+
+def test_conical_hopper_refuses_bad_sizes():
+    with pytest.raises(ValueError, match="orifice_radius"):
+        builders.conical_hopper(2.0, 3.0, 2.5)
+    with pytest.raises(ValueError, match="half_angle"):
+        builders.conical_hopper(2.0, 3.0, 1.0, 90.0)
+    with pytest.raises(ValueError, match="wall_thickness"):
+        builders.conical_hopper(2.0, 3.0, 1.0, wall_thickness=-1.0)
+
+
 def test_lattice_fill_counts_and_clearance():
     sim = dem.Simulation(100)
     P = builders.lattice_fill(sim, None, (0, 0, 0), (1, 1, 1), radius=0.2, spacing=0.5)

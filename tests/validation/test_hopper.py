@@ -57,25 +57,25 @@ def test_builders_hopper_flows_like_the_exact_silo(beverloo_runs):
     assert abs(built.rate - ref.rate) / ref.rate <= H.FILL_TOL, (ref.rate, built.rate)
 
 
-@pytest.mark.parametrize("overlap, blocked", [(0.5, True), (2.0, False)])
-def test_joined_voids_need_more_than_a_grain_diameter_of_overlap(overlap, blocked):
-    # docs/geometry.md: min() across a thin joint reads as a lid; along the axis the wall
-    # SDF must stay above a grain radius for grains to pass
-    _, sdf = H.lid_profile(SILO_RADIUS, 6.0, overlap)
-    assert (sdf.min() < RADIUS) == blocked, sdf.min()
+@pytest.mark.parametrize("overlap, lid", [(0.5, True), (2.0, False)])
+def test_joined_voids_read_a_lid_only_in_their_bound(overlap, lid):
+    # docs/geometry.md: min() across a thin joint reads as a lid, the bound along the axis
+    # dipping below a grain radius; the exact distance there is the orifice's rim, at least
+    # its radius away, whatever the overlap
+    ys, bound = H.lid_profile(SILO_RADIUS, 6.0, overlap)
+    _, exact = H.lid_profile(SILO_RADIUS, 6.0, overlap, exact=True)
+    assert (bound.min() < RADIUS) == lid, bound.min()
+    floor = np.abs(ys) <= 1.0                          # the plate's faces are 0 and -PLATE
+    assert (exact[floor] >= 3.0 - 1e-5).all(), exact[floor].min()
 
 
-def test_a_false_lid_stops_the_flow():
+def test_grains_pass_a_false_lid():
+    # the inverted union of voids with the thin joint, whose bound closes the orifice
     r = H.discharge(6.0, silo_radius=SILO_RADIUS, fill_height=FILL, construction="void", overlap=0.5,
                     t_transient=0.0, t_measure=3.0)
-    assert r.mass_out[-1] == 0.0
+    assert r.mass_out[-1] > 0.0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the inverted union of void regions (overlap 2 d, no lid) still under-reads the orifice: "
-    "max(-a, -b) squares off the rim, so a grain within a radius of the edge is held up as "
-    "if the floor went on. D0 = 6 d: measured W = 16.4 vs 24.4 through the exact silo (-33 %), "
-    "tolerance 10 %"))
 def test_void_union_silo_flows_like_the_exact_silo(beverloo_runs):
     r = H.discharge(6.0, silo_radius=SILO_RADIUS, fill_height=FILL, construction="void", overlap=2.0, **TIMES)
     ref = beverloo_runs[6.0]

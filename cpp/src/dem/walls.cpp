@@ -21,6 +21,17 @@
 // operator nodes above the split carry identity frames (as in that column's trees), and up
 // to the float rounding of frames composed in another order when they do not.
 //
+// A part that is a maximum in wall space (a hopper as difference(outer cone, inner cone),
+// a silo as an inverted union of voids) has a value that is only a lower bound of the
+// distance to its surface: the nearest point of the winning operand's surface may lie
+// where the other operand leaves free space, a phantom surface such as a lid across an
+// orifice. The value still culls (blocks, boxes: it never exceeds the distance), but a
+// candidate contact it finds is resolved by geom::exact_distance() (closest_point.h) to
+// the true nearest point of the part's boundary, which gives the gap and the normal, and
+// is dropped if that lies beyond reach. wall_distance_at() returns that distance for the
+// whole tree; wall_sdf_at() stays the bound. Parts without such nodes (the page's) never
+// take that path.
+//
 // Contacts are found on the start-of-step positions against the pose set by
 // set_wall_transform() for this step. Each stores the wall point and normal, the surface
 // velocity v = lin + ang x (p - centre) given by set_wall_velocity() (never inferred from
@@ -50,6 +61,7 @@
 #include <vector>
 
 #include "bits.h"
+#include "peclet/geom/closest_point.h"
 #include "stages.h"
 
 namespace peclet::dem {
@@ -317,6 +329,7 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
       auto& out = chunks[static_cast<size_t>(c)];
       out.clear();
       geom::EvalScratch es;
+      geom::ExactScratch xs;
       size_scratch(sim.model, es);
       for (std::int64_t i = lo; i < hi; ++i) {
         const Vec3 xi = s.grains.pos[i].x;
@@ -331,7 +344,7 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
             if (geom::box_distance2(part.program.bounds(), xi) >= reach * reach) return;
           }
           Vec3 g;
-          const float value = part.sign * part.program.evaluate(xi, &g, cutoff, es);
+          float value = part.sign * part.program.evaluate(xi, &g, cutoff, es);
           if (std::isnan(value)) {
             // never read NaN as "no contact": the grain would pass through the wall
             if (lowest_user_index(sim, bad_grain[c], i) != bad_grain[c]) {
@@ -340,8 +353,15 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
             }
             return;
           }
+          if (!(value - ri < margin)) return;
+          // where the part's value is only a bound (a max node on this side), the exact
+          // distance decides: a candidate the bound found may lie beyond reach (closest_point.h)
+          const float f = part.sign * value;
+          if (part.program.has_max_node(f >= 0.0f) && geom::refines(part.program, f >= 0.0f)) {
+            value = part.sign * geom::exact_distance(part.program, xi, f, ri + margin, &g, xs);
+            if (!(value - ri < margin)) return;
+          }
           const float gap = value - ri;
-          if (!(gap < margin)) return;
           g = part.sign * g;
           const float gl = length(g);
           const Vec3 nrm = gl > 0.0f ? (1.0f / gl) * g : Vec3{0.0f, 1.0f, 0.0f};

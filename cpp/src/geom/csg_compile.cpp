@@ -368,6 +368,18 @@ CsgProgram CsgProgram::compile_tree(const std::int32_t* ints, const float* reals
     }
   }
 
+  // which sides have max nodes: a node's orientation is the sign its value carries into
+  // the root's, flipped under the right child of a difference
+  std::vector<std::int8_t> orientation(prog.nodes_.size(), 1);
+  for (size_t k = 0; k < prog.nodes_.size(); ++k) {
+    const PlacedNode& n = prog.nodes_[k];
+    if (!is_csg(n.kind)) continue;
+    orientation[n.left] = orientation[k];
+    orientation[n.right] = n.kind == kDifference ? -orientation[k] : orientation[k];
+    const bool is_max = (n.kind == kUnion) == (orientation[k] < 0);
+    (is_max ? prog.max_outside_ : prog.max_inside_) = true;
+  }
+
   // postfix code with skip targets, and the stack depths it needs
   std::vector<std::pair<std::int32_t, int>> walk{{0, 0}};
   std::vector<size_t> patch;  // per open CSG node: index of its Enter

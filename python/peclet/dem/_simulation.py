@@ -541,10 +541,48 @@ class Simulation:
         return self._sim.get_wall_velocity(self._wall(wall))
 
     def wall_sdf_at(self, wall: int, points) -> np.ndarray:
-        """The wall SDF (positive where grains live) at points (M, 3): what the narrow phase reads."""
+        """The wall SDF (positive where grains live) at points (M, 3): the tree's min / max of
+        its leaves, a lower bound of the distance to the wall (exact where the tree has no
+        max node on the grains' side, as in containers that are inverted intersections and
+        walls that are unions of solids). The narrow phase reads :meth:`wall_distance_at`
+        wherever the two differ; use this one to cull or for a conservative clearance."""
         pts = float_array("points", points, (None, 3))
         self._pick_threads(len(pts))
         return self._sim.wall_sdf_at(self._wall(wall), pts)
+
+    def wall_distance_at(self, wall: int, points) -> np.ndarray:
+        """The Euclidean distance from points (M, 3) to the wall's surface, positive where
+        grains live and negative inside the wall: what the narrow phase reads. Equal to
+        :meth:`wall_sdf_at` where that is exact; where the tree's min / max is only a bound
+        (a difference or intersection with grains outside it, a union of voids), the nearest
+        surface point is found exactly (``docs/geometry.md``). An ellipsoid leaf keeps its
+        bound."""
+        pts = float_array("points", points, (None, 3))
+        self._pick_threads(len(pts))
+        return self._sim.wall_distance_at(self._wall(wall), pts)[0]
+
+    def check_walls(self, travel_per_step: float, grain_radius: float | None = None, walls=None, *,
+                    region=None, spacing: float | None = None, tolerance: float = 0.02) -> list:
+        """Phantom surfaces and thin walls of the walls as placed now, sampled over the domain
+        (or ``region``: a domain ``(lo, hi)`` or points (M, 3)); one report per wall, each
+        printable. ``grain_radius`` defaults to the largest grain's (or the base radius with no
+        grains). See :func:`peclet.core.geom.check.check_wall`."""
+        from peclet.core.geom.check import check_wall
+        if grain_radius is None:
+            radii = np.asarray(self._sim.get_radii()) if self._sim.num_particles else np.zeros(0)
+            grain_radius = float(radii.max()) if radii.size else float(self._sim.base_radius * self._sim.global_scale)
+        reg = region if region is not None else self.get_domain()
+        ids = range(self.num_walls) if walls is None else ([walls] if np.isscalar(walls) else list(walls))
+        reports = []
+        for w in ids:
+            w = self._wall(w)
+            rep = check_wall(lambda p, w=w: self.wall_sdf_at(w, p),
+                             lambda p, w=w: self._sim.wall_distance_at(w, np.ascontiguousarray(p, np.float32)),
+                             reg, grain_radius, travel_per_step, spacing=spacing, tolerance=tolerance,
+                             bound_leaves=not self._sim.wall_leaves_exact(w))
+            rep.name = f"wall {w}"
+            reports.append(rep)
+        return reports
 
     def get_contacts(self) -> Contacts:
         """The contacts of the last step that carried a force: the force network.

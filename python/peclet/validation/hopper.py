@@ -21,9 +21,13 @@ put back on top of the bed, so the fill height stays constant. The bulk density 
 measured in the settled bed before the orifice opens.
 
 The other way to write a container is to invert a union of void regions (silo, orifice,
-the space below). Then the regions must overlap by more than a grain diameter, or
-min() presents a false lid where they meet; ``silo_tree`` builds
-both, and the validation runs flow through both.
+the space below). Its min() is only a bound on the distance: where the regions meet it
+reads a false lid unless they overlap by more than a grain diameter (BRIEF.md section 2),
+and even then it squares off the orifice's rim. The narrow phase reads the exact distance
+there instead (docs/geometry.md), so both constructions discharge alike; ``silo_tree``
+builds both, and the validation runs flow through both. ``cone_tree`` builds a silo on a
+conical hopper, as ``peclet.builders.conical_hopper`` does and as a new user first writes
+it (issue 28), for the same comparison.
 """
 
 from __future__ import annotations
@@ -104,7 +108,47 @@ def silo_tree(silo_radius: float, orifice: float, height: float, construction: s
         tree = builders.hopper(silo_radius, height, 0.5 * orifice, wall_thickness=1.0 * D,
                                floor_thickness=PLATE, bin_height=10.0)
         return tree.builder, tree.root, tree.invert
-    raise ValueError(f"construction must be 'solid', 'void' or 'builder', got {construction!r}")
+    if construction in CONE_CONSTRUCTIONS:
+        tree = cone_tree(silo_radius, orifice, height, construction)
+        return tree.builder, tree.root, tree.invert
+    raise ValueError(f"construction must be 'solid', 'void', 'builder' or one of {CONE_CONSTRUCTIONS}, "
+                     f"got {construction!r}")
+
+
+#: conical hoppers: the orifice in the plane y = 0 (as the flat silo's floor), the cone's half
+#: angle, its wall thickness (normal to the wall)
+CONE_HALF_ANGLE = 30.0
+CONE_WALL = 1.0 * D
+CONE_CONSTRUCTIONS = ("cone", "cone_difference")
+
+
+def cone_tree(silo_radius: float, orifice: float, height: float, construction: str = "cone"):
+    """A silo ending in a conical hopper (orifice diameter ``orifice`` at y = 0, half angle
+    CONE_HALF_ANGLE, a cylindrical tube ``height`` tall above the cone), as a WallTree whose
+    ``geometry`` has the dimensions:
+
+    * ``"cone"``: ``peclet.builders.conical_hopper``;
+    * ``"cone_difference"``: as a new user first builds it (issue 28): the funnel is
+      difference(outer cone, inner cone extended 1 d past both its ends), whose bound reads a
+      lid one grain radius from the orifice's plane, 0.5 d below it.
+    """
+    from peclet import builders
+    tree = builders.conical_hopper(silo_radius, height, 0.5 * orifice, CONE_HALF_ANGLE, wall_thickness=CONE_WALL)
+    if construction == "cone":
+        return tree
+    g = tree.geometry
+    ta = math.tan(math.radians(g.half_angle_deg))
+    dr = g.wall_thickness / math.cos(math.radians(g.half_angle_deg))
+    ext = 1.0 * D
+    b = geom.SceneBuilder()
+    mid = [0.0, 0.5 * g.cone_height, 0.0]
+    outer = b.add_leaf("cone", [g.orifice_radius + dr, g.silo_radius + dr, 0.5 * g.cone_height], translation=mid)
+    inner = b.add_leaf("cone", [g.orifice_radius - ext * ta, g.silo_radius + ext * ta, 0.5 * g.cone_height + ext],
+                       translation=mid)
+    root = b.add_union(b.add_difference(outer, inner),
+                       b.add_leaf("hollow_cylinder", [g.silo_radius + g.wall_thickness, g.silo_height, g.wall_thickness],
+                                  translation=[0.0, g.cone_height + 0.5 * g.silo_height, 0.0]))
+    return builders.WallTree(b, root, invert=False, geometry=g)
 
 
 @dataclass
@@ -123,16 +167,17 @@ class Discharge:
     seconds: float = 0.0
 
 
-def _bed_top(p: np.ndarray, inside: np.ndarray, per_slice: float, slice_h: float = 0.5 * D) -> float:
-    """Height of the bed's surface: the first slice (from the floor up) holding fewer than
-    half the grains of a slice of the settled bed. Sparse grains falling from the top are
-    thereby not taken for the bed."""
+def _bed_top(p: np.ndarray, inside: np.ndarray, per_slice: float, y_body: float = 0.0,
+             slice_h: float = 0.5 * D) -> float:
+    """Height of the bed's surface: the first slice (from the bottom of the silo's
+    cylindrical part, y_body, up) holding fewer than half the grains of a slice of the
+    settled bed. Sparse grains falling from the top are thereby not taken for the bed."""
     y = p[inside, 1]
     if len(y) == 0:
         return 0.0
     edges = np.arange(0.0, y.max() + slice_h, slice_h)
     counts, _ = np.histogram(y, edges)
-    start = int(2.0 * D / slice_h)
+    start = int((y_body + 2.0 * D) / slice_h)
     for i in range(start, len(counts)):
         if counts[i] < 0.5 * per_slice:
             return float(edges[i])
@@ -174,7 +219,13 @@ def discharge(orifice: float, *, silo_radius: float = 8.0, fill_height: float = 
     b, root, invert = silo_tree(silo_radius, orifice, H, construction, overlap)
     spacing = 1.12 * D
     phi_lattice = (math.pi / 6.0) * D ** 3 / spacing ** 3
-    p = cylinder_lattice(silo_radius, 0.0, fill_height * 0.6 / phi_lattice, spacing, rng)
+    # a conical hopper's cylindrical part starts above the cone: the bed's fill height, bulk
+    # density and top are measured there
+    cone = cone_tree(silo_radius, orifice, H).geometry if construction in CONE_CONSTRUCTIONS else None
+    y_body = 0.0 if cone is None else cone.cone_height
+    p = cylinder_lattice(silo_radius, 0.0, y_body + fill_height * 0.6 / phi_lattice, spacing, rng)
+    if cone is not None:
+        p = p[cone.inside(p, clearance=0.6 * D)]
     n = len(p)
     r = polydisperse_radii(n, RADIUS_SPREAD, rng)
     lo = (-silo_radius - 3.0, -PLATE - 12.0, -silo_radius - 3.0)
@@ -192,11 +243,11 @@ def discharge(orifice: float, *, silo_radius: float = 8.0, fill_height: float = 
     mass = 1.0 / np.asarray(sim.get_inv_mass(), float)
     y_in = q[:, 1][q[:, 1] > 0]
     top0 = float(np.percentile(y_in, 99.0))
-    per_slice = float(((y_in > 2.0) & (y_in < top0 - 2.0)).sum()) * 0.5 * D / (top0 - 4.0)
+    per_slice = float(((y_in > y_body + 2.0) & (y_in < top0 - 2.0)).sum()) * 0.5 * D / (top0 - 4.0 - y_body)
     # bulk density in the core of the settled bed, clear of the walls, floor and surface
     rr = np.hypot(q[:, 0], q[:, 2])
-    core = (rr < silo_radius - 2.0) & (q[:, 1] > 2.0) & (q[:, 1] < top0 - 2.0)
-    vol = math.pi * (silo_radius - 2.0) ** 2 * (top0 - 4.0)
+    core = (rr < silo_radius - 2.0) & (q[:, 1] > y_body + 2.0) & (q[:, 1] < top0 - 2.0)
+    vol = math.pi * (silo_radius - 2.0) ** 2 * (top0 - 4.0 - y_body)
     rho_b = float(mass[core].sum() / vol)
     sim.set_wall_transform(plug, (0.0, -1.0e3, 0.0), (0.0, 0.0, 0.0, 1.0))   # open
 
@@ -216,7 +267,7 @@ def discharge(orifice: float, *, silo_radius: float = 8.0, fill_height: float = 
             idx = np.flatnonzero(gone)
             out_mass += float(mass[idx].sum())
             if recycle:
-                y_insert = _bed_top(q, ~gone & (q[:, 1] > 0), per_slice) + 1.5 * D
+                y_insert = _bed_top(q, ~gone & (q[:, 1] > 0), per_slice, y_body) + 1.5 * D
                 slots = all_slots[rng.permutation(len(all_slots))]
                 per = len(slots)
                 new = np.empty((len(idx), 3))
@@ -234,7 +285,7 @@ def discharge(orifice: float, *, silo_radius: float = 8.0, fill_height: float = 
             q = np.asarray(sim.get_positions())
         times.append(t)
         cum.append(out_mass)
-        tops.append(_bed_top(q, q[:, 1] > 0, per_slice))
+        tops.append(_bed_top(q, q[:, 1] > 0, per_slice, y_body))
     times_a, cum_a = np.asarray(times), np.asarray(cum)
     sel = times_a >= t_transient - 1e-9
     fit = line_fit(times_a[sel], cum_a[sel])
@@ -298,11 +349,12 @@ def beverloo_rate(orifice: float, rho_b: float, C: float = 0.58, k: float = 1.5,
 
 
 def lid_profile(silo_radius: float, orifice: float, overlap: float, construction: str = "void",
-                ys=None) -> tuple[np.ndarray, np.ndarray]:
-    """The wall SDF along the silo axis through the orifice (what the narrow phase reads).
+                ys=None, exact: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The wall SDF along the silo axis through the orifice, (ys, values): the bound
+    (wall_sdf_at), or with ``exact`` the distance the narrow phase reads (wall_distance_at).
 
-    A grain of radius r can pass only where the SDF exceeds r; a false lid shows up as a
-    dip below r between the silo and the orifice.
+    A grain of radius r can pass only where the distance exceeds r; a false lid shows up as
+    a dip of the bound below r between the silo and the orifice.
     """
     from peclet import dem
     b, root, invert = silo_tree(silo_radius, orifice, 20.0, construction, overlap)
@@ -311,4 +363,4 @@ def lid_profile(silo_radius: float, orifice: float, overlap: float, construction
     if ys is None:
         ys = np.linspace(-3.0, 3.0, 601)
     pts = np.column_stack([np.zeros_like(ys), ys, np.zeros_like(ys)]).astype(np.float32)
-    return np.asarray(ys), np.asarray(sim.wall_sdf_at(w, pts))
+    return np.asarray(ys), np.asarray((sim.wall_distance_at if exact else sim.wall_sdf_at)(w, pts))

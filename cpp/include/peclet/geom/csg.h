@@ -174,6 +174,14 @@ class CsgProgram {
   std::int64_t num_leaves() const { return num_leaves_; }
   int value_depth() const { return value_depth_; }
   bool all_leaves_exact() const { return all_exact_; }
+  // Whether the program has a max node in the orientation of the side `outside` (f > 0)
+  // or inside (f < 0): a node whose value there is only a bound of the distance even with
+  // exact children (closest_point.h makes it exact). Outside, intersections and
+  // differences; inside, unions; each with its orientation flipped under the right child
+  // of a difference.
+  bool has_max_node(bool outside) const { return outside ? max_outside_ : max_inside_; }
+  // The placed nodes, root first, parents before children.
+  const std::vector<PlacedNode>& nodes() const { return nodes_; }
   // World box of the solid (root's box); unbounded if any leaf is a half-space.
   const Aabb& bounds() const { return nodes_.front().box; }
 
@@ -188,6 +196,7 @@ class CsgProgram {
   int value_depth_ = 0;
   std::int64_t num_leaves_ = 0;
   bool all_exact_ = true;
+  bool max_outside_ = false, max_inside_ = false;
 };
 
 Transform make_transform(const float* tqs);  // [tx, ty, tz, qx, qy, qz, qw, scale]

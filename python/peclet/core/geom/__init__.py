@@ -34,6 +34,9 @@ grid (0)                 ``add_grid`` / ``add_grid_from``: sampled SDF       app
 
 Operators: union = min (exact outside, a bound inside), intersection = max (exact inside
 an intersection of convex solids, a bound outside), difference ``a - b`` = max(a, -b).
+:meth:`Scene.distance` returns that min / max; :meth:`Scene.distance_exact` the Euclidean
+distance to the solid's boundary, found where min / max is only a bound (what the
+solver's narrow phase reads), and :meth:`Scene.check` shows where the two differ.
 Kind codes and the 3-int / 16-real node layout are upstream's, so encoded trees are
 portable. Every malformed tree or argument raises ``TypeError`` (wrong type or dtype),
 ``IndexError`` (a node or root that does not exist) or ``ValueError`` (anything else),
@@ -94,12 +97,57 @@ class Scene:
         return self._program.evaluate(pts, whole_number("threads", threads, minimum=1), c)
 
     def distance(self, points, *, threads: int = 1) -> np.ndarray:
-        """Signed distance at points (M, 3), negative inside."""
+        """Signed distance at points (M, 3), negative inside: min / max of the leaves, which is
+        exact only on some sides of the operators (see :meth:`distance_exact`)."""
         return self.evaluate(points, threads=threads)[0]
+
+    def evaluate_exact(self, points, *, threads: int = 1, reach: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Euclidean signed distance to the solid's boundary (M,) and its unit gradient (M, 3).
+
+        Where :meth:`evaluate` gives only a bound (outside an intersection or difference,
+        inside a union), the nearest boundary point is found among the faces of the leaves,
+        the curves where two leaves' faces cross and the corners where three meet
+        (``cpp/include/peclet/geom/closest_point.h``); elsewhere the two agree bit for bit.
+        The gradient is the direction from the nearest boundary point (negated inside).
+        With a finite ``reach`` a distance of magnitude ``reach`` or more is only reported as
+        such (what the solver's narrow phase asks): outside as infinity, inside as some value
+        at most ``-reach``. A tree with an ellipsoid
+        keeps its bound (its leaf is one).
+        """
+        pts = _points(points)
+        r = _cutoff(reach)
+        if not r > 0:
+            raise ValueError(f"reach must be > 0, got {reach!r}")
+        return self._program.evaluate_exact(pts, whole_number("threads", threads, minimum=1), r)
+
+    def distance_exact(self, points, *, threads: int = 1) -> np.ndarray:
+        """Euclidean signed distance to the solid's boundary at points (M, 3), negative inside
+        (see :meth:`evaluate_exact`)."""
+        return self.evaluate_exact(points, threads=threads)[0]
 
     def gradient(self, points, *, threads: int = 1) -> np.ndarray:
         """Analytic gradient of the signed distance at points (M, 3)."""
         return self.evaluate(points, threads=threads)[1]
+
+    def check(self, region, grain_radius: float, travel_per_step: float, *, invert: bool = False,
+              spacing: float | None = None, tolerance: float = 0.02):
+        """Where this tree's bound reads phantom surfaces, and where its walls are thinner than
+        ``travel_per_step``, for grains of ``grain_radius`` living outside the solid (inside if
+        ``invert``, as for a container): a printable :class:`~peclet.core.geom.check.CheckReport`.
+
+        ``region`` is a domain ``((xlo, ylo, zlo), (xhi, yhi, zhi))``, sampled on a grid of
+        ``spacing`` (default half the grain radius, coarsened to a million samples), or sample
+        points (M, 3). A phantom surface is a sample within reach of the wall by the bound
+        where the exact distance is more than ``tolerance`` grain radii larger.
+        """
+        from peclet.core.geom.check import check_wall
+        sign = -1.0 if invert else 1.0
+
+        def exact(p):
+            d, g = self.evaluate_exact(p)
+            return sign * d.astype(np.float64), sign * g.astype(np.float64)
+        return check_wall(lambda p: sign * self.distance(p).astype(np.float64), exact, region, grain_radius,
+                          travel_per_step, spacing=spacing, tolerance=tolerance, bound_leaves=not self.exact)
 
     def place(self, translation=(0.0, 0.0, 0.0), rotation=(0.0, 0.0, 0.0, 1.0)) -> None:
         """Place the whole tree rigidly: absolute, composed onto the authored root frame.
@@ -118,7 +166,8 @@ class Scene:
 
     @property
     def exact(self) -> bool:
-        """True if every leaf is an exact distance (operators still make bounds, see module doc)."""
+        """True if every leaf is an exact distance (operators still make bounds, which
+        :meth:`distance_exact` resolves; see the module doc)."""
         return self._program.all_leaves_exact
 
     @property
