@@ -320,14 +320,11 @@ void bind_dem(py::module_& m) {
              {
                py::gil_scoped_release release;
                peclet::parallel_blocks(s.threads, n, 256, [&](std::int64_t, std::int64_t lo, std::int64_t hi) {
-                 peclet::geom::EvalScratch es;
                  peclet::geom::ExactScratch xs;
-                 w.full.make_scratch(es);
                  for (std::int64_t i = lo; i < hi; ++i) {
-                   const peclet::Vec3 x{in[3 * i], in[3 * i + 1], in[3 * i + 2]};
                    peclet::Vec3 gi;
-                   float d = w.full.evaluate(x, &gi, INFINITY, es);
-                   if (peclet::geom::refines(w.full, d >= 0.0f)) d = peclet::geom::exact_distance(w.full, x, d, reach, &gi, xs);
+                   const float d =
+                       peclet::geom::distance_at(w.full, {in[3 * i], in[3 * i + 1], in[3 * i + 2]}, reach, &gi, xs);
                    const float sign = w.invert ? -1.0f : 1.0f;
                    o[i] = sign * d;
                    g[3 * i] = sign * gi.x;

@@ -146,15 +146,10 @@ void bind_geom(py::module_& m) {
               py::gil_scoped_release release;
               peclet::ThreadPolicy pol{std::min(threads, peclet::max_hardware_threads())};
               peclet::parallel_blocks(pol, n, 256, [&](std::int64_t, std::int64_t lo, std::int64_t hi) {
-                peclet::geom::EvalScratch es;
                 peclet::geom::ExactScratch xs;
-                p.make_scratch(es);
                 for (std::int64_t i = lo; i < hi; ++i) {
-                  const Vec3 x{in[3 * i], in[3 * i + 1], in[3 * i + 2]};
                   Vec3 gi;
-                  v[i] = p.evaluate(x, &gi, INFINITY, es);
-                  if (peclet::geom::refines(p, v[i] >= 0.0f))
-                    v[i] = peclet::geom::exact_distance(p, x, v[i], reach, &gi, xs);
+                  v[i] = peclet::geom::distance_at(p, {in[3 * i], in[3 * i + 1], in[3 * i + 2]}, reach, &gi, xs);
                   g[3 * i] = gi.x;
                   g[3 * i + 1] = gi.y;
                   g[3 * i + 2] = gi.z;

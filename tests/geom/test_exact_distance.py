@@ -346,3 +346,17 @@ def test_check_passes_the_exact_silo_and_finds_thin_and_zero_thickness_walls():
                                   v.add_leaf("box", [1.0, 1.0, 1.0], translation=[1.0, 0.0, 0.0])))
     rep = voids.check(((-2, -1, -1), (2, 1, 1)), 0.2, 0.05, invert=True)
     assert rep.thin and abs(rep.thin[0].point[0]) < 1e-3
+
+
+def test_a_mesh_leaf_keeps_its_bound():
+    # the search has no faces for a mesh leaf (exact, but its triangles are not enumerated
+    # within reach): a part holding one keeps its min / max, never a value above it
+    b = geom.SceneBuilder()
+    v = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    cube = b.add_mesh(v, f)
+    scene = b.compile(b.add_difference(cube, b.add_leaf("sphere", [0.8], translation=[1.0, 0.0, 0.0])))
+    assert scene.exact and not scene._program.refines(True)
+    p = near_points(scene, 9, 50, box=2.0)
+    assert np.array_equal(scene.distance_exact(p), scene.distance(p))

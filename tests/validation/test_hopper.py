@@ -80,3 +80,14 @@ def test_void_union_silo_flows_like_the_exact_silo(beverloo_runs):
     r = H.discharge(6.0, silo_radius=SILO_RADIUS, fill_height=FILL, construction="void", overlap=2.0, **TIMES)
     ref = beverloo_runs[6.0]
     assert abs(r.rate - ref.rate) / ref.rate <= H.FILL_TOL, (ref.rate, r.rate)
+
+
+def test_conical_hopper_as_a_difference_flows_like_the_builders():
+    # issue 28: difference(outer cone, inner cone extended 1 d past its ends), whose bound
+    # reads a lid one grain radius from the orifice's plane, against
+    # peclet.builders.conical_hopper (the inner cone reaching well past). Over seeds 1-5 both
+    # discharge at 37.3 +- 1.0 (D0 = 6 d, silo radius 8 d, 30 degrees); before the narrow
+    # phase read the exact distance, 0.25 and 23.2
+    built = H.discharge(6.0, silo_radius=8.0, fill_height=FILL, construction="cone", **TIMES)
+    naive = H.discharge(6.0, silo_radius=8.0, fill_height=FILL, construction="cone_difference", **TIMES)
+    assert abs(naive.rate - built.rate) / built.rate <= H.FILL_TOL, (built.rate, naive.rate)

@@ -655,4 +655,10 @@ float exact_distance(const CsgProgram& program, Vec3 x, float value, float reach
   return static_cast<float>(side * best);
 }
 
+float distance_at(const CsgProgram& program, Vec3 x, float reach, Vec3* grad, ExactScratch& s) {
+  program.make_scratch(s.eval);
+  const float value = program.evaluate(x, grad, INFINITY, s.eval);
+  return refines(program, value >= 0.0f) ? exact_distance(program, x, value, reach, grad, s) : value;
+}
+
 }  // namespace peclet::geom

@@ -19,7 +19,8 @@ module     case
 impacts    single-sphere impacts: normal restitution (wall, grain pair, moving wall),
            oblique impacts against the rigid-body impulse solution, slide-to-roll 5/7
 hopper     flat-bottomed silo discharge against Beverloo; fill-height independence;
-           container constructions (exact solids, void unions, peclet.builders.hopper)
+           container constructions (exact solids, void unions, peclet.builders.hopper,
+           conical hoppers: peclet.builders.conical_hopper and a difference of cones)
 repose     angle of repose of a lifted-cylinder heap against friction and rolling
            resistance
 janssen    base load of a narrow column against Janssen's saturation length

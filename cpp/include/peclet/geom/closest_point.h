@@ -75,8 +75,10 @@
 
 namespace peclet::geom {
 
-// Whether exact_distance() knows the faces of a leaf kind. A new exact leaf kind needs its
-// faces in closest_point.cpp; until it has them, programs containing it keep their bound.
+// Whether exact_distance() knows the faces of a leaf kind. An exact leaf kind without them
+// (the mesh leaf: its faces would be its triangles within reach, which its hierarchy does
+// not list yet) leaves programs containing it with their bound, which is never too far:
+// a search that missed a face would be.
 bool leaf_has_faces(std::int32_t kind);
 
 struct ExactWork;  // candidate lists, private to closest_point.cpp
@@ -103,5 +105,9 @@ bool refines(const CsgProgram& program, bool outside);
 // Exact where its magnitude is below `reach`. Beyond it: outside, +infinity (no surface
 // within reach); inside, a value at most -reach with `*grad` (the bound's) left as it was.
 float exact_distance(const CsgProgram& program, Vec3 x, float value, float reach, Vec3* grad, ExactScratch& s);
+
+// The program's value at x, made exact where refines() says it is a bound: what
+// Scene.distance_exact and Simulation.wall_distance_at return.
+float distance_at(const CsgProgram& program, Vec3 x, float reach, Vec3* grad, ExactScratch& s);
 
 }  // namespace peclet::geom

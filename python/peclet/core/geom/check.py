@@ -189,17 +189,17 @@ def check_wall(bound, exact, region, grain_radius: float, travel_per_step: float
         n = np.asarray(grad, np.float64)[near]
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
         q = pc[near] - e[near, None] * n
-        # a thousandth of a radius in: on a face (not at an edge, whose wedge the normal
-        # need not enter) the nearest free point from there is q again, at that distance;
-        # on the far side of a face of no thickness it is free space at that distance
-        step = 1e-3 * r
+        # a step in (a thousandth of a radius, well above float32 rounding): on a face (not
+        # at an edge, whose wedge the normal need not enter) the nearest free point from
+        # there is q again, at that distance; past a face of no thickness it is free space
+        noise = 1e-6 * max(1.0, float(np.abs(p).max()))
+        step = max(1e-3 * r, 100.0 * noise)
         e1, g1 = (np.asarray(a, np.float64) for a in exact(q - step * n))
         face = np.abs(np.abs(e1) - step) < 0.1 * step
         t = np.full(len(q), step)
         exited = face & (e1 > 0)
         back = np.zeros((len(q), 3))               # the far face's outward normal where the march left
         back[exited] = g1[exited]
-        noise = 1e-6 * max(1.0, float(np.abs(p).max()))
         active = np.nonzero(face & ~exited)[0]
         for _ in range(MARCH_STEPS):
             if active.size == 0:
