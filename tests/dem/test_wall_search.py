@@ -3,7 +3,8 @@
 The solver culls that search (bounding boxes, blocks of grains, values kept at block
 centres for walls that stand still); none of it may change which contacts a step has.
 The reference here is independent of all of it: each wall's SDF at every grain
-(``wall_sdf_at``) against the contact criterion of docs/solver.md, gap below the grain's reach
+(``wall_sdf_at``; an inverted box, which is one part per face, by its faces' distances in
+closed form) against the contact criterion of docs/solver.md, gap below the grain's reach
 ``min(1.5 |v + g dt| dt + 0.025 r, r)``, in float32 as the solver computes it.
 """
 
@@ -19,8 +20,10 @@ R = 0.25
 DT = 2e-3
 
 
-def _expected_wall_contacts(sim, walls):
-    """Grain-wall pairs within reach at the start of the next step, each wall one part."""
+def _expected_wall_contacts(sim, walls, container=None):
+    """Grain-wall pairs within reach at the start of the next step: each of `walls` one
+    part, and `container` (half extents, centre), an inverted axis-aligned box, one part per
+    face, its faces' distances h - |x - c| along each axis in float32."""
     x = np.asarray(sim.get_positions(), np.float32)
     v = np.asarray(sim.get_velocities(), np.float32)
     r = np.float32(R)
@@ -28,7 +31,13 @@ def _expected_wall_contacts(sim, walls):
     vs = v + dv
     speed = np.sqrt((vs[:, 0] * vs[:, 0] + vs[:, 1] * vs[:, 1]) + vs[:, 2] * vs[:, 2])
     reach = np.minimum(np.float32(1.5 * DT) * speed + np.float32(0.025) * r, r)
-    return sum(int(np.count_nonzero(np.asarray(sim.wall_sdf_at(w, x), np.float32) - r < reach)) for w in walls)
+    n = sum(int(np.count_nonzero(np.asarray(sim.wall_sdf_at(w, x), np.float32) - r < reach)) for w in walls)
+    if container is not None:
+        h, c = (np.asarray(a, np.float32) for a in container)
+        p = x - c
+        for face in (h - p, h + p):          # the faces at +h and at -h along each axis
+            n += int(np.count_nonzero(face - r < reach[:, None]))
+    return n
 
 
 @pytest.mark.parametrize("threads", [1, 2])
@@ -55,7 +64,8 @@ def test_wall_contacts_match_a_full_evaluation_while_walls_move_and_stand(thread
             sim.set_wall_transform(paddle, (0.0, 0.0, 0.0), quat_axis_angle((0.0, 1.0, 0.0), float(angle[k])))
         if k == 45:  # the container, which stood still, rises once
             sim.set_wall_transform(container, (0.0, 0.12, 0.0), (0.0, 0.0, 0.0, 1.0))
-        expected = _expected_wall_contacts(sim, (container, paddle))
+        lift = 0.12 if k >= 45 else 0.0
+        expected = _expected_wall_contacts(sim, (paddle,), ((5.0, 3.0, 5.0), (0.0, lift, 0.0)))
         sim.step(DT)
         assert sim.stats()["wall_contacts"] == expected, f"step {k}"
         checked += expected

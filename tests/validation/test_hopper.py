@@ -82,12 +82,20 @@ def test_void_union_silo_flows_like_the_exact_silo(beverloo_runs):
     assert abs(r.rate - ref.rate) / ref.rate <= H.FILL_TOL, (ref.rate, r.rate)
 
 
-def test_conical_hopper_as_a_difference_flows_like_the_builders():
-    # issue 28: difference(outer cone, inner cone extended 1 d past its ends), whose bound
-    # reads a lid one grain radius from the orifice's plane, against
-    # peclet.builders.conical_hopper (the inner cone reaching well past). Over seeds 1-5 both
-    # discharge at 37.3 +- 1.0 (D0 = 6 d, silo radius 8 d, 30 degrees); before the narrow
-    # phase read the exact distance, 0.25 and 23.2
-    built = H.discharge(6.0, silo_radius=8.0, fill_height=FILL, construction="cone", **TIMES)
-    naive = H.discharge(6.0, silo_radius=8.0, fill_height=FILL, construction="cone_difference", **TIMES)
+@pytest.fixture(scope="module")
+def conical_builder_run():
+    return H.discharge(6.0, silo_radius=8.0, fill_height=FILL, construction="cone", **TIMES)
+
+
+@pytest.mark.parametrize("extension", [1.0, 3.0])
+def test_conical_hopper_as_a_difference_flows_like_the_builders(conical_builder_run, extension):
+    # issue 28: difference(outer cone, inner cone extended past its ends); extended 1 d, its
+    # bound reads a lid one grain radius from the orifice's plane (while the narrow phase
+    # read the bound, seed 1 discharged at 0.20), 3 d clears it. Against peclet.builders.conical_hopper
+    # (its inner cone reaching 2.6 d below the orifice). Over seeds 1-5 (D0 = 6 d, silo
+    # radius 8 d, 30 degrees) the rates are 37.3 +- 1.0 (1 d), 37.1 +- 0.7 (3 d) and
+    # 37.2 +- 1.0 (the builder's): the extension does not matter, as with a drawn surface
+    built = conical_builder_run
+    naive = H.discharge(6.0, silo_radius=8.0, fill_height=FILL, construction="cone_difference",
+                        overlap=extension, **TIMES)
     assert abs(naive.rate - built.rate) / built.rate <= H.FILL_TOL, (built.rate, naive.rate)

@@ -21,6 +21,15 @@
 // operator nodes above the split carry identity frames (as in that column's trees), and up
 // to the float rounding of frames composed in another order when they do not.
 //
+// The same holds inside one leaf: an inverted box is the minimum of its six faces, and a
+// grain in its corner touches three of them, but as one value it would feel only the
+// nearest. So a part that is an inverted leaf whose inside has creases (box, cylinder,
+// cone, the hollow cylinders) becomes one part per face (inside_faces): a flat face is a
+// half-space, a curved side the same leaf grown along its axis past a grain's reach of
+// its ends. Where a face is the nearest, its value is the leaf's (bit for bit, except the
+// cone's, equal to float rounding), so the minimum of the faces is still the tree's value,
+// which wall_sdf_at() returns; the page's floor (the -box of its column) is such a part.
+//
 // A part that is a maximum in wall space (a hopper as difference(outer cone, inner cone),
 // a silo as an inverted union of voids) has a value that is only a lower bound of the
 // distance to its surface: the nearest point of the winning operand's surface may lie
@@ -74,6 +83,64 @@ struct PartRoot {
   float sign;
 };
 
+// One face of a leaf's inside as a leaf of its own (see the essay): its kind and
+// parameters, and either the authored leaf's frame or (own_frame) that frame followed by
+// a shift along the leaf's axis.
+struct InsideFace {
+  std::int32_t kind;
+  float params[8];
+  bool own_frame = false;
+  float shift = 0.0f;
+};
+
+InsideFace half_space(float nx, float ny, float nz, float d) { return {geom::kHalfSpace, {nx, ny, nz, d}}; }
+
+// The faces of an inverted leaf whose inside has creases, or none if it has none (a
+// sphere, capsule, torus or ellipsoid is smooth inside) or its faces are not written here
+// (a rounded box, whose rounded edges are creases for grains larger than their radius;
+// mesh and grid leaves). Each face's value inside is the leaf's there, where that face is
+// the nearest: a flat face is the half-space of its plane (bit for bit: n . p - d is |p_i| - h_i
+// for a unit axis n); a curved side is the same leaf grown along its axis until its end
+// faces are farther than the side from every point inside the leaf and a grain's radius
+// past it (bit for bit for the cylinders, whose side value does not read their height). The
+// cone's side is a cone along the same line, grown to its apex at the narrow end (no face
+// there, its apex lies on the side) and past the wide end: its segment is another, so its
+// value agrees with the leaf's to float rounding only, as do the cone's end faces (the cone
+// measures them through its segments).
+std::vector<InsideFace> inside_faces(std::int32_t kind, const float* p) {
+  switch (kind) {
+    case geom::kBox:
+      return {half_space(1, 0, 0, p[0]), half_space(-1, 0, 0, p[0]), half_space(0, 1, 0, p[1]),
+              half_space(0, -1, 0, p[1]), half_space(0, 0, 1, p[2]), half_space(0, 0, -1, p[2])};
+    case geom::kCylinder:  // radius, half height, along y
+      return {{geom::kCylinder, {p[0], 2.0f * (p[1] + p[0])}}, half_space(0, 1, 0, p[1]), half_space(0, -1, 0, p[1])};
+    case geom::kHollowCylinder:  // r_outer, height, thickness, along y: its two sides stay one part
+      return {{geom::kHollowCylinder, {p[0], 4.0f * (p[1] + p[0]), p[2]}}, half_space(0, 1, 0, 0.5f * p[1]),
+              half_space(0, -1, 0, 0.5f * p[1])};
+    case geom::kHollowCylinderShell:  // r_outer, r_inner, height, along z
+      return {{geom::kHollowCylinderShell, {p[0], p[1], 4.0f * (p[2] + p[0])}}, half_space(0, 0, 1, 0.5f * p[2]),
+              half_space(0, 0, -1, 0.5f * p[2])};
+    case geom::kCone: {  // r_bottom, r_top, half height, along y
+      const float rb = p[0], rt = p[1], hh = p[2];
+      const float slope = (rt - rb) / (2.0f * hh);  // dr / dy
+      const float grow = 2.0f * hh + std::fmax(rb, rt);
+      // each end moved out by `grow`, the narrow one only to the apex
+      float lo = -hh - grow, hi = hh + grow;
+      if (slope > 0.0f) lo = std::fmax(lo, -hh - rb / slope);
+      if (slope < 0.0f) hi = std::fmin(hi, hh - rt / slope);
+      const float r_lo = slope > 0.0f && lo > -hh - grow ? 0.0f : rb + slope * (lo + hh);
+      const float r_hi = slope < 0.0f && hi < hh + grow ? 0.0f : rt + slope * (hi - hh);
+      InsideFace side{geom::kCone, {r_lo, r_hi, 0.5f * (hi - lo)}, true, 0.5f * (hi + lo)};
+      std::vector<InsideFace> faces{side};
+      if (rt > 0.0f) faces.push_back(half_space(0, 1, 0, hh));
+      if (rb > 0.0f) faces.push_back(half_space(0, -1, 0, hh));
+      return faces;
+    }
+    default:
+      return {};
+  }
+}
+
 }  // namespace
 
 std::vector<WallPart> split_wall(const Wall& wall, std::int32_t id) {
@@ -98,13 +165,36 @@ std::vector<WallPart> split_wall(const Wall& wall, std::int32_t id) {
       todo.push_back({left, frame, r.sign});
       continue;
     }
-    WallPart part;
-    part.program = geom::CsgProgram::compile(ints, reals, n_nodes, r.node, r.ancestors);
-    part.sign = r.sign;
-    part.wall = id;
-    part.node = r.node;
-    part.cull_by_box = r.sign > 0 && part.program.all_leaves_exact() && part.program.bounds().bounded;
-    out.push_back(std::move(part));
+    const auto add_part = [&](geom::CsgProgram program) {
+      WallPart part;
+      part.program = std::move(program);
+      part.sign = r.sign;
+      part.wall = id;
+      part.node = r.node;
+      part.cull_by_box = r.sign > 0 && part.program.all_leaves_exact() && part.program.bounds().bounded;
+      out.push_back(std::move(part));
+    };
+    const std::vector<InsideFace> faces =
+        r.sign < 0 ? inside_faces(kind, reals + geom::kNodeReals * r.node) : std::vector<InsideFace>{};
+    if (faces.empty()) {
+      add_part(geom::CsgProgram::compile(ints, reals, n_nodes, r.node, r.ancestors));
+      continue;
+    }
+    for (const InsideFace& f : faces) {
+      // a one-node tree: the face's leaf in the authored leaf's frame (or a frame below it)
+      const std::int32_t face_ints[geom::kNodeInts] = {f.kind, -1, -1};
+      float face_reals[geom::kNodeReals] = {};
+      std::copy(f.params, f.params + 8, face_reals);
+      if (f.own_frame) {
+        face_reals[9] = f.shift;  // translation along the leaf's axis, identity rotation and scale
+        face_reals[14] = face_reals[15] = 1.0f;
+        const Transform leaf = geom::make_transform(reals + geom::kNodeReals * r.node + 8);
+        add_part(geom::CsgProgram::compile(face_ints, face_reals, 1, 0, compose(r.ancestors, leaf)));
+      } else {
+        std::copy(reals + geom::kNodeReals * r.node + 8, reals + geom::kNodeReals * (r.node + 1), face_reals + 8);
+        add_part(geom::CsgProgram::compile(face_ints, face_reals, 1, 0, r.ancestors));
+      }
+    }
   }
   return out;
 }

@@ -38,8 +38,9 @@ class Contacts(NamedTuple):
 
     One row per contact, M in all: grain ``i`` against grain ``j`` or wall ``wall`` (the
     other is -1), both user indices. A wall is split into parts at its tree's minimum
-    nodes (a column into its side and its floor), and ``wall_node`` is the node of the
-    wall's tree (the index SceneBuilder returned) that the touched part is rooted at, -1
+    nodes (a column into its side and its floor), an inverted box, cylinder, cone or hollow
+    cylinder into its faces, and ``wall_node`` is the node of the wall's tree (the index
+    SceneBuilder returned) that the touched part is rooted at (a face: its leaf's), -1
     for a pair: summing ``-force`` over one node gives that part's load. ``normal`` (M, 3)
     is a unit vector from ``j`` or the wall toward ``i``. ``point`` (M, 3) is ``i``'s
     committed centre less its radius along the normal (get_wall_torque takes moments

@@ -85,6 +85,8 @@ def silo_tree(silo_radius: float, orifice: float, height: float, construction: s
       space below. ``overlap`` must exceed a grain diameter (see the module notes).
     * ``"builder"``: the project's ``peclet.builders.hopper`` (tube, plate with a hole and
       a collecting bin 10 d deep), with this module's plate and wall thickness.
+    * ``"cone"``, ``"cone_difference"``: a conical hopper (``cone_tree``); for the latter
+      ``overlap`` is how far its inner cone reaches past the outer cone's ends.
     """
     b = geom.SceneBuilder()
     if construction == "solid":
@@ -109,7 +111,7 @@ def silo_tree(silo_radius: float, orifice: float, height: float, construction: s
                                floor_thickness=PLATE, bin_height=10.0)
         return tree.builder, tree.root, tree.invert
     if construction in CONE_CONSTRUCTIONS:
-        tree = cone_tree(silo_radius, orifice, height, construction)
+        tree = cone_tree(silo_radius, orifice, height, construction, extension=overlap)
         return tree.builder, tree.root, tree.invert
     raise ValueError(f"construction must be 'solid', 'void', 'builder' or one of {CONE_CONSTRUCTIONS}, "
                      f"got {construction!r}")
@@ -122,15 +124,16 @@ CONE_WALL = 1.0 * D
 CONE_CONSTRUCTIONS = ("cone", "cone_difference")
 
 
-def cone_tree(silo_radius: float, orifice: float, height: float, construction: str = "cone"):
+def cone_tree(silo_radius: float, orifice: float, height: float, construction: str = "cone",
+              extension: float = 1.0 * D):
     """A silo ending in a conical hopper (orifice diameter ``orifice`` at y = 0, half angle
     CONE_HALF_ANGLE, a cylindrical tube ``height`` tall above the cone), as a WallTree whose
     ``geometry`` has the dimensions:
 
     * ``"cone"``: ``peclet.builders.conical_hopper``;
     * ``"cone_difference"``: as a new user first builds it (issue 28): the funnel is
-      difference(outer cone, inner cone extended 1 d past both its ends), whose bound reads a
-      lid one grain radius from the orifice's plane, 0.5 d below it.
+      difference(outer cone, inner cone extended ``extension`` past both its ends); with 1 d
+      its bound reads a lid one grain radius from the orifice's plane, 0.5 d below it.
     """
     from peclet import builders
     tree = builders.conical_hopper(silo_radius, height, 0.5 * orifice, CONE_HALF_ANGLE, wall_thickness=CONE_WALL)
@@ -139,7 +142,7 @@ def cone_tree(silo_radius: float, orifice: float, height: float, construction: s
     g = tree.geometry
     ta = math.tan(math.radians(g.half_angle_deg))
     dr = g.wall_thickness / math.cos(math.radians(g.half_angle_deg))
-    ext = 1.0 * D
+    ext = float(extension)
     b = geom.SceneBuilder()
     mid = [0.0, 0.5 * g.cone_height, 0.0]
     outer = b.add_leaf("cone", [g.orifice_radius + dr, g.silo_radius + dr, 0.5 * g.cone_height], translation=mid)
