@@ -316,7 +316,7 @@ void bind_dem(py::module_& m) {
              const float* in = pts.data();
              float* o = out.mutable_data();
              float* g = normal.mutable_data();
-             const auto& w = s.walls[wall];
+             const auto& w = s.model.walls[wall];
              {
                py::gil_scoped_release release;
                peclet::parallel_blocks(s.threads, n, 256, [&](std::int64_t, std::int64_t lo, std::int64_t hi) {
@@ -339,7 +339,7 @@ void bind_dem(py::module_& m) {
       .def("wall_leaves_exact",
            [](const Simulation& s, int wall) {
              check_wall(s, wall);
-             return s.walls[wall].full.all_leaves_exact();
+             return s.model.walls[wall].full.all_leaves_exact();
            })
       .def("get_contacts",
            [](const Simulation& sim) {
