@@ -164,3 +164,23 @@ def test_a_column_in_an_inverted_box_comes_to_rest():
     hand = _column(_faces_by_hand("box", [HALF_WIDTH, 0.5 * HEIGHT, HALF_WIDTH], 0.5 * HEIGHT), 3000)
     for get in ("get_positions", "get_velocities", "get_angular_velocities"):
         np.testing.assert_array_equal(getattr(sim, get)(), getattr(hand, get)())
+
+
+def test_a_cones_faces_read_the_leaf_to_rounding():
+    # a cone of radius 1 at y = 0.5 and 2.5 at y = 3.5 (slope 1/2): its side is the cone along
+    # the same line from the apex (y = -1.5) to 3 past the top (radius 4), its ends the planes.
+    # The side is measured along another segment, so the two agree to float rounding only
+    sim = new_sim(4, (-6.0, -2.0, -6.0), (6.0, 8.0, 6.0), R)
+    leaf = add_wall(sim, *_leaf("cone", [1.0, 2.5, 1.5], 2.0), True, 0.0, 0.0)
+    b = geom.SceneBuilder()
+    faces = [b.add_leaf("cone", [0.0, 4.0, 4.0], translation=[0.0, 2.5, 0.0]),
+             b.add_leaf("half_space", [0.0, 1.0, 0.0, 1.5], translation=[0.0, 2.0, 0.0]),
+             b.add_leaf("half_space", [0.0, -1.0, 0.0, 1.5], translation=[0.0, 2.0, 0.0])]
+    hand = add_wall(sim, b, b.add_intersection(b.add_intersection(faces[0], faces[1]), faces[2]), True, 0.0, 0.0)
+    rng = np.random.default_rng(6)
+    p = rng.uniform((-2.5, 0.4, -2.5), (2.5, 3.6, 2.5), (20000, 3)).astype(np.float32)
+    a = np.asarray(sim.wall_sdf_at(leaf, p))
+    p = p[a > 0]
+    assert len(p) > 2000
+    np.testing.assert_allclose(np.asarray(sim.wall_sdf_at(hand, p)), np.asarray(sim.wall_sdf_at(leaf, p)),
+                               rtol=0, atol=4e-6)
