@@ -299,14 +299,14 @@ def conical_hopper(silo_radius: float, silo_height: float, orifice_radius: float
     silo is a ``hollow_cylinder`` tube (exact everywhere), joined to the funnel by a union of
     solids, which the solver splits into two constraints.
     """
-    R, H = _positive("silo_radius", silo_radius), _positive("silo_height", silo_height)
-    r_o = _positive("orifice_radius", orifice_radius)
+    R, H = _size("silo_radius", silo_radius), _size("silo_height", silo_height)
+    r_o = _size("orifice_radius", orifice_radius)
     if r_o >= R:
         raise ValueError(f"orifice_radius {r_o} must be below silo_radius {R}")
     a = float(half_angle_deg)
     if not (math.isfinite(a) and 0.0 < a < 90.0):
         raise ValueError(f"half_angle_deg must be strictly between 0 and 90, got {half_angle_deg!r}")
-    w = 0.1 * R if wall_thickness is None else _positive("wall_thickness", wall_thickness)
+    w = 0.1 * R if wall_thickness is None else _size("wall_thickness", wall_thickness)
     ta = math.tan(math.radians(a))
     hc = (R - r_o) / ta
     dr = w / math.cos(math.radians(a))        # horizontal width of a wall w thick normal to it

@@ -2,10 +2,9 @@
 container made of one leaf per face.
 
 A wall is split into parts at its tree's minimum nodes, and each part gives a grain at
-most one contact (walls.cpp). An inverted box leaf is one part, so a grain pressed into
-a corner of the box touches only the nearest face, while the same box written as six
-half-spaces (an inverted intersection: one part per face) gives it the three faces of
-the corner. The reference is that second box and the statics of a frictionless sphere
+most one contact (walls.cpp). An inverted box leaf is split into its faces too, so a grain
+pressed into a corner of the box touches the three faces of the corner, as in the same
+box written as six half-spaces (an inverted intersection: one part per face). The reference is that second box and the statics of a frictionless sphere
 in a corner: at rest, with three contacts whose normals are the corner's faces.
 """
 
@@ -52,10 +51,6 @@ def test_six_half_spaces_hold_a_grain_at_rest_in_their_corner():
     assert sorted(map(tuple, -np.round(c.normal).astype(int))) == [(0, 0, 1), (0, 1, 0), (1, 0, 0)]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "an inverted box leaf is one wall part, so the grain in its corner has one contact (the "
-    "nearest face) and never rests: measured 1 contact and a speed of 2.6e-3 (g dt = 2e-3) "
-    "after 2 000 steps, against 3 contacts and 0 for the same box as six half-spaces"))
 def test_a_box_leaf_holds_a_grain_at_rest_in_its_corner():
     p, speed, c = grain_in_corner("box leaf")
     assert len(c.i) == 3, c.normal

@@ -114,8 +114,8 @@ class Scene:
         at most ``-reach``. A tree with an ellipsoid
         keeps its bound (its leaf is one).
         """
-        pts = _points(points)
-        r = _cutoff(reach)
+        pts = float_array("points", points, (None, 3))
+        r = float_or_infinity("reach", reach)
         if not r > 0:
             raise ValueError(f"reach must be > 0, got {reach!r}")
         return self._program.evaluate_exact(pts, whole_number("threads", threads, minimum=1), r)
