@@ -17,6 +17,7 @@ add_library(peclet_core STATIC
   src/dem/position_solver.cpp
   src/dem/walls.cpp
   src/dem/checks.cpp
+  src/dem/outlets.cpp
   src/dem/checkpoint.cpp)
 target_include_directories(peclet_core PUBLIC include PRIVATE src)
 

@@ -6,6 +6,7 @@
 #include <pybind11/stl.h>
 
 #include <array>
+#include <cmath>
 #include <cstring>
 #include <string>
 #include <type_traits>
@@ -94,16 +95,62 @@ void def_field(py::class_<Simulation>& cls, const char* name, Part Simulation::*
       [part, field](Simulation& sim, T value) { sim.*part.*field = value; });
 }
 
-void check_wall(const Simulation& sim, int wall) {
+// A wall id that names a wall; one that names a removed wall only where `removed_too`.
+void check_wall(const Simulation& sim, int wall, bool removed_too = false) {
   if (wall < 0 || wall >= static_cast<int>(sim.model.walls.size()))
     throw py::index_error("wall " + std::to_string(wall) + " does not exist (" + std::to_string(sim.model.walls.size()) +
                           " walls)");
+  if (!removed_too && sim.model.walls[static_cast<size_t>(wall)].removed)
+    throw py::index_error("wall " + std::to_string(wall) +
+                          " was removed (remove_wall): it has no geometry, loads or settings any more");
+}
+
+void check_outlet(const Simulation& sim, int outlet) {
+  if (outlet < 0 || outlet >= static_cast<int>(sim.model.outlets.size()))
+    throw py::index_error("outlet " + std::to_string(outlet) + " does not exist (" +
+                          std::to_string(sim.model.outlets.size()) + " outlets)");
+}
+
+py::tuple counts_tuple(const peclet::dem::RemovalCounts& c) {
+  return py::make_tuple(c.number, c.mass, c.total_number, c.total_mass);
+}
+
+py::object xyz(Vec3 v) { return py::make_tuple(v.x, v.y, v.z); }
+
+// peclet.dem.StepError, and the translation of a StepError into one with its fields as
+// attributes (None where the error has none); the class carries the same names as None,
+// so an error raised from Python has them too.
+PYBIND11_CONSTINIT py::gil_safe_call_once_and_store<py::object> step_error_type;
+
+void register_step_error(py::module_& m) {
+  step_error_type.call_once_and_store_result([&]() -> py::object {
+    py::object type = py::register_exception<peclet::dem::StepError>(m, "StepError", PyExc_RuntimeError);
+    for (const char* name : {"reason", "grain", "count", "wall", "position_before", "position_after"})
+      type.attr(name) = py::none();
+    return type;
+  });
+  py::register_exception_translator([](std::exception_ptr p) {
+    if (!p) return;
+    try {
+      std::rethrow_exception(p);
+    } catch (const peclet::dem::StepError& e) {
+      const py::object& type = step_error_type.get_stored();
+      py::object err = type(py::str(e.what()));
+      err.attr("reason") = py::str(e.reason);
+      err.attr("grain") = e.grain >= 0 ? py::object(py::int_(e.grain)) : py::none();
+      err.attr("count") = py::int_(e.count);
+      err.attr("wall") = e.wall >= 0 ? py::object(py::int_(e.wall)) : py::none();
+      err.attr("position_before") = e.has_positions ? xyz(e.position_before) : py::none();
+      err.attr("position_after") = e.has_positions ? xyz(e.position_after) : py::none();
+      PyErr_SetObject(type.ptr(), err.ptr());
+    }
+  });
 }
 
 }  // namespace
 
 void bind_dem(py::module_& m) {
-  py::register_exception<peclet::dem::StepError>(m, "StepError", PyExc_RuntimeError);
+  register_step_error(m);
 
   using peclet::dem::Model;
   using peclet::dem::State;
@@ -120,6 +167,64 @@ void bind_dem(py::module_& m) {
            [](Simulation& sim, V3 lo, V3 hi) {
              sim.model.domain_lo = vec(lo);
              sim.model.domain_hi = vec(hi);
+           })
+      .def("set_escape_removes",
+           [](Simulation& sim, bool remove) {
+             sim.model.on_escape = remove ? peclet::dem::EscapePolicy::kRemove : peclet::dem::EscapePolicy::kRefuse;
+           })
+      .def("get_escape_removes",
+           [](const Simulation& sim) { return sim.model.on_escape == peclet::dem::EscapePolicy::kRemove; })
+      .def("get_escape_counts", [](const Simulation& sim) { return counts_tuple(sim.results.escape_counts); })
+      .def("add_outlet",
+           [](Simulation& sim, const CArray<std::int32_t>& ints, const CArray<float>& reals, std::int64_t root) {
+             using peclet::geom::kNodeInts, peclet::geom::kNodeReals;
+             if (ints.ndim() != 1 || reals.ndim() != 1 || ints.size() % kNodeInts != 0 ||
+                 reals.size() != kNodeReals * (ints.size() / kNodeInts))
+               throw std::invalid_argument("node arrays must hold " + std::to_string(kNodeInts) + " ints and " +
+                                           std::to_string(kNodeReals) + " reals per node");
+             return sim.add_outlet(ints.data(), reals.data(), ints.size() / kNodeInts, root);
+           })
+      .def("remove_outlet",
+           [](Simulation& sim, int outlet) {
+             check_outlet(sim, outlet);
+             sim.remove_outlet(outlet);
+           })
+      .def_property_readonly("num_outlets", [](const Simulation& sim) { return sim.model.outlets.size(); })
+      .def("outlet_removed",
+           [](const Simulation& sim, int outlet) {
+             check_outlet(sim, outlet);
+             return sim.model.outlets[static_cast<size_t>(outlet)].removed;
+           })
+      .def("get_outlet_counts",
+           [](const Simulation& sim, int outlet) {
+             check_outlet(sim, outlet);
+             return counts_tuple(sim.results.outlet_counts[static_cast<size_t>(outlet)]);
+           })
+      .def("outlet_sdf_at",
+           [](const Simulation& sim, int outlet, const CArray<float>& pts) {
+             check_outlet(sim, outlet);
+             require_shape(pts, "points", -1, 3);
+             const std::int64_t n = pts.shape(0);
+             CArray<float> out(n);
+             const float* in = pts.data();
+             float* o = out.mutable_data();
+             const auto& program = sim.model.outlets[static_cast<size_t>(outlet)].program;
+             peclet::geom::EvalScratch es;
+             program.make_scratch(es);
+             for (std::int64_t i = 0; i < n; ++i) {
+               Vec3 g;
+               o[i] = program.evaluate({in[3 * i], in[3 * i + 1], in[3 * i + 2]}, &g, INFINITY, es);
+             }
+             return out;
+           })
+      .def("last_removed",
+           [](const Simulation& sim) {
+             const peclet::dem::RemovedGrains& r = sim.results.removed;
+             py::dict d;
+             d["index"] = as_array(r.ids), d["outlet"] = as_array(r.outlet);
+             d["position"] = as_array(r.x), d["velocity"] = as_array(r.v);
+             d["inv_mass"] = as_array(r.inv_mass);
+             return d;
            })
       .def("get_domain", [](const Simulation& sim) {
         return py::make_tuple(py::make_tuple(sim.model.domain_lo.x, sim.model.domain_lo.y, sim.model.domain_lo.z),
@@ -247,6 +352,26 @@ void bind_dem(py::module_& m) {
              return sim.add_wall(ints.data(), reals.data(), ints.size() / kNodeInts, root, invert, e, mu);
            })
       .def_property_readonly("num_walls", [](const Simulation& sim) { return sim.model.walls.size(); })
+      .def("remove_wall",
+           [](Simulation& sim, int wall) {
+             check_wall(sim, wall);
+             sim.remove_wall(wall);
+           })
+      .def("wall_removed",
+           [](const Simulation& sim, int wall) {
+             check_wall(sim, wall, true);
+             return sim.model.walls[static_cast<size_t>(wall)].removed;
+           })
+      .def("set_wall_enabled",
+           [](Simulation& sim, int wall, bool enabled) {
+             check_wall(sim, wall);
+             sim.model.walls[static_cast<size_t>(wall)].enabled = enabled;
+           })
+      .def("get_wall_enabled",
+           [](const Simulation& sim, int wall) {
+             check_wall(sim, wall, true);
+             return sim.model.walls[static_cast<size_t>(wall)].enabled;
+           })
       .def("set_wall_transform",
            [](Simulation& sim, int wall, V3 t, std::array<float, 4> q) {
              check_wall(sim, wall);

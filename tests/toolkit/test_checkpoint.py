@@ -10,6 +10,7 @@ import pytest
 
 from toolkit_scenes import DT, turn
 from peclet import _peclet, dem
+from peclet.core import geom
 
 N_FIRST, N_SECOND = 40, 60
 HEADER = 32  # magic 8, version 4, byte order 4, payload size 8, checksum 8
@@ -205,15 +206,42 @@ def _fresh_three():
     return sim
 
 
+def _as_version_3(sections):
+    """The sections of a version 4 checkpoint without outlets as version 3 wrote them:
+    without the escape policy and outlet count of MODL, the switches of WALL, and the
+    escape counts and removed grains of DIAG."""
+    cut = {b"MODL": lambda body: body[:-9], b"WALL": lambda body: body[:-2], b"DIAG": lambda body: body[:12]}
+    assert b"OUTL" not in [tag for tag, _ in sections]
+    return [(tag, cut.get(tag, lambda body: body)(body)) for tag, body in sections]
+
+
+def test_version_3_files_load_without_outlets_or_switches(tmp_path):
+    sim = _periodic_box()
+    sim.run(5, 2e-3)
+    b = geom.SceneBuilder()
+    ball = b.add_leaf("sphere", [0.3], translation=[4.2, 4.2, 4.2])
+    sim.add_analytic_wall(*b.encode()[:2], ball, False, 0.0, 0.0)
+    sim.run(5, 2e-3)
+    blob = _peclet.dem.checkpoint_dumps(sim._sim)
+    assert struct.unpack("<I", blob[8:12]) == (4,)
+    old = dem.Simulation.load_checkpoint(_write(tmp_path / "v3.ckpt",
+                                                _checkpoint(3, _as_version_3(_sections(blob[HEADER:])))))
+    new = dem.Simulation.load_checkpoint(_write(tmp_path / "v4.ckpt", blob))
+    assert old.get_escape_policy() == "refuse" and old.num_outlets == 0 and old.get_wall_enabled(0)
+    for resumed in (old, new):
+        resumed.run(10, 2e-3)
+    _assert_bitwise(_state(old), _state(new))
+
+
 def test_version_1_files_load_with_grains_in_user_order(tmp_path):
     # version 1 had no storage order (grains were stored in user order): written by hand
-    # from a current file (version 3, whose grain section is version 2's) of a simulation
-    # that has not stepped, whose storage order is the user's, by dropping the trailing
-    # user-index array of the grain section
+    # from a current file (version 4, which less its outlet fields is version 3's, whose
+    # grain section is version 2's) of a simulation that has not stepped, whose storage
+    # order is the user's, by dropping the trailing user-index array of the grain section
     sim = _fresh_three()
     blob = _peclet.dem.checkpoint_dumps(sim._sim)
-    assert struct.unpack("<I", blob[8:12]) == (3,)
-    sections = _sections(blob[HEADER:])
+    assert struct.unpack("<I", blob[8:12]) == (4,)
+    sections = _as_version_3(_sections(blob[HEADER:]))
     tags = [tag for tag, _ in sections]
     grains = sections[tags.index(b"GRNS")][1]
     n = 3
@@ -226,7 +254,7 @@ def test_version_1_files_load_with_grains_in_user_order(tmp_path):
 
 def test_user_indices_that_are_not_a_permutation_are_refused(tmp_path):
     sim = _fresh_three()
-    sections = _sections(_peclet.dem.checkpoint_dumps(sim._sim)[HEADER:])
+    sections = _as_version_3(_sections(_peclet.dem.checkpoint_dumps(sim._sim)[HEADER:]))
     tags = [tag for tag, _ in sections]
     grains = sections[tags.index(b"GRNS")][1]
     sections[tags.index(b"GRNS")] = (b"GRNS", grains[:-12] + struct.pack("<3i", 0, 2, 2))
@@ -273,7 +301,7 @@ def test_version_2_warm_start_memory_continues_bit_for_bit(tmp_path):
     sim = _periodic_box()
     sim.run(20, 2e-3)
     blob = _peclet.dem.checkpoint_dumps(sim._sim)
-    sections = _sections(blob[HEADER:])
+    sections = _as_version_3(_sections(blob[HEADER:]))
     tags = [tag for tag, _ in sections]
     cache_dt, start, entries = _warm_memory(sections)
     rows = len(start)

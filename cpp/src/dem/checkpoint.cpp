@@ -4,7 +4,8 @@
 //
 // A checkpoint is the model and the state (simulation.h), and the results of the last
 // step. The model (model.h) is what a step reads: domain, periodicity, gravity, radii,
-// material, iterations, and the walls (their trees, pose and surface velocity). The state
+// material, iterations, the walls (their trees, pose, surface velocity, and whether they
+// are enabled or removed), the escape policy and the outlets (their trees). The state
 // (state.h) is what a step evolves: the grains (x, v, w, q, inverse mass, scale, inverse
 // inertia, user indices), the time and the warm-start memory (last step's impulses per
 // contact, and the dt they were accumulated over, which scales them). All of it is
@@ -13,22 +14,28 @@
 // them exactly (compilation is deterministic and placement is absolute). The scratch is
 // rebuilt by the next step. The thread count is not state (results are bit-identical at
 // every count), so a loaded simulation takes the loading process's default. The last
-// step's results (wall loads, max_overlap) and the step counter are restored too, so
-// get_wall_force() and max_overlap() read the same before and after a save/load round
-// trip. The solver's per-step statistics (contact counts, partition sizes) are not: they
+// step's results (wall loads, max_overlap, the outlets' and the escapes' counts, the
+// grains the last step removed) and the step counter are restored too, so
+// get_wall_force(), max_overlap() and the counts read the same before and after a
+// save/load round trip. The solver's per-step statistics (contact counts, partition sizes) are not: they
 // describe the next step once it has run, and leaving them out keeps this file
 // independent of them.
 //
-// Format (version 3), little-endian, no padding:
+// Format (version 4), little-endian, no padding:
 //
 //   header  magic "\x89PECLCK\n" (8 bytes; the high byte and newline catch text-mode
 //           mangling), u32 version, u32 byte-order mark 0x0A0B0C0D, u64 payload size,
 //           u64 checksum of the payload (FNV-1a, 64-bit)
 //   payload sections in a fixed order, each: 4-byte tag, u64 byte length, bytes:
-//           MODL model settings; WALL one per wall, ending with its last loads; GRNS
+//           MODL model settings, the escape policy and the number of outlets; WALL one
+//           per wall, ending with its last loads and whether it is enabled and removed;
+//           OUTL one per outlet: its tree, whether it is removed, its counts; GRNS
 //           grains, in storage order with their user indices; WARM warm-start memory;
-//           DIAG the last step's largest overlap and the step counter
+//           DIAG the last step's largest overlap, the step counter, the escapes' counts
+//           and the grains the last step removed
 //
+// Version 3 files (before outlets, the escape policy and wall switching) load with no
+// outlets, the refusing policy and every wall enabled.
 // Version 1 files (before spatial storage, so without user indices) load with every grain
 // stored at its user index. Version 2 files kept each pair's warm start under its smaller
 // grain; version 3 keeps it under either grain, oriented for that one (commit.cpp), and
@@ -194,8 +201,13 @@ class Reader {
 
 // ---- writing: the model, then the state, then the last step's results ----
 
+void write_counts(Writer& w, const RemovalCounts& c) {
+  w.put(c.number), w.put(c.mass), w.put(c.total_number), w.put(c.total_mass);
+}
+
 // MODL: the settings; then a WALL section per wall: its tree as given, its material,
-// pose and surface velocity, and (format 3 keeps them there) its loads of the last step.
+// pose and surface velocity, (format 3 keeps them there) its loads of the last step and
+// its switches; then an OUTL section per outlet: its tree as given and its counts.
 void write_model(Writer& w, const Model& model, const StepResults& results) {
   w.begin("MODL");
   w.put(model.capacity);
@@ -209,6 +221,8 @@ void write_model(Writer& w, const Model& model, const StepResults& results) {
   w.put(static_cast<std::int32_t>(model.velocity_iterations));
   w.put(model.dt);
   w.put(static_cast<std::uint64_t>(model.walls.size()));
+  w.put(static_cast<std::uint8_t>(model.on_escape));
+  w.put(static_cast<std::uint64_t>(model.outlets.size()));
   w.end();
 
   for (size_t k = 0; k < model.walls.size(); ++k) {
@@ -224,6 +238,18 @@ void write_model(Writer& w, const Model& model, const StepResults& results) {
     const WallLoad& load = results.wall_loads[k];
     for (double f : load.force) w.put(f);
     for (double m : load.moment) w.put(m);
+    w.put(static_cast<std::uint8_t>(wall.enabled)), w.put(static_cast<std::uint8_t>(wall.removed));
+    w.end();
+  }
+
+  for (size_t k = 0; k < model.outlets.size(); ++k) {
+    const Outlet& outlet = model.outlets[k];
+    w.begin("OUTL");
+    w.put_array(outlet.node_ints);
+    w.put_array(outlet.node_reals);
+    w.put(outlet.root);
+    w.put(static_cast<std::uint8_t>(outlet.removed));
+    write_counts(w, results.outlet_counts[k]);
     w.end();
   }
 }
@@ -253,11 +279,16 @@ void write_state(Writer& w, const State& state) {
   w.end();
 }
 
-// DIAG: the largest overlap of the last step and the step counter.
+// DIAG: the largest overlap of the last step, the step counter, the escapes' counts and
+// the grains the last step removed.
 void write_diagnostics(Writer& w, const Simulation& sim) {
   w.begin("DIAG");
   w.put(sim.results.max_overlap);
   w.put(sim.stats.steps);
+  write_counts(w, sim.results.escape_counts);
+  const RemovedGrains& removed = sim.results.removed;
+  w.put_array(removed.ids), w.put_array(removed.outlet), w.put_array(removed.x), w.put_array(removed.v);
+  w.put_array(removed.inv_mass);
   w.end();
 }
 
@@ -315,6 +346,18 @@ Payload read_header(const char* data, std::size_t size) {
   return {version, payload, static_cast<std::size_t>(payload_size)};
 }
 
+RemovalCounts read_counts(Reader& r) {
+  RemovalCounts c;
+  c.number = r.get<std::int64_t>();
+  c.mass = r.get<double>();
+  c.total_number = r.get<std::int64_t>();
+  c.total_mass = r.get<double>();
+  if (c.number < 0 || c.total_number < c.number || !(c.mass >= 0.0) || !(c.total_mass >= c.mass) ||
+      !std::isfinite(c.total_mass))
+    r.fail("removal counts that no run leaves (negative, non-finite, or a total below the last step's)");
+  return c;
+}
+
 // MODL after the capacity: the settings; returns the number of walls that follow.
 std::uint64_t read_settings(Reader& m, Model& model) {
   model.domain_lo = m.vec();
@@ -334,8 +377,9 @@ std::uint64_t read_settings(Reader& m, Model& model) {
 }
 
 // One WALL section: the wall added from its tree (which rebuilds its compiled programs
-// and parts), placed at its pose, with its surface velocity and its last loads.
-void read_wall(Reader& s, Simulation& sim) {
+// and parts), placed at its pose, with its surface velocity, its last loads and (from
+// version 4) its switches.
+void read_wall(Reader& s, std::uint32_t version, Simulation& sim) {
   const auto ints = s.array<std::int32_t>("node_ints");
   const auto reals = s.array<float>("node_reals");
   if (ints.size() % geom::kNodeInts != 0 || reals.size() != geom::kNodeReals * (ints.size() / geom::kNodeInts))
@@ -360,19 +404,54 @@ void read_wall(Reader& s, Simulation& sim) {
   WallLoad& load = sim.results.wall_loads[static_cast<std::size_t>(id)];
   for (double& f : load.force) f = s.get<double>();
   for (double& mo : load.moment) mo = s.get<double>();
+  if (version >= 4) {
+    wall.enabled = s.get<std::uint8_t>() != 0;
+    wall.removed = s.get<std::uint8_t>() != 0;
+    if (wall.removed && wall.enabled) s.fail("a removed wall that is enabled");
+  }
 }
 
-// MODL and the WALL sections: a simulation of the stored capacity with the stored model.
-std::unique_ptr<Simulation> read_model(Reader& r) {
+// One OUTL section: the outlet added from its tree, whether it is removed, its counts.
+void read_outlet(Reader& s, Simulation& sim) {
+  const auto ints = s.array<std::int32_t>("node_ints");
+  const auto reals = s.array<float>("node_reals");
+  if (ints.size() % geom::kNodeInts != 0 || reals.size() != geom::kNodeReals * (ints.size() / geom::kNodeInts))
+    s.fail("node arrays of inconsistent lengths");
+  const auto root = s.get<std::int64_t>();
+  std::int32_t id;
+  try {
+    id = sim.add_outlet(ints.data(), reals.data(), static_cast<std::int64_t>(ints.size() / geom::kNodeInts), root);
+  } catch (const std::invalid_argument& err) {
+    s.fail(std::string("outlet tree does not compile: ") + err.what());
+  }
+  sim.model.outlets[static_cast<std::size_t>(id)].removed = s.get<std::uint8_t>() != 0;
+  sim.results.outlet_counts[static_cast<std::size_t>(id)] = read_counts(s);
+}
+
+// MODL, the WALL and the OUTL sections: a simulation of the stored capacity with the
+// stored model.
+std::unique_ptr<Simulation> read_model(Reader& r, std::uint32_t version) {
   Reader m = r.section("MODL");
   const auto capacity = m.get<std::int64_t>();
   if (capacity <= 0) m.fail("capacity " + std::to_string(capacity));
   auto sim = std::make_unique<Simulation>(capacity);
   const std::uint64_t n_walls = read_settings(m, sim->model);
+  std::uint64_t n_outlets = 0;
+  if (version >= 4) {
+    const auto policy = m.get<std::uint8_t>();
+    if (policy > static_cast<std::uint8_t>(EscapePolicy::kRemove)) m.fail("escape policy " + std::to_string(policy));
+    sim->model.on_escape = static_cast<EscapePolicy>(policy);
+    n_outlets = m.get<std::uint64_t>();
+  }
   m.finish();
   for (std::uint64_t k = 0; k < n_walls; ++k) {
     Reader s = r.section("WALL");
-    read_wall(s, *sim);
+    read_wall(s, version, *sim);
+    s.finish();
+  }
+  for (std::uint64_t k = 0; k < n_outlets; ++k) {
+    Reader s = r.section("OUTL");
+    read_outlet(s, *sim);
     s.finish();
   }
   return sim;
@@ -481,11 +560,27 @@ void read_state(Reader& r, std::uint32_t version, Simulation& sim) {
   read_warm_memory(c, sim);
 }
 
-// DIAG.
-void read_diagnostics(Reader& r, Simulation& sim) {
+// DIAG; from version 4 with the escapes' counts and the grains the last step removed.
+void read_diagnostics(Reader& r, std::uint32_t version, Simulation& sim) {
   Reader d = r.section("DIAG");
   sim.results.max_overlap = d.get<float>();
   sim.stats.steps = d.get<std::int64_t>();
+  if (version >= 4) {
+    sim.results.escape_counts = read_counts(d);
+    RemovedGrains& removed = sim.results.removed;
+    removed.ids = d.array<std::int32_t>("removed grains");
+    removed.outlet = d.array<std::int32_t>("their outlets");
+    removed.x = d.vec_array("their positions");
+    removed.v = d.vec_array("their velocities");
+    removed.inv_mass = d.array<float>("their inverse masses");
+    const size_t k = removed.ids.size();
+    if (removed.outlet.size() != k || removed.x.size() != k || removed.v.size() != k || removed.inv_mass.size() != k)
+      d.fail("the removed grains' arrays are of different lengths");
+    const auto n_outlets = static_cast<std::int32_t>(sim.model.outlets.size());
+    for (size_t i = 0; i < k; ++i)
+      if (removed.ids[i] < 0 || removed.outlet[i] < -1 || removed.outlet[i] >= n_outlets)
+        d.fail("a removed grain of a negative index or of an outlet that does not exist");
+  }
   d.finish();
 }
 
@@ -502,9 +597,9 @@ std::string save_checkpoint(const Simulation& sim) {
 std::unique_ptr<Simulation> load_checkpoint(const char* data, std::size_t size) {
   const Payload payload = read_header(data, size);
   Reader r(payload.data, payload.size);
-  std::unique_ptr<Simulation> sim = read_model(r);
+  std::unique_ptr<Simulation> sim = read_model(r, payload.version);
   read_state(r, payload.version, *sim);
-  read_diagnostics(r, *sim);
+  read_diagnostics(r, payload.version, *sim);
   r.finish();
   return sim;
 }

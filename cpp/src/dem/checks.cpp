@@ -3,9 +3,13 @@
 //
 // Policy: a step whose result holds a non-finite position or velocity, or a grain outside
 // the domain on a non-periodic axis, is refused with a StepError that names the first
-// offending grain, and the state stays exactly as it was before the step. Nothing is lost
-// silently: grains are never deleted, clamped or frozen behind the user's back. On
-// periodic axes positions are wrapped into [lo, hi) here.
+// offending grain (its user index, where it was and where the step would put it, as
+// fields of the error), and the state stays exactly as it was before the step. Nothing
+// is lost silently: grains are never deleted, clamped or frozen behind the user's back.
+// Grains leave only where the user said they may, and are counted (outlets.cpp): a grain
+// outside the domain passes when the escape policy removes it or an outlet holds it, and
+// the removal after the commit takes it. On periodic axes positions are wrapped into
+// [lo, hi) here.
 #include <algorithm>
 #include <cmath>
 #include <string>
@@ -24,6 +28,18 @@ std::string describe(const Simulation& sim, std::int64_t i) {
   const Vec3 p = sim.scratch().grains.pos[i].x;
   return "grain " + std::to_string(sim.state.ids[i]) + " at (" + std::to_string(p.x) + ", " + std::to_string(p.y) +
          ", " + std::to_string(p.z) + ")";
+}
+
+// The error refusing the step for stored grain i, with its positions before and after.
+StepError refusal(const Simulation& sim, const std::string& message, const char* reason, std::int64_t i,
+                  std::int64_t count) {
+  StepError e(message, reason);
+  e.grain = sim.state.ids[i];
+  e.count = count;
+  e.has_positions = true;
+  e.position_before = sim.state.x[i];
+  e.position_after = sim.scratch().grains.pos[i].x;
+  return e;
 }
 
 inline bool finite3(Vec3 a) { return std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z); }
@@ -73,46 +89,68 @@ void check_state(Simulation& sim, const StepContext& ctx) {
   const std::int64_t n = sim.size();
   const float lo[3] = {model.domain_lo.x, model.domain_lo.y, model.domain_lo.z};
   const float hi[3] = {model.domain_hi.x, model.domain_hi.y, model.domain_hi.z};
-  // per fixed block: the non-finite and the escaped grain of lowest user index, escaped
-  // count (storage order is spatial, so "first" means the user's numbering)
+  // per fixed block: the non-finite grain and the refused escaped grain of lowest user
+  // index (storage order is spatial, so "first" means the user's numbering), the counts
+  // of non-finite, refused and passed escaped grains
   constexpr std::int64_t kBlock = 4096;
   const std::int64_t n_blocks = (n + kBlock - 1) / kBlock;
-  std::vector<std::int64_t> first_bad(static_cast<size_t>(n_blocks), -1), first_out(first_bad), count_out(first_bad);
+  std::vector<std::int64_t> first_bad(static_cast<size_t>(n_blocks), -1), first_out(first_bad), count_bad(first_bad),
+      count_out(first_bad), count_passed(first_bad);
   const std::pair<F8, F8> bounds = record_bounds(model);
+  const bool remove = model.on_escape == EscapePolicy::kRemove;
+  const bool outlets = model.any_outlet();
   parallel_blocks(sim.threads, n, kBlock, [&](std::int64_t b, std::int64_t i0, std::int64_t i1) {
-    std::int64_t bad = -1, out = -1, count = 0;
+    std::int64_t bad = -1, out = -1, n_bad = 0, count = 0, passed = 0;
+    geom::EvalScratch es;
     // a block cleared on lanes has nothing to report; any other is tested grain by grain
     const std::int64_t end = certainly_passes(grains, i0, i1, bounds.first, bounds.second) ? i0 : i1;
     for (std::int64_t i = i0; i < end; ++i) {
       const Vec3 p = grains.pos[i].x;
       if (!finite3(p) || !finite3(grains.body[i].v) || !finite3(grains.body[i].w)) {
         bad = lowest_user_index(sim, bad, i);
+        ++n_bad;
         continue;
       }
       const float c[3] = {p.x, p.y, p.z};
       for (int d = 0; d < 3; ++d)
         if (!model.periodic[d] && (c[d] < lo[d] || c[d] > hi[d])) {
-          out = lowest_user_index(sim, out, i);
-          ++count;
+          if (remove || (outlets && model.outlet_at(p, es) >= 0)) {
+            ++passed;  // the removal takes it
+          } else {
+            out = lowest_user_index(sim, out, i);
+            ++count;
+          }
           break;
         }
     }
     first_bad[b] = bad;
     first_out[b] = out;
+    count_bad[b] = n_bad;
     count_out[b] = count;
+    count_passed[b] = passed;
   });
-  std::int64_t bad_value = -1, outside = -1, n_outside = 0;
+  std::int64_t bad_value = -1, outside = -1, n_bad = 0, n_outside = 0, n_passed = 0;
   for (std::int64_t b = 0; b < n_blocks; ++b) {
     bad_value = lowest_user_index(sim, bad_value, first_bad[b]);
     outside = lowest_user_index(sim, outside, first_out[b]);
+    n_bad += count_bad[b];
     n_outside += count_out[b];
+    n_passed += count_passed[b];
   }
   if (bad_value >= 0)
-    throw StepError("the step produced a non-finite position or velocity for grain " +
-                    std::to_string(sim.state.ids[bad_value]) + " (dt too large, or non-finite input?); the state is unchanged");
+    throw refusal(sim,
+                  "the step produced a non-finite position or velocity for grain " +
+                      std::to_string(sim.state.ids[bad_value]) +
+                      " (dt too large, or non-finite input?); the state is unchanged",
+                  "non_finite", bad_value, n_bad);
   if (outside >= 0)
-    throw StepError("the step would move " + std::to_string(n_outside) + " grain(s) outside the domain, first " +
-                    describe(sim, outside) + "; the state is unchanged (enlarge set_domain, or make the axis periodic)");
+    throw refusal(sim,
+                  "the step would move " + std::to_string(n_outside) + " grain(s) outside the domain, first " +
+                      describe(sim, outside) +
+                      "; the state is unchanged (enlarge set_domain, make the axis periodic, or let grains "
+                      "leave: set_domain(..., on_escape=\"remove\") or an outlet)",
+                  "outside_domain", outside, n_outside);
+  sim.scratch().removal.escaped = n_passed;
   // wrap periodic axes
   if (any_periodic(model))
     parallel_for(sim.threads, n, [&](std::int64_t i) {

@@ -162,7 +162,7 @@ ContactReport Simulation::last_contacts() const {
   const Scratch& s = scratch();
   const float inv_dt = 1.0f / state.warm.dt;
   const auto& contacts = s.contacts.list;
-  const auto& rank = s.commit.rank;  // contacts hold last step's storage indices
+  const auto& rank = s.commit.rank;  // contacts hold last step's storage indices (-1: removed)
   const auto n_pairs = s.contacts.n_pairs;
   for (std::int64_t k = 0; k < static_cast<std::int64_t>(contacts.size()); ++k) {
     const ContactPoint& c = contacts[k];
@@ -174,6 +174,7 @@ ContactReport Simulation::last_contacts() const {
       continue;  // a speculative contact that stayed apart
     const std::int32_t a = rank[c.a];
     const bool pair = k < n_pairs;
+    if (a < 0 || (pair && rank[c.b] < 0)) continue;  // of a grain removed at the end of the step (outlets.cpp)
     r.i.push_back(state.ids[a]);
     r.j.push_back(pair ? state.ids[rank[c.b]] : -1);
     const WallPart* part = pair ? nullptr : &model.parts[static_cast<size_t>(-1 - c.b)];

@@ -181,6 +181,7 @@ struct Scratch {
   // parts in reach, and for the first few parts the value at each block centre, kept
   // while the part does not move.
   struct WallBlocks {
+    std::vector<float> travel;          // per part: how far its surface may move toward a grain this step
     float size = 0.0f;                  // the blocks' edge
     std::vector<std::int64_t> of_grain;  // per grain: its block, or -1 off the grid
     std::vector<float> cutoff;
@@ -230,6 +231,14 @@ struct Scratch {
   } restitution;
 
   std::vector<WallLoad> wall_loads;  // accumulate_wall_loads', which commit_step publishes
+
+  // What remove_leaving_grains reads (outlets.cpp): how many grains check_state let leave
+  // the domain (to be removed, or taken by an outlet that reaches past it), and per block
+  // of grains the storage indices it removes and what took them.
+  struct Removal {
+    std::int64_t escaped = 0;
+    std::vector<std::vector<std::pair<std::int32_t, std::int32_t>>> found;
+  } removal;
 
   // commit_step's (commit.cpp): each grain's new index (which last_contacts reads after the
   // step), its number of wall contacts (by new index), each wall contact's warm-start

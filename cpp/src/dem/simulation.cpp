@@ -34,7 +34,7 @@ const char* stage_name(int stage) {
   static const char* names[kStageCount] = {"predict",        "broad_phase",      "particle_contacts",
                                            "wall_contacts",  "warm_start_match", "partition",
                                            "velocity_solve", "integrate",        "position_solve",
-                                           "wall_loads",     "check"};
+                                           "wall_loads",     "check",            "outlets"};
   return stage >= 0 && stage < kStageCount ? names[stage] : "";
 }
 
@@ -118,7 +118,7 @@ void Simulation::append_grains(std::int64_t k, const float* x3, const float* v3,
   start.resize(m + 1, start.back());  // no entries of their own
 }
 
-void Simulation::remove_grains(const std::uint8_t* gone) {
+std::vector<std::int32_t> Simulation::remove_grains(const std::uint8_t* gone) {
   WarmStartMemory& warm = state.warm;
   const size_t n = state.x.size();
   if (warm.start.size() != n + 1) warm.start.assign(n + 1, 0);  // a memory with no entries
@@ -160,6 +160,7 @@ void Simulation::remove_grains(const std::uint8_t* gone) {
     if (slot[i] >= 0) state.ids[static_cast<size_t>(slot[i])] = user[static_cast<size_t>(state.ids[i])];
   state.ids.resize(static_cast<size_t>(kept));
   contacts_committed = false;
+  return slot;
 }
 
 std::int32_t Simulation::add_wall(const std::int32_t* ints, const float* reals, std::int64_t n_nodes,
@@ -168,6 +169,13 @@ std::int32_t Simulation::add_wall(const std::int32_t* ints, const float* reals, 
   results.wall_loads.emplace_back();
   forget_warm_starts();  // wall part keys are renumbered
   return id;
+}
+
+void Simulation::remove_wall(std::int32_t wall) {
+  Wall& w = model.walls[static_cast<size_t>(wall)];
+  w.enabled = false;
+  w.removed = true;
+  results.wall_loads[static_cast<size_t>(wall)] = WallLoad{};
 }
 
 }  // namespace peclet::dem

@@ -29,6 +29,7 @@ void solve_positions(Simulation& sim, const StepContext& ctx);         // positi
 void accumulate_wall_loads(Simulation& sim, const StepContext& ctx);   // walls.cpp
 void check_state(Simulation& sim, const StepContext& ctx);             // checks.cpp
 void commit_step(Simulation& sim, const StepContext& ctx);             // commit.cpp
+void remove_leaving_grains(Simulation& sim, const StepContext& ctx);   // outlets.cpp
 
 // Parts of the stages above that another stage runs.
 void partition_slabs(Simulation& sim);        // partition.cpp, from build_cell_grid

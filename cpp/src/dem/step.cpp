@@ -16,12 +16,14 @@
 //   accumulate_wall_loads  force and moment grains put on each wall     (walls.cpp)
 //   check_state            refuse non-finite or escaped grains          (checks.cpp)
 //   commit_step            the new state in spatial order, warm starts  (commit.cpp)
+//   remove_leaving_grains  grains in an outlet, or escaped, removed     (outlets.cpp)
 //
 // Contacts are found once per step, on the start-of-step positions, with a speculative
 // margin that covers the step's motion; the sweeps then re-use them. dt == 0 is a
 // relaxation step: the same contacts and position pass, no velocity change, no time.
 // Every stage before commit_step works in the scratch, so a stage that throws (or
-// check_state refusing the result) leaves the state and the results as they were.
+// check_state refusing the result) leaves the state and the results as they were; the
+// removal after the commit only takes grains out of the committed state.
 // Each stage's wall-clock time is accumulated in stats (Simulation.stage_times()).
 #include <chrono>
 #include <cmath>
@@ -68,6 +70,8 @@ void run_stages(Simulation& sim, const StepContext& ctx) {
   check_state(sim, ctx);
   commit_step(sim, ctx);
   timer.lap(kStageCheck);
+  remove_leaving_grains(sim, ctx);
+  timer.lap(kStageOutlets);
 }
 
 }  // namespace

@@ -11,6 +11,7 @@ from peclet._validate import (F32_MAX, at_least, finite_float, flag, float_array
                               node_arrays, tree_root, unit_quaternion, whole_number)
 from peclet.core.geom.mesh import check_wall_scale
 from peclet.dem import _advice
+from peclet.dem.outlets import RemovalCounts, RemovedGrains, region_tree
 
 # Limits of the compiled core: grains are indexed by int32; sweeps and threads are plain
 # ints, and a sweep or thread count in the millions is a typo, not a setting.
@@ -27,10 +28,30 @@ _core = _peclet.dem
 StepError = _core.StepError
 
 
+#: what a StepError says as attributes (None where it has none), besides its message:
+#: ``reason`` ("outside_domain", "non_finite", "wall_nan", "periodic_axis_too_short",
+#: "inside_wall"), the first offending ``grain`` (user index) and how many offended
+#: (``count``), the ``wall`` involved, and the grain's ``position_before`` the step and
+#: ``position_after`` it (where the step would have put it).
+STEP_ERROR_FIELDS = ("reason", "grain", "count", "wall", "position_before", "position_after")
+
+
+def step_error(message: str, **fields) -> StepError:
+    """A StepError with the given fields as attributes (the others None)."""
+    err = StepError(message)
+    for name, value in fields.items():
+        if name not in STEP_ERROR_FIELDS:
+            raise TypeError(f"StepError has no field {name!r}")
+        setattr(err, name, value)
+    return err
+
+
 def refused_in_run(step: int, of: int, reason) -> StepError:
     """The StepError of a run of `of` steps whose step `step` was refused, the steps before
-    it committed (Simulation.run and peclet.dem.run)."""
-    return StepError(f"run(): step {step} of {of} refused (the {step} before it are committed): {reason}")
+    it committed (Simulation.run and peclet.dem.run); it keeps the refused step's fields."""
+    fields = {name: getattr(reason, name, None) for name in STEP_ERROR_FIELDS}
+    return step_error(f"run(): step {step} of {of} refused (the {step} before it are committed): {reason}",
+                      **fields)
 
 
 class Contacts(NamedTuple):
@@ -109,11 +130,17 @@ class Simulation:
 
     # -- domain and global settings -------------------------------------------------------
 
-    def set_domain(self, lo, hi) -> None:
-        """Axis-aligned box the grains must stay in (periodic axes wrap instead).
+    def set_domain(self, lo, hi, on_escape: str = "refuse") -> None:
+        """Axis-aligned box the grains must stay in (periodic axes wrap instead), and what a
+        step does with a grain it moves outside it on a non-periodic axis.
 
-        A new simulation's domain is the cube [-1000, 1000]^3. A step that would move a
-        grain centre outside it on a non-periodic axis is refused (StepError)."""
+        A new simulation's domain is the cube [-1000, 1000]^3. ``on_escape="refuse"`` (the
+        default) refuses such a step (StepError, the state unchanged); ``"remove"`` removes
+        the grain at the end of the step and counts it (:meth:`get_escape_counts`,
+        :meth:`last_removed`; see :mod:`peclet.dem.outlets`). A grain inside an outlet is
+        the outlet's under either policy."""
+        if on_escape not in ("refuse", "remove"):
+            raise ValueError(f"on_escape must be 'refuse' or 'remove', got {on_escape!r}")
         lo_, hi_ = float_vector("lo", lo, 3), float_vector("hi", hi, 3)
         lo32, hi32 = np.array(lo_, np.float32), np.array(hi_, np.float32)  # what the core holds
         if not (lo32 < hi32).all():
@@ -124,6 +151,7 @@ class Simulation:
                                  f"a finite extent <= {3.4e38:.3g} is expected")
         self._check_inside(self._sim.get_positions(), lo32, hi32, "set_domain would leave")
         self._sim.set_domain(lo_, hi_)
+        self._sim.set_escape_removes(on_escape == "remove")
 
     def _check_inside(self, pos: np.ndarray, lo, hi, what: str) -> None:
         """Grains are never outside the domain box (on any axis, periodic ones included)."""
@@ -142,6 +170,10 @@ class Simulation:
 
     def get_domain(self):
         return self._sim.get_domain()
+
+    def get_escape_policy(self) -> str:
+        """``"refuse"`` or ``"remove"`` (set_domain's ``on_escape``)."""
+        return "remove" if self._sim.get_escape_removes() else "refuse"
 
     def enable_periodicity(self, px: bool, py: bool, pz: bool) -> None:
         """Make domain axes periodic: grains leaving one face re-enter at the other."""
@@ -418,14 +450,19 @@ class Simulation:
         if len(pos) and self._sim.num_walls:
             mobile = np.flatnonzero(np.asarray(self._sim.get_inv_mass()) > 0)
             for w in range(self._sim.num_walls):
+                if not self._sim.get_wall_enabled(w):
+                    continue  # a disabled or removed wall makes no contacts
                 sdf = np.asarray(self._sim.wall_sdf_at(w, pos[mobile]))
                 inside = np.flatnonzero(sdf < 0)
                 if len(inside):
                     i, k = int(mobile[inside[0]]), int(inside[0])
-                    raise StepError(f"the step would start with {len(inside)} grain centre(s) inside the solid "
-                                    f"of wall {w}, first grain {i} at {tuple(float(c) for c in pos[i])} "
-                                    f"(wall SDF {float(sdf[k]):.6g}); the state is unchanged (place grains "
-                                    "where every wall's SDF is >= 0, or make them kinematic with inv_mass 0)")
+                    at = tuple(float(c) for c in pos[i])
+                    raise step_error(
+                        f"the step would start with {len(inside)} grain centre(s) inside the solid "
+                        f"of wall {w}, first grain {i} at {at} (wall SDF {float(sdf[k]):.6g}); the state is "
+                        "unchanged (place grains where every wall's SDF is >= 0, or make them kinematic with "
+                        "inv_mass 0)", reason="inside_wall", grain=i, count=len(inside), wall=w,
+                        position_before=at, position_after=at)
         self._placement_checked = True
 
     def step(self, dt: float = 0.0) -> None:
@@ -495,8 +532,32 @@ class Simulation:
     def num_walls(self) -> int:
         return self._sim.num_walls
 
-    def _wall(self, wall) -> int:
-        return index("wall", wall, self._sim.num_walls, f"{self._sim.num_walls} walls")
+    def _wall(self, wall, *, removed_too: bool = False) -> int:
+        w = index("wall", wall, self._sim.num_walls, f"{self._sim.num_walls} walls")
+        if not removed_too and self._sim.wall_removed(w):
+            raise IndexError(f"wall {w} was removed (remove_wall): it has no geometry, loads or settings any more")
+        return w
+
+    def remove_wall(self, wall: int) -> None:
+        """Remove a wall for good. Wall ids are stable: the other walls keep theirs, and
+        this one's stays taken (``num_walls`` does not change); reading or setting anything
+        of a removed wall raises IndexError. Grains in contact with it lose that contact at
+        the next step; the others keep their warm starts."""
+        self._sim.remove_wall(self._wall(wall))
+
+    def wall_removed(self, wall: int) -> bool:
+        """Whether ``remove_wall`` removed this wall."""
+        return self._sim.wall_removed(self._wall(wall, removed_too=True))
+
+    def set_wall_enabled(self, wall: int, enabled: bool) -> None:
+        """Switch a wall off (no contacts, zero loads from the next step on) or back on.
+        Its geometry, pose, velocity and material stay as they are, and the placement
+        check before the next step ignores a disabled wall."""
+        self._sim.set_wall_enabled(self._wall(wall), flag("enabled", enabled))
+        self._placement_checked = False
+
+    def get_wall_enabled(self, wall: int) -> bool:
+        return self._sim.get_wall_enabled(self._wall(wall))
 
     def add_analytic_wall(self, node_ints, node_reals, root: int, invert: bool, restitution: float,
                           friction: float) -> int:
@@ -573,13 +634,53 @@ class Simulation:
             _advice.warn_unit_masses(self)
         return np.asarray(self._sim.get_wall_torque(w, c))
 
+    # -- outlets and escapes (peclet.dem.outlets) --------------------------------------------
+
+    def add_outlet(self, region) -> int:
+        """Add an outlet and return its id: a region (a :class:`~peclet.dem.Box`, a
+        :class:`~peclet.dem.HalfSpace` or a CSG tree ``(node_ints, node_reals, root)``)
+        whose solid takes every grain a step leaves its centre in, at the end of that step.
+        See :mod:`peclet.dem.outlets` for what is kept and counted."""
+        ni, nr, root = region_tree(region)
+        return self._sim.add_outlet(ni, nr, root)
+
+    def remove_outlet(self, outlet: int) -> None:
+        """Stop an outlet. Its id stays taken and its totals stay readable."""
+        self._sim.remove_outlet(self._outlet(outlet))
+
+    @property
+    def num_outlets(self) -> int:
+        """Outlets added so far (removed ones included: ids are stable)."""
+        return self._sim.num_outlets
+
+    def _outlet(self, outlet) -> int:
+        return index("outlet", outlet, self._sim.num_outlets, f"{self._sim.num_outlets} outlets")
+
+    def get_outlet_counts(self, outlet: int) -> RemovalCounts:
+        """Grains the outlet removed: number and mass in the last step and in total."""
+        return RemovalCounts(*self._sim.get_outlet_counts(self._outlet(outlet)))
+
+    def get_escape_counts(self) -> RemovalCounts:
+        """Grains removed for leaving the domain (``on_escape="remove"``), as an outlet's."""
+        return RemovalCounts(*self._sim.get_escape_counts())
+
+    def outlet_sdf_at(self, outlet: int, points) -> np.ndarray:
+        """The outlet region's SDF at points (M, 3): negative inside, where it takes grains."""
+        return self._sim.outlet_sdf_at(self._outlet(outlet), float_array("points", points, (None, 3)))
+
+    def last_removed(self) -> RemovedGrains:
+        """The grains the last committed step removed (outlets and escapes), by their
+        indices in that step's numbering, ascending; empty arrays if it removed none."""
+        return RemovedGrains(**self._sim.last_removed())
+
     # -- checkpoints (format: cpp/src/dem/checkpoint.cpp) ------------------------------------
 
     def save_checkpoint(self, path) -> None:
         """Write the whole state to ``path`` so that :meth:`load_checkpoint` resumes bit for bit.
 
-        Model settings, walls (trees, pose, surface velocity, materials), grains, time and
-        the warm-start memory are saved; the thread count is not (it never changes results).
+        Model settings, walls (trees, pose, surface velocity, materials, switches), outlets
+        and their counts, the escape policy, grains, time and the warm-start memory are
+        saved; the thread count is not (it never changes results).
         The file is written beside ``path`` and renamed into place, so an interrupted save
         never leaves a half-written checkpoint under the final name.
         """

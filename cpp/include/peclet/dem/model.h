@@ -15,10 +15,15 @@
 // rebuild exactly the same programs; that is how a checkpoint restores them.
 //
 // A step never writes the model. What a step finds out about the walls (the loads the
-// grains put on them) is a result of the step and lives with the step's results
-// (simulation.h).
+// grains put on them) and about the outlets (the grains they took) is a result of the
+// step and lives with the step's results (simulation.h).
+//
+// Ids are stable. A wall or an outlet that is removed stays in its vector as a tombstone
+// (`removed`): later ids keep their numbers, a wall's parts keep theirs (the warm-start
+// memory keys wall contacts by part), and a checkpoint writes the tombstone in its place.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -57,6 +62,24 @@ struct Wall {
   Vec3 lin_vel, ang_vel, center;  // the surface velocity lin + ang x (p - center)
   geom::CsgProgram full;  // the whole tree, placed: what wall_sdf evaluates
   std::int32_t first_part = 0, num_parts = 0;  // its parts in Model::parts
+  bool enabled = true;   // a disabled wall makes no contacts, so it carries no load
+  bool removed = false;  // a tombstone: never enabled again, its settings refused
+};
+
+// An outlet: a region whose solid takes every grain whose centre a step leaves inside it
+// (outlets.cpp). Its tree is kept as given, like a wall's, and compiled beside it.
+struct Outlet {
+  std::vector<std::int32_t> node_ints;
+  std::vector<float> node_reals;
+  std::int64_t root = 0;
+  geom::CsgProgram program;
+  bool removed = false;  // a tombstone: takes no grains, keeps its id and its totals
+};
+
+// What a step does with a grain that it moves outside the domain on a non-periodic axis.
+enum class EscapePolicy : std::uint8_t {
+  kRefuse,  // StepError, the state as it was (the default)
+  kRemove,  // the grain is removed at the end of the step and counted (outlets.cpp)
 };
 
 // Splits a wall into independent constraints (walls.cpp).
@@ -76,6 +99,8 @@ struct Model {
   std::vector<Wall> walls;
   std::vector<WallPart> parts;   // every wall's parts, wall after wall
   std::uint64_t placements = 0;  // the last WallPart::placement handed out
+  std::vector<Outlet> outlets;
+  EscapePolicy on_escape = EscapePolicy::kRefuse;
 
   float radius(float scale) const { return base_radius * global_scale * scale; }
 
@@ -87,6 +112,16 @@ struct Model {
   void set_wall_transform(std::int32_t wall, Vec3 t, Quat q);
   // The wall's SDF at p (positive where grains live), from the whole tree.
   float wall_sdf(std::int32_t wall, Vec3 p, geom::EvalScratch& es) const;
+  // Whether part p's wall makes contacts this step (enabled, not removed).
+  bool part_active(std::size_t p) const { return walls[static_cast<std::size_t>(parts[p].wall)].enabled; }
+
+  // An outlet from a tree (kNodeInts and kNodeReals per node); returns its id. Throws
+  // geom::GeomError for a malformed tree.
+  std::int32_t add_outlet(const std::int32_t* ints, const float* reals, std::int64_t n_nodes, std::int64_t root);
+  // The outlets that take grains (not removed).
+  bool any_outlet() const;
+  // The lowest id of an outlet whose solid holds p, or -1.
+  std::int32_t outlet_at(Vec3 p, geom::EvalScratch& es) const;
 };
 
 }  // namespace peclet::dem

@@ -16,11 +16,13 @@
 // and what a step reports.
 //
 // What a step reports is neither model nor state: no step reads it. The rule for it:
-// - results (wall loads, largest overlap) describe the last *committed* step: the loads
-//   accumulate in the scratch, and commit_step publishes them with the overlap it
-//   measures, so a refused step leaves them as they were. A checkpoint carries them, so
-//   that a loaded simulation reads the same; a rank of a domain decomposition would hold
-//   its own share, to be summed (loads) or maxed (overlap) across ranks.
+// - results (wall loads, largest overlap, the grains removed and the counts of the
+//   outlets) describe the last *committed* step: the loads accumulate in the scratch,
+//   commit_step publishes them with the overlap it measures, and the removal after it
+//   (outlets.cpp) writes the counts, so a refused step leaves them as they were. A
+//   checkpoint carries them, so that a loaded simulation reads the same; a rank of a
+//   domain decomposition would hold its own share, to be summed (loads, counts) or maxed
+//   (overlap) across ranks.
 // - stats are the solver's counts and stage times as the stages run (for performance
 //   work), and the step counter; the bindings put the counts back after a refused step.
 #pragma once
@@ -30,6 +32,7 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "peclet/core/parallel.h"
@@ -40,9 +43,21 @@
 namespace peclet::dem {
 
 // A step that would corrupt the state (grains leaving the domain, non-finite values).
-// The state is left as it was before the step. Becomes peclet.dem.StepError in Python.
+// The state is left as it was before the step. Becomes peclet.dem.StepError in Python,
+// whose attributes are these fields, so that a caller acts on them without parsing the
+// message (which says the same for a reader).
 struct StepError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+  // What refused the step: "outside_domain", "non_finite", "wall_nan" or
+  // "periodic_axis_too_short".
+  std::string reason;
+  std::int64_t grain = -1;  // the user index of the first offending grain (-1: none)
+  std::int64_t count = 0;   // how many grains offended
+  std::int32_t wall = -1;   // the wall involved (-1: none)
+  bool has_positions = false;  // whether the two positions below are the grain's
+  Vec3 position_before;        // the grain's centre at the start of the step
+  Vec3 position_after;         // where the step would have put it
+
+  StepError(const std::string& message, std::string why) : std::runtime_error(message), reason(std::move(why)) {}
 };
 
 // Bad settings or arguments: ValueError in Python.
@@ -56,10 +71,32 @@ struct WallLoad {
   std::array<double, 3> moment{};  // about the world origin
 };
 
+// Grains removed at the end of steps, by one outlet or for leaving the domain.
+struct RemovalCounts {
+  std::int64_t number = 0;  // in the last committed step
+  double mass = 0.0;        // their mass (a kinematic grain, inverse mass 0, adds none)
+  std::int64_t total_number = 0;  // since the outlet was added (the simulation made, for escapes)
+  double total_mass = 0.0;
+};
+
+// The grains the last committed step removed, by user index in the numbering of that
+// step (before the others closed up), ascending: where the step left them.
+struct RemovedGrains {
+  std::vector<std::int32_t> ids;
+  std::vector<std::int32_t> outlet;  // the outlet that took it, -1 for leaving the domain
+  std::vector<Vec3> x, v;
+  std::vector<float> inv_mass;
+
+  void clear() { ids.clear(), outlet.clear(), x.clear(), v.clear(), inv_mass.clear(); }
+};
+
 // Of the last committed step (see the essay).
 struct StepResults {
   std::vector<WallLoad> wall_loads;  // per wall
   float max_overlap = 0.0f;          // the largest overlap left among its contacts
+  std::vector<RemovalCounts> outlet_counts;  // per outlet
+  RemovalCounts escape_counts;               // grains removed for leaving the domain
+  RemovedGrains removed;
 };
 
 enum Stage : int {
@@ -74,6 +111,7 @@ enum Stage : int {
   kStagePositionSolve,
   kStageWallLoads,
   kStageCheck,
+  kStageOutlets,
   kStageCount
 };
 const char* stage_name(int stage);
@@ -145,13 +183,20 @@ class Simulation {
                      const float* inv_masses);
   // the grains whose user index i has gone[i] != 0 leave; the others keep their state,
   // their storage order and their warm starts with each other and with the walls, and
-  // their user indices close up in order
-  void remove_grains(const std::uint8_t* gone);
+  // their user indices close up in order. Returns each stored grain's new storage index
+  // (-1: removed).
+  std::vector<std::int32_t> remove_grains(const std::uint8_t* gone);
   void forget_warm_starts();  // empties the memory: grains replaced, wall parts renumbered
   // Model::add_wall, with a load of its own and the warm starts forgotten (the wall part
   // keys are renumbered).
   std::int32_t add_wall(const std::int32_t* ints, const float* reals, std::int64_t n_nodes, std::int64_t root,
                         bool invert, float restitution, float friction);
+  // A tombstone: the wall makes no more contacts and carries no load, its id and its
+  // parts' keep their numbers (model.h).
+  void remove_wall(std::int32_t wall);
+  // Model::add_outlet, with counts of its own (outlets.cpp).
+  std::int32_t add_outlet(const std::int32_t* ints, const float* reals, std::int64_t n_nodes, std::int64_t root);
+  void remove_outlet(std::int32_t outlet);
 
  private:
   std::unique_ptr<Scratch> scratch_;
