@@ -16,7 +16,9 @@ is which. What is compared:
 * removal inside the step against removal between steps with remove_grains (the
   documented mechanism), bit for bit, and against itself at 1 and 2 threads;
 * on_escape="remove" against "refuse"; walls disabled and removed against free fall and a
-  resting bed's load; bad input.
+  resting bed's load; bad input;
+* the outlet's rate from the validation's flat-bottomed silo against Beverloo's law with
+  its published constants, and the counted mass against the fill's.
 """
 
 from __future__ import annotations
@@ -165,12 +167,61 @@ def test_removal_in_the_step_is_remove_grains_after_it_bit_for_bit():
 
 def test_removal_is_bit_identical_across_threads():
     runs = {}
-    for threads in (1, 2):
+    for threads in (1, 2, 4):
         sim, outlet = silo(threads=threads)
         sim.run(900, DT)
         runs[threads] = (digest(sim), sim.get_outlet_counts(outlet), sim.last_removed().index.tolist())
-    assert runs[1] == runs[2]
+    assert runs[1] == runs[2] == runs[4]
     assert runs[1][1].total_number > 40
+
+
+@pytest.mark.slow
+def test_outlet_discharge_rate_of_a_flat_silo_is_beverloos():
+    # The validation's flat-bottomed silo (peclet.validation.hopper: radius 6 d, orifice
+    # 6 d, the case its fill-height check uses), filled 18 d deep and drained, with the
+    # discharge counted by an outlet box 4-11 d below the floor instead of by positions.
+    # Beverloo's W = C rho_b sqrt(g) (D0 - k d)^(5/2) with the published constants
+    # (C 0.5-0.7, k 1-2, hopper.C_BAND and K_BAND) bounds the outlet's rate; the counted
+    # mass and the mass left inside add up to the fill's.
+    from peclet.validation import _common as V
+    from peclet.validation import hopper as H
+    silo_radius, orifice, fill = 6.0, 6.0, 18.0
+    rng = np.random.default_rng(2)
+    b, root, invert = H.silo_tree(silo_radius, orifice, 2.0 * fill + 8.0, "solid")
+    spacing = 1.12 * V.D
+    p = V.cylinder_lattice(silo_radius, 0.0, fill * 0.6 / ((np.pi / 6.0) * V.D ** 3 / spacing ** 3), spacing, rng)
+    lo = (-silo_radius - 3.0, -H.PLATE - 12.0, -silo_radius - 3.0)
+    hi = (silo_radius + 3.0, 2.0 * fill + 12.0, silo_radius + 3.0)
+    sim = V.new_simulation(len(p), lo, hi, threads=1)
+    V.add_wall(sim, b, root, invert=invert, restitution=V.BULK_RESTITUTION, friction=V.BULK_FRICTION)
+    bp = geom.SceneBuilder()
+    plug = V.add_wall(sim, bp, bp.add_leaf("cylinder", [0.5 * orifice + 1.0, 0.5 * H.PLATE],
+                                           translation=[0.0, -0.5 * H.PLATE, 0.0]),
+                      invert=False, restitution=V.BULK_RESTITUTION, friction=V.BULK_FRICTION)
+    V.set_grains(sim, p, V.polydisperse_radii(len(p), H.RADIUS_SPREAD, rng))
+    V.settle(sim, V.DT, max_time=30.0, min_time=6.0, speed=0.05)
+    q = np.asarray(sim.get_positions(), np.float64)
+    mass = 1.0 / np.asarray(sim.get_inv_mass(), np.float64)
+    top = float(np.percentile(q[:, 1], 99.0))
+    core = (np.hypot(q[:, 0], q[:, 2]) < silo_radius - 2.0) & (q[:, 1] > 2.0) & (q[:, 1] < top - 2.0)
+    rho_b = float(mass[core].sum()) / (np.pi * (silo_radius - 2.0) ** 2 * (top - 4.0))
+    outlet = sim.add_outlet(dem.Box((lo[0], -H.PLATE - 11.0, lo[2]), (hi[0], -H.PLATE - 4.0, hi[2])))
+    sim.set_wall_transform(plug, (0.0, -1.0e3, 0.0), (0.0, 0.0, 0.0, 1.0))   # open
+    times, out = [], []
+    every = 25
+    for k in range(1, 53):                                       # 13 time units
+        sim.run(every, V.DT)
+        times.append(k * every * V.DT)
+        out.append(sim.get_outlet_counts(outlet).total_mass)
+    t, m = np.asarray(times), np.asarray(out)
+    steady = t > 3.0
+    rate = float(np.polyfit(t[steady], m[steady], 1)[0])
+    inside = float(np.sum(1.0 / np.asarray(sim.get_inv_mass(), np.float64)))
+    assert inside + m[-1] == pytest.approx(float(mass.sum()), rel=1e-9)
+    assert sim.get_outlet_counts(outlet).total_number == len(p) - sim.num_particles > 200
+    low = H.beverloo_rate(orifice, rho_b, C=H.C_BAND[0], k=H.K_BAND[1], g=V.G)
+    high = H.beverloo_rate(orifice, rho_b, C=H.C_BAND[1], k=H.K_BAND[0], g=V.G)
+    assert low <= rate <= high, (rate, low, high, rho_b)
 
 
 def test_contacts_stay_reported_after_an_outlet_step():

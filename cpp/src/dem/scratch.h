@@ -181,7 +181,6 @@ struct Scratch {
   // parts in reach, and for the first few parts the value at each block centre, kept
   // while the part does not move.
   struct WallBlocks {
-    std::vector<float> travel;          // per part: how far its surface may move toward a grain this step
     float size = 0.0f;                  // the blocks' edge
     std::vector<std::int64_t> of_grain;  // per grain: its block, or -1 off the grid
     std::vector<float> cutoff;

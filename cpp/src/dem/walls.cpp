@@ -29,20 +29,6 @@
 // by its bounding boxes with the contact cutoff (radius + margin); an inverted part is
 // evaluated in full. A disabled wall's parts are not evaluated at all.
 //
-// Reach relative to a moving wall. A grain's margin against a part is how far the gap
-// between them may close this step: the grain's own reach (broad_phase.cpp) plus 1.5 dt
-// times the fastest its surface moves, capped at the grain's radius as the grain's own
-// reach is, so min(1.5 (|v| + S) dt + 0.025 r, r) with |v| + S a bound on the speed of the
-// grain relative to the surface. S is bounded per part and step: the surface velocity
-// |lin + ang x (p - centre)| is a convex function of p, so over the part's box (which
-// holds its surface) it is largest at a corner, and the box is first cut to the domain
-// grown by a broad-phase cell, where every contact point lies. A blade face moving 0.12
-// of a radius per step is then met while still apart, as a speculative contact: the
-// velocity pass gives the grain the blade's normal velocity as the gap closes, where with
-// the grain's own reach it met the blade only once they overlapped, and the position pass
-// pushed it out without momentum. A wall that does not move has S = 0 and the margin the
-// grain's own reach, bit for bit.
-//
 // Block culling. Most grains are far from every part, but a container's inside is no box
 // to cull by. A part whose leaves are all exact distances is 1-Lipschitz: its value at a
 // grain is at least its value at any point minus their distance. So the grains are binned
@@ -243,38 +229,6 @@ void bin_wall_blocks(Simulation& sim) {
 
 namespace {
 
-// Per part, how far its surface may move toward a grain this step (see the essay): 1.5 dt
-// times the largest surface speed over the corners of its box cut to the domain grown by
-// a cell. A box that the cut leaves empty or inverted holds no contact point: 0.
-void bound_part_travel(Simulation& sim, const StepContext& ctx) {
-  const Model& model = sim.model;
-  auto& travel = sim.scratch().wall_blocks.travel;
-  travel.assign(model.parts.size(), 0.0f);
-  if (ctx.dynamics || !ctx.dynamics) return;  // BASELINE: no wall travel
-  const float grow = sim.scratch().grid.cell;
-  const Vec3 pad{grow, grow, grow};
-  const Vec3 domain_lo = model.domain_lo - pad, domain_hi = model.domain_hi + pad;
-  for (size_t p = 0; p < model.parts.size(); ++p) {
-    const Wall& wall = model.walls[static_cast<size_t>(model.parts[p].wall)];
-    if (dot(wall.lin_vel, wall.lin_vel) == 0.0f && dot(wall.ang_vel, wall.ang_vel) == 0.0f) continue;
-    const geom::Aabb& box = model.parts[p].program.bounds();
-    const Vec3 lo = box.bounded ? Vec3{std::max(box.lo.x, domain_lo.x), std::max(box.lo.y, domain_lo.y),
-                                       std::max(box.lo.z, domain_lo.z)}
-                                : domain_lo;
-    const Vec3 hi = box.bounded ? Vec3{std::min(box.hi.x, domain_hi.x), std::min(box.hi.y, domain_hi.y),
-                                       std::min(box.hi.z, domain_hi.z)}
-                                : domain_hi;
-    if (!(lo.x <= hi.x && lo.y <= hi.y && lo.z <= hi.z)) continue;
-    float fastest2 = 0.0f;
-    for (int corner = 0; corner < 8; ++corner) {
-      const Vec3 at{corner & 1 ? hi.x : lo.x, corner & 2 ? hi.y : lo.y, corner & 4 ? hi.z : lo.z};
-      const Vec3 v = wall.lin_vel + cross(wall.ang_vel, at - wall.center);
-      fastest2 = std::max(fastest2, dot(v, v));
-    }
-    travel[p] = 1.5f * ctx.dt * std::sqrt(fastest2);
-  }
-}
-
 // Per block of grains (binned by bin_wall_blocks) a bit per part that may be within reach
 // of one of its grains. The value of a part that has not moved since the last step is
 // read from, or kept in, the cache (exact, so it decides as the cutoff-evaluated value
@@ -292,7 +246,6 @@ void cull_blocks(Simulation& sim) {
   for (size_t p = 0; p < n_parts; ++p) magnitude[p] = parts[p].program.magnitude();
   const float half_diagonal = 0.5f * std::sqrt(3.0f) * grid.size;
   const float lo_scale = max_abs(grid.lo);
-  const auto& travel = blocks.travel;
   parallel_blocks(sim.threads, n_blocks, kBlockChunk, [&](std::int64_t, std::int64_t lo, std::int64_t hi) {
     geom::EvalScratch es;
     size_scratch(sim.model, es);
@@ -306,10 +259,8 @@ void cull_blocks(Simulation& sim) {
         const WallPart& part = parts[p];
         if (!sim.model.part_active(p)) continue;  // a disabled wall: no grain reaches it
         if (part.program.all_leaves_exact()) {
-          // a grain's cutoff is at most its radius, its reach and the part's travel
-          const float reach = cut + travel[p];
-          const float slack = kBlockSlack * (max_abs(c) + lo_scale + magnitude[p] + half_diagonal + reach);
-          const float threshold = reach + half_diagonal + slack;
+          const float slack = kBlockSlack * (max_abs(c) + lo_scale + magnitude[p] + half_diagonal + cut);
+          const float threshold = cut + half_diagonal + slack;
           if (part.cull_by_box &&
               std::sqrt(geom::box_distance2(part.program.bounds(), c)) * (1.0f - geom::kCullSlack) >= threshold)
             continue;  // the box alone is far enough
@@ -360,9 +311,7 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   std::vector<std::int64_t> bad_grain(static_cast<size_t>(std::max<std::int64_t>(n_chunks, 1)), -1);
   std::vector<std::int32_t> bad_part(bad_grain.size(), -1);
   if (!parts.empty()) {
-    bound_part_travel(sim, ctx);
     cull_blocks(sim);
-    const auto& travel = s.wall_blocks.travel;
     std::uint64_t culled =  // a bit for each of the parts that blocks cull, of the enabled walls
         parts.size() >= kBlockParts ? ~std::uint64_t{0} : (std::uint64_t{1} << parts.size()) - 1;
     for (size_t p = 0; p < std::min(parts.size(), kBlockParts); ++p)
@@ -375,15 +324,14 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
       for (std::int64_t i = lo; i < hi; ++i) {
         const Vec3 xi = s.grains.pos[i].x;
         const float ri = s.grains.pos[i].radius;
-        const float reach = s.grid.reach[i];
+        const float margin = s.grid.reach[i];
         const auto visit = [&](size_t p) {
           const WallPart& part = parts[p];
-          const float margin = std::min(reach + travel[p], ri);  // the grain's reach for a still part
           const float cutoff = part.sign > 0 ? ri + margin : INFINITY;
           if (part.cull_by_box) {
             // a solid part whose box is out of reach: no contact (evaluate would say so too)
-            const float far = cutoff / (1.0f - geom::kCullSlack);
-            if (geom::box_distance2(part.program.bounds(), xi) >= far * far) return;
+            const float reach = cutoff / (1.0f - geom::kCullSlack);
+            if (geom::box_distance2(part.program.bounds(), xi) >= reach * reach) return;
           }
           Vec3 g;
           const float value = part.sign * part.program.evaluate(xi, &g, cutoff, es);
@@ -414,6 +362,7 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   } else {
     for (auto& chunk : chunks) chunk.clear();
   }
+  (void)ctx;
   size_t bad = 0;
   for (size_t c = 1; c < bad_grain.size(); ++c)
     if (lowest_user_index(sim, bad_grain[bad], bad_grain[c]) != bad_grain[bad]) bad = c;
