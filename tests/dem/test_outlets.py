@@ -224,6 +224,29 @@ def test_outlet_discharge_rate_of_a_flat_silo_is_beverloos():
     assert low <= rate <= high, (rate, low, high, rho_b)
 
 
+def test_run_log_holds_the_outlet_totals_and_a_removed_wall_at_zero_load(tmp_path):
+    # every row: grains made = grains inside + grains the outlet took; at the end the mass
+    # column is the fill's mass (from the tags) less the mass still inside
+    pytest.importorskip("pandas")
+    sim, outlet = silo()
+    n0 = sim.num_particles
+    total_mass = float(np.sum(tag_mass(np.arange(n0))))
+    b = geom.SceneBuilder()
+    lid = add_wall(sim, b, b.add_leaf("half_space", [0.0, -1.0, 0.0, -3.9]), False, 0.0, 0.0)
+    sim.remove_wall(lid)
+    path = tmp_path / "silo.csv"
+    dem.run(sim, 1200, DT, log=path, log_every=100, progress=False)
+    log = dem.read_log(path)
+    assert list(log["step"]) == list(range(100, 1201, 100))
+    assert ((log["num_particles"] + log[f"outlet{outlet}_number"]) == n0).all()
+    assert log[f"outlet{outlet}_number"].iloc[-1] == sim.get_outlet_counts(outlet).total_number > 20
+    assert (np.diff(log[f"outlet{outlet}_mass"]) >= 0).all()
+    assert (log["escaped_number"] == 0).all() and (log["escaped_mass"] == 0).all()
+    inside = float(np.sum(1.0 / sim.get_inv_mass().astype(np.float64)))
+    assert log[f"outlet{outlet}_mass"].iloc[-1] == pytest.approx(total_mass - inside, rel=1e-6)
+    assert (log[[f"wall{lid}_f{a}" for a in "xyz"]] == 0).all().all()
+
+
 def test_contacts_stay_reported_after_an_outlet_step():
     # The last step's contacts, in the numbering after the removal, without the removed
     # grains': those of the same step taken without the outlet, renumbered.

@@ -88,6 +88,8 @@ def _safe_dt(radius: float, speed: float) -> float:
     return 0.5 * radius / speed if speed > 0 else math.inf
 
 
+# the attributes bind_dem.cpp gives a StepError (documented at _simulation.STEP_ERROR_FIELDS)
+_STEP_ERROR_FIELDS = ("reason", "grain", "count", "wall", "position_before", "position_after")
 _OUTSIDE = re.compile(r"outside the domain, first grain (\d+) at \(([^)]*)\)")
 
 
@@ -116,10 +118,13 @@ def explain_step_error(sim, error, dt: float):
     if not distance > radius:
         return error
     speed = distance / dt
-    return type(error)(
+    explained = type(error)(
         f"the step dt = {dt:.3g} is probably too large: grain {i} would move {distance:.3g} in one step, "
         f"{distance / radius:.1f} times its radius {radius:.3g}, and leave the domain at "
         f"({', '.join(f'{c:.4g}' for c in to)}); a grain moving more than its radius per step is not "
         f"resolved (its contact search reaches one radius at most). A dt below {_safe_dt(radius, speed):.3g} "
         "keeps this grain within half a radius per step (docs/solver.md, 'Choosing the time step'). "
         f"The state is unchanged. [{error}]")
+    for name in _STEP_ERROR_FIELDS:  # the core's fields, as the core's error has them
+        setattr(explained, name, getattr(error, name, None))
+    return explained

@@ -33,7 +33,7 @@ StepError = _core.StepError
 #: "inside_wall"), the first offending ``grain`` (user index) and how many offended
 #: (``count``), the ``wall`` involved, and the grain's ``position_before`` the step and
 #: ``position_after`` it (where the step would have put it).
-STEP_ERROR_FIELDS = ("reason", "grain", "count", "wall", "position_before", "position_after")
+STEP_ERROR_FIELDS = _advice._STEP_ERROR_FIELDS
 
 
 def step_error(message: str, **fields) -> StepError:

@@ -12,10 +12,14 @@ The columns are chosen by name (``log_columns``; default: all of them):
 ``num_particles``      grains in the simulation
 ``wall_force``         ``wall<k>_fx``, ``_fy``, ``_fz`` for every wall k (grains on wall)
 ``wall_torque``        ``wall<k>_tx``, ``_ty``, ``_tz`` about the origin, every wall
+``outlets``            ``outlet<k>_number``, ``_mass`` removed since outlet k was added,
+                       and ``escaped_number``, ``_mass`` (``on_escape="remove"``)
 =====================  ==========================================================
 
 Wall loads are those of the last step before the sample (``get_wall_force``), as a
-callback would read them; sampling every step (``log_every=1``) gives a faithful mean.
+callback would read them; sampling every step (``log_every=1``) gives a faithful mean. A
+removed wall (``remove_wall``) keeps its columns, at zero load. Outlet counts are totals,
+so the discharge between two rows is their difference, whatever ``log_every`` is.
 
 **Adding a column** is one line in ``COLUMNS``: a name, and a function of the simulation
 that returns a dict of column name to number (several columns, e.g. one per wall, come
@@ -47,7 +51,18 @@ def _kinetic(sim) -> dict:
 
 
 def _per_wall(sim, read, letter: str) -> dict:
-    return {f"wall{w}_{letter}{a}": float(v) for w in range(sim.num_walls) for a, v in zip("xyz", read(w))}
+    return {f"wall{w}_{letter}{a}": float(v) for w in range(sim.num_walls)
+            for a, v in zip("xyz", (0.0, 0.0, 0.0) if sim.wall_removed(w) else read(w))}
+
+
+def _outlets(sim) -> dict:
+    row = {}
+    for k in range(sim.num_outlets):
+        c = sim.get_outlet_counts(k)
+        row[f"outlet{k}_number"], row[f"outlet{k}_mass"] = c.total_number, c.total_mass
+    c = sim.get_escape_counts()
+    row["escaped_number"], row["escaped_mass"] = c.total_number, c.total_mass
+    return row
 
 
 COLUMNS: dict[str, Callable] = {
@@ -59,6 +74,7 @@ COLUMNS: dict[str, Callable] = {
     "num_particles": lambda sim: {"num_particles": sim.num_particles},
     "wall_force": lambda sim: _per_wall(sim, sim.get_wall_force, "f"),
     "wall_torque": lambda sim: _per_wall(sim, sim.get_wall_torque, "t"),
+    "outlets": _outlets,
 }
 
 _FORMATS = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
@@ -102,7 +118,8 @@ class RunLog:
                 self._csv = csv.writer(self._file)
                 self._csv.writerow(self.header)
         elif list(row) != self.header:
-            raise ValueError(f"the log's columns changed during the run (a wall added?): {self.header} "
+            raise ValueError(f"the log's columns changed during the run (a wall or an outlet added?): "
+                             f"{self.header} "
                              f"became {list(row)}; start a new log")
         values = [int(v) if isinstance(v, numbers.Integral) else float(v) for v in row.values()]
         if self.format == "csv":
