@@ -183,7 +183,8 @@ struct Scratch {
   struct WallBlocks {
     float size = 0.0f;                  // the blocks' edge
     std::vector<std::int64_t> of_grain;  // per grain: its block, or -1 off the grid
-    std::vector<float> cutoff;
+    std::vector<float> cutoff;         // per block: its grains' largest radius + reach
+    std::vector<float> cutoff_moving;  // per block: the same against a moving part, 2 r at most
     std::vector<std::uint64_t> parts;  // a bit per block-culled part
     // the grid (size, corner, dims) on which the kept values were found, the values (a
     // bit per block and part once set), and per kept part the placement of its values

@@ -29,6 +29,21 @@
 // by its bounding boxes with the contact cutoff (radius + margin); an inverted part is
 // evaluated in full. A disabled wall's parts are not evaluated at all.
 //
+// Reach relative to a moving wall. A wall contact is speculative within the grain's
+// margin, how far the gap may close this step. Against a wall that does not move that is
+// the grain's own reach (broad_phase.cpp), min(1.5 |v*| dt + 0.025 r, r). Against a part
+// whose wall moves, the gap closes at the grain's speed relative to the surface, so the
+// margin is min(1.5 w dt + 0.025 r, r) with w = |v* - u(x)| + 2 r |ang|: u(x) is the
+// surface velocity lin + ang x (x - centre) at the grain's centre, and any contact point
+// lies within 2 r of it (the margin is capped at r), where the surface velocity differs
+// from u(x) by at most 2 r |ang|. A blade face moving 0.12 of a radius per step is then
+// met while the gap is still open, as a speculative contact, and the velocity pass gives
+// the grain the blade's normal velocity as the gap closes; with the grain's own reach a
+// resting grain met the blade only once they overlapped, and the position pass pushed it
+// out without momentum. A grain carried along with the blade has a small margin, as a
+// grain at rest has against a still wall. A block's cutoff against a moving part is the
+// cap, twice its largest radius.
+//
 // Block culling. Most grains are far from every part, but a container's inside is no box
 // to cull by. A part whose leaves are all exact distances is 1-Lipschitz: its value at a
 // grain is at least its value at any point minus their distance. So the grains are binned
@@ -216,14 +231,19 @@ void bin_wall_blocks(Simulation& sim) {
   const std::int64_t n = sim.size();
   blocks.of_grain.resize(static_cast<size_t>(n));
   blocks.cutoff.assign(static_cast<size_t>(grid.count()), -INFINITY);
+  blocks.cutoff_moving.assign(static_cast<size_t>(grid.count()), -INFINITY);
   // through plain pointers (the vectors' own would be reloaded after every store)
   std::int64_t* block = blocks.of_grain.data();
   const PointRadius* pos = s.grains.pos.data();
   const float* reach = s.grid.reach.data();
   float* cutoff = blocks.cutoff.data();
+  float* cutoff_moving = blocks.cutoff_moving.data();
   for (std::int64_t i = 0; i < n; ++i) {
     block[i] = grid.block_of(pos[i].x);
-    if (block[i] >= 0) cutoff[block[i]] = std::max(cutoff[block[i]], pos[i].radius + reach[i]);
+    if (block[i] >= 0) {
+      cutoff[block[i]] = std::max(cutoff[block[i]], pos[i].radius + reach[i]);
+      cutoff_moving[block[i]] = std::max(cutoff_moving[block[i]], 2.0f * pos[i].radius);
+    }
   }
 }
 
@@ -251,13 +271,14 @@ void cull_blocks(Simulation& sim) {
     size_scratch(sim.model, es);
     BlockGrid::Coords xyz = grid.coords(lo);
     for (std::int64_t b = lo; b < hi; ++b, grid.next(xyz)) {
-      const float cut = blocks.cutoff[b];
-      if (cut == -INFINITY) continue;
+      const float cut_still = blocks.cutoff[b];
+      if (cut_still == -INFINITY) continue;
       const Vec3 c = grid.centre(xyz);
       std::uint64_t bits = 0;
       for (size_t p = 0; p < n_parts; ++p) {
         const WallPart& part = parts[p];
         if (!sim.model.part_active(p)) continue;  // a disabled wall: no grain reaches it
+        const float cut = sim.model.part_moving(p) ? blocks.cutoff_moving[b] : cut_still;
         if (part.program.all_leaves_exact()) {
           const float slack = kBlockSlack * (max_abs(c) + lo_scale + magnitude[p] + half_diagonal + cut);
           const float threshold = cut + half_diagonal + slack;
@@ -316,6 +337,7 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
         parts.size() >= kBlockParts ? ~std::uint64_t{0} : (std::uint64_t{1} << parts.size()) - 1;
     for (size_t p = 0; p < std::min(parts.size(), kBlockParts); ++p)
       if (!sim.model.part_active(p)) culled &= ~(std::uint64_t{1} << p);
+    const float travel = ctx.dynamics ? 1.5f * ctx.dt : 0.0f;  // as the grain's own reach's
     parallel_blocks(sim.threads, n, kWallChunk, [&](std::int64_t c, std::int64_t lo, std::int64_t hi) {
       auto& out = chunks[static_cast<size_t>(c)];
       out.clear();
@@ -324,9 +346,16 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
       for (std::int64_t i = lo; i < hi; ++i) {
         const Vec3 xi = s.grains.pos[i].x;
         const float ri = s.grains.pos[i].radius;
-        const float margin = s.grid.reach[i];
+        const float own_reach = s.grid.reach[i];
         const auto visit = [&](size_t p) {
           const WallPart& part = parts[p];
+          float margin = own_reach;
+          if (sim.model.part_moving(p)) {  // the speed relative to the surface (see the essay)
+            const Wall& wall = sim.model.walls[static_cast<size_t>(part.wall)];
+            const Vec3 u = wall.lin_vel + cross(wall.ang_vel, xi - wall.center);
+            const float relative = length(s.grains.body[i].v - u) + 2.0f * ri * length(wall.ang_vel);
+            margin = std::min(travel * relative + 0.025f * ri, ri);
+          }
           const float cutoff = part.sign > 0 ? ri + margin : INFINITY;
           if (part.cull_by_box) {
             // a solid part whose box is out of reach: no contact (evaluate would say so too)
@@ -362,7 +391,6 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   } else {
     for (auto& chunk : chunks) chunk.clear();
   }
-  (void)ctx;
   size_t bad = 0;
   for (size_t c = 1; c < bad_grain.size(); ++c)
     if (lowest_user_index(sim, bad_grain[bad], bad_grain[c]) != bad_grain[bad]) bad = c;

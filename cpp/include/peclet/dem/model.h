@@ -114,6 +114,12 @@ struct Model {
   float wall_sdf(std::int32_t wall, Vec3 p, geom::EvalScratch& es) const;
   // Whether part p's wall makes contacts this step (enabled, not removed).
   bool part_active(std::size_t p) const { return walls[static_cast<std::size_t>(parts[p].wall)].enabled; }
+  // Whether part p's surface moves (a surface velocity set): its contacts reach by the
+  // grain's speed relative to it (walls.cpp).
+  bool part_moving(std::size_t p) const {
+    const Wall& w = walls[static_cast<std::size_t>(parts[p].wall)];
+    return dot(w.lin_vel, w.lin_vel) != 0.0f || dot(w.ang_vel, w.ang_vel) != 0.0f;
+  }
 
   // An outlet from a tree (kNodeInts and kNodeReals per node); returns its id. Throws
   // geom::GeomError for a malformed tree.
