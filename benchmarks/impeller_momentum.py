@@ -5,6 +5,14 @@
     .venv/bin/python benchmarks/impeller_momentum.py --fill-top 11    # the page's full bed
     PYTHONPATH=build/dev-base/stage .venv/bin/python benchmarks/impeller_momentum.py --label base
 
+Measured (results/impeller-momentum.json, one revolution of the small bed, 11 571 grains):
+the velocity pass carries the impeller's angular momentum (+6.134e6 with the grain's own
+reach against walls, +6.135e6 with the reach relative to the blade; the impeller's torque
+times dt is the same to 0.02 %), the position pass -2.0 % of it (its grain-grain
+corrections included); the downward momentum is -4.33e5 / -4.31e5 through the velocity
+pass and +1.2e4 / +1.3e4 through the position pass. The position pass never carried much
+of the drive at the page's 0.12 r per step: the relative reach changes the split by 0.01 %.
+
 A position-based step gives a grain momentum in one place only: the velocity pass, whose
 impulses on a wall contact are the blade pushing and dragging the grain. The position pass
 then moves grains out of the overlaps that remain, without touching their velocities; a
