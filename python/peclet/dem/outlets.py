@@ -33,8 +33,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from peclet._validate import float_vector
-from peclet.core.geom import SceneBuilder, _node_arrays, _root
+from peclet._validate import float_vector, node_arrays, tree_root
+from peclet.core.geom import SceneBuilder
 
 __all__ = ["Box", "HalfSpace", "RemovalCounts", "RemovedGrains"]
 
@@ -90,7 +90,7 @@ def region_tree(region):
         b = SceneBuilder()
         root = b.add_leaf("box", 0.5 * (hi - lo), translation=0.5 * (lo + hi))
         ni, nr, _, _ = b.encode()
-        return _node_arrays(ni, nr) + (root,)
+        return node_arrays(ni, nr) + (root,)
     if isinstance(region, HalfSpace):
         p = np.array(float_vector("HalfSpace point", region.point, 3), np.float64)
         n = np.array(float_vector("HalfSpace normal", region.normal, 3), np.float64)
@@ -102,10 +102,10 @@ def region_tree(region):
         b = SceneBuilder()
         root = b.add_leaf("half_space", [-n[0], -n[1], -n[2], -float(n @ p)])
         ni, nr, _, _ = b.encode()
-        return _node_arrays(ni, nr) + (root,)
+        return node_arrays(ni, nr) + (root,)
     if isinstance(region, (tuple, list)) and len(region) == 3 and not isinstance(region[0], (int, np.integer)):
-        ni, nr = _node_arrays(region[0], region[1])
-        root = _root(region[2], ni.size // 3)
+        ni, nr = node_arrays(region[0], region[1])
+        root = tree_root(region[2], ni)
         _refuse_sheets(ni, nr, root)
         return ni, nr, root
     raise TypeError("an outlet region is a peclet.dem.Box(lo, hi), a peclet.dem.HalfSpace(point, normal) or a CSG "
