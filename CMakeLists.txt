@@ -25,6 +25,7 @@ pybind11_add_module(_peclet MODULE
   cpp/bindings/module.cpp
   cpp/bindings/bind_geom.cpp
   cpp/bindings/bind_dem.cpp
+  cpp/bindings/bind_materials.cpp
   cpp/bindings/bind_checkpoint.cpp)
 target_link_libraries(_peclet PRIVATE peclet_core)
 target_compile_definitions(_peclet PRIVATE PECLET_VERSION="${SKBUILD_PROJECT_VERSION}")

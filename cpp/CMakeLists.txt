@@ -7,6 +7,8 @@ add_library(peclet_core STATIC
   src/geom/closest_point.cpp
   src/dem/simulation.cpp
   src/dem/model.cpp
+  src/dem/materials.cpp
+  src/dem/thermostat.cpp
   src/dem/step.cpp
   src/dem/commit.cpp
   src/dem/integrate.cpp

@@ -148,7 +148,20 @@ void register_step_error(py::module_& m) {
   });
 }
 
+// The loads of the last committed step on `wall`: all grains' (material < 0) or those of
+// one material's grains.
+const peclet::dem::WallLoad& wall_load(const Simulation& sim, int wall, int material) {
+  static const peclet::dem::WallLoad none;
+  const auto& r = sim.results;
+  if (material < 0) return r.wall_loads[wall];
+  if (r.load_materials == 0) return material == 0 ? r.wall_loads[wall] : none;  // every grain is material 0
+  if (material >= r.load_materials) return none;
+  return r.wall_material_loads[static_cast<size_t>(wall) * r.load_materials + material];
+}
+
 }  // namespace
+
+void bind_materials(py::class_<Simulation>& cls);  // bind_materials.cpp
 
 void bind_dem(py::module_& m) {
   register_step_error(m);
@@ -271,14 +284,18 @@ void bind_dem(py::module_& m) {
            })
       .def("add_grains",
            [](Simulation& sim, const CArray<float>& x, const CArray<float>& v, const CArray<float>& w,
-              const CArray<float>& scales, const CArray<float>& inv_mass) {
+              const CArray<float>& scales, const CArray<float>& inv_mass, const CArray<std::uint8_t>& materials) {
              require_shape(x, "positions", -1, 3);
              const std::int64_t k = x.shape(0);
              require_shape(v, "velocities", k, 3);
              require_shape(w, "angular velocities", k, 3);
              require_shape(scales, "scales", k, -1);
              require_shape(inv_mass, "inv_mass", k, -1);
-             sim.append_grains(k, x.data(), v.data(), w.data(), scales.data(), inv_mass.data());
+             require_shape(materials, "material ids", k, -1);
+             for (std::int64_t i = 0; i < k; ++i)
+               if (!sim.model.materials.defined(materials.data()[i]))
+                 throw peclet::dem::InputError("material " + std::to_string(materials.data()[i]) + " is not defined");
+             sim.append_grains(k, x.data(), v.data(), w.data(), scales.data(), inv_mass.data(), materials.data());
            })
       .def("remove_grains",
            [](Simulation& sim, const CArray<std::uint8_t>& gone) {
@@ -481,24 +498,31 @@ void bind_dem(py::module_& m) {
              d["normal"] = as_array(r.normal), d["point"] = as_array(r.point);
              d["force_normal"] = as_array(r.force_n), d["force_tangential"] = as_array(r.force_t);
              d["torque_rolling"] = as_array(r.torque_r);
+             py::array_t<bool> bonded(static_cast<py::ssize_t>(r.bonded.size()));
+             for (size_t k = 0; k < r.bonded.size(); ++k) bonded.mutable_data()[k] = r.bonded[k] != 0;
+             d["bonded"] = bonded;
              return d;
            })
-      .def("get_wall_force",
-           [](const Simulation& sim, int wall) {
+      .def(
+          "get_wall_force",
+          [](const Simulation& sim, int wall, int material) {
+            check_wall(sim, wall);
+            const auto& f = wall_load(sim, wall, material).force;
+            return py::make_tuple(f[0], f[1], f[2]);
+          },
+          py::arg("wall"), py::arg("material") = -1)
+      .def(
+          "get_wall_torque",
+          [](const Simulation& sim, int wall, V3 c, int material) {
              check_wall(sim, wall);
-             const auto& f = sim.results.wall_loads[wall].force;
-             return py::make_tuple(f[0], f[1], f[2]);
-           })
-      .def("get_wall_torque",
-           [](const Simulation& sim, int wall, V3 c) {
-             check_wall(sim, wall);
-             const auto& f = sim.results.wall_loads[wall].force;
-             const auto& mo = sim.results.wall_loads[wall].moment;
+             const auto& f = wall_load(sim, wall, material).force;
+             const auto& mo = wall_load(sim, wall, material).moment;
              // moment about c: M_origin - c x F
              const double cx = c[0], cy = c[1], cz = c[2];
              return py::make_tuple(mo[0] - (cy * f[2] - cz * f[1]), mo[1] - (cz * f[0] - cx * f[2]),
                                    mo[2] - (cx * f[1] - cy * f[0]));
-           })
+          },
+          py::arg("wall"), py::arg("center"), py::arg("material") = -1)
       .def_property_readonly("max_overlap", [](const Simulation& sim) { return sim.results.max_overlap; })
       .def("stage_times",
            [](const Simulation& sim) {
@@ -524,4 +548,5 @@ void bind_dem(py::module_& m) {
         d["cell_size"] = sim.cell_size();
         return d;
       });
+  bind_materials(cls);
 }

@@ -198,6 +198,44 @@ def _checkpoint(version: int, sections) -> bytes:
             + struct.pack("<QQ", len(payload), _fnv1a64(payload)) + payload)
 
 
+# What version 5 added to the file of a simulation without materials, cohesion or
+# thermostat (checkpoint.cpp): MODL's material table (one material, no pair given) and
+# thermostat (off) before its wall count, escape policy and outlet count; each WALL's
+# material id (-1) after its restitution and friction; GRNS's empty array of material
+# ids; a bond byte (0) after each WARM entry; DIAG's per-material loads (none). Version 4
+# is the same file without them.
+_V5_MODL = struct.pack("<IBI", 1, 1, 0) + struct.pack("<Bff", 0, 0.0, 0.0)
+
+
+def _as_version_4(sections):
+    out = []
+    for tag, body in sections:
+        if tag == b"MODL":   # ... materials, u64 walls, u8 escape policy, u64 outlets
+            assert body[-17 - len(_V5_MODL):-17] == _V5_MODL
+            body = body[:-17 - len(_V5_MODL)] + body[-17:]
+        elif tag == b"WALL":  # node ints, node reals, root, invert, e, mu, then the material id
+            (n_ints,) = struct.unpack_from("<Q", body, 0)
+            (n_reals,) = struct.unpack_from("<Q", body, 8 + 4 * n_ints)
+            at = 8 + 4 * n_ints + 8 + 4 * n_reals + 8 + 1 + 8
+            assert struct.unpack_from("<i", body, at) == (-1,)
+            body = body[:at] + body[at + 4:]
+        elif tag == b"GRNS":
+            assert body[-8:] == struct.pack("<Q", 0)
+            body = body[:-8]
+        elif tag == b"WARM":
+            (rows,) = struct.unpack_from("<Q", body, 4)
+            head = 12 + 4 * rows + 8
+            (count,) = struct.unpack_from("<Q", body, head - 8)
+            entries = [body[head + 33 * k:head + 33 * k + 33] for k in range(count)]
+            assert all(e[32] == 0 for e in entries) and len(body) == head + 33 * count
+            body = body[:head] + b"".join(e[:32] for e in entries)
+        elif tag == b"DIAG":
+            assert body[-12:] == struct.pack("<iQ", 0, 0)
+            body = body[:-12]
+        out.append((tag, body))
+    return out
+
+
 def _fresh_three():
     sim = dem.Simulation(10)
     sim.set_positions([[0.0, 5.0, 0.0], [3.0, 1.0, 0.0], [-3.0, 3.0, 2.0]])
@@ -215,6 +253,29 @@ def _as_version_3(sections):
     return [(tag, cut.get(tag, lambda body: body)(body)) for tag, body in sections]
 
 
+def test_version_4_files_load_as_material_zero_and_continue_bit_for_bit(tmp_path):
+    # version 4 had no materials, bonds or thermostat: the same simulation (with a wall and
+    # an outlet) written in its layout loads with every grain of material 0 and continues
+    # as the version 5 file does
+    sim = _periodic_box()
+    b = geom.SceneBuilder()
+    ball = b.add_leaf("sphere", [0.3], translation=[4.2, 4.2, 4.2])
+    sim.add_analytic_wall(*b.encode()[:2], ball, False, 0.0, 0.0)
+    sim.add_outlet(dem.Box((0.0, 0.0, 0.0), (0.2, 0.2, 0.2)))
+    sim.run(10, 2e-3)
+    blob = _peclet.dem.checkpoint_dumps(sim._sim)
+    assert struct.unpack("<I", blob[8:12]) == (5,)
+    v4 = _checkpoint(4, _as_version_4(_sections(blob[HEADER:])))
+    old = dem.Simulation.load_checkpoint(_write(tmp_path / "v4.ckpt", v4))
+    new = dem.Simulation.load_checkpoint(_write(tmp_path / "v5.ckpt", blob))
+    assert (old.get_material_ids() == 0).all() and old.get_thermostat() is None
+    assert not old.get_pair_material(0, 0).given and old.get_wall_material_id(0) is None
+    assert old.num_outlets == 1
+    for resumed in (old, new):
+        resumed.run(10, 2e-3)
+    _assert_bitwise(_state(old), _state(new))
+
+
 def test_version_3_files_load_without_outlets_or_switches(tmp_path):
     sim = _periodic_box()
     sim.run(5, 2e-3)
@@ -223,9 +284,9 @@ def test_version_3_files_load_without_outlets_or_switches(tmp_path):
     sim.add_analytic_wall(*b.encode()[:2], ball, False, 0.0, 0.0)
     sim.run(5, 2e-3)
     blob = _peclet.dem.checkpoint_dumps(sim._sim)
-    assert struct.unpack("<I", blob[8:12]) == (4,)
+    assert struct.unpack("<I", blob[8:12]) == (5,)
     old = dem.Simulation.load_checkpoint(_write(tmp_path / "v3.ckpt",
-                                                _checkpoint(3, _as_version_3(_sections(blob[HEADER:])))))
+                                                _checkpoint(3, _as_version_3(_as_version_4(_sections(blob[HEADER:]))))))
     new = dem.Simulation.load_checkpoint(_write(tmp_path / "v4.ckpt", blob))
     assert old.get_escape_policy() == "refuse" and old.num_outlets == 0 and old.get_wall_enabled(0)
     for resumed in (old, new):
@@ -235,13 +296,13 @@ def test_version_3_files_load_without_outlets_or_switches(tmp_path):
 
 def test_version_1_files_load_with_grains_in_user_order(tmp_path):
     # version 1 had no storage order (grains were stored in user order): written by hand
-    # from a current file (version 4, which less its outlet fields is version 3's, whose
+    # from a current file (version 5, which less its material and outlet fields is version 3's, whose
     # grain section is version 2's) of a simulation that has not stepped, whose storage
     # order is the user's, by dropping the trailing user-index array of the grain section
     sim = _fresh_three()
     blob = _peclet.dem.checkpoint_dumps(sim._sim)
-    assert struct.unpack("<I", blob[8:12]) == (4,)
-    sections = _as_version_3(_sections(blob[HEADER:]))
+    assert struct.unpack("<I", blob[8:12]) == (5,)
+    sections = _as_version_3(_as_version_4(_sections(blob[HEADER:])))
     tags = [tag for tag, _ in sections]
     grains = sections[tags.index(b"GRNS")][1]
     n = 3
@@ -254,7 +315,7 @@ def test_version_1_files_load_with_grains_in_user_order(tmp_path):
 
 def test_user_indices_that_are_not_a_permutation_are_refused(tmp_path):
     sim = _fresh_three()
-    sections = _as_version_3(_sections(_peclet.dem.checkpoint_dumps(sim._sim)[HEADER:]))
+    sections = _as_version_3(_as_version_4(_sections(_peclet.dem.checkpoint_dumps(sim._sim)[HEADER:])))
     tags = [tag for tag, _ in sections]
     grains = sections[tags.index(b"GRNS")][1]
     sections[tags.index(b"GRNS")] = (b"GRNS", grains[:-12] + struct.pack("<3i", 0, 2, 2))
@@ -301,7 +362,7 @@ def test_version_2_warm_start_memory_continues_bit_for_bit(tmp_path):
     sim = _periodic_box()
     sim.run(20, 2e-3)
     blob = _peclet.dem.checkpoint_dumps(sim._sim)
-    sections = _as_version_3(_sections(blob[HEADER:]))
+    sections = _as_version_3(_as_version_4(_sections(blob[HEADER:])))
     tags = [tag for tag, _ in sections]
     cache_dt, start, entries = _warm_memory(sections)
     rows = len(start)
@@ -320,7 +381,7 @@ def test_version_2_warm_start_memory_continues_bit_for_bit(tmp_path):
     sections[tags.index(b"WARM")] = (b"WARM", struct.pack("<fQ", cache_dt, rows) + struct.pack(f"<{rows}i", *starts)
                                      + struct.pack("<Q", len(body)) + b"".join(struct.pack("<i7f", *e) for e in body))
     old = dem.Simulation.load_checkpoint(_write(tmp_path / "v2.ckpt", _checkpoint(2, sections)))
-    new = dem.Simulation.load_checkpoint(_write(tmp_path / "v3.ckpt", blob))
+    new = dem.Simulation.load_checkpoint(_write(tmp_path / "v4.ckpt", blob))
     for resumed in (old, new):
         resumed.run(10, 2e-3)
     _assert_bitwise(_state(old), _state(new))
@@ -333,13 +394,14 @@ def test_version_2_warm_start_memory_continues_bit_for_bit(tmp_path):
     (3, float("inf"), "non-finite impulse"), (7, float("nan"), "non-finite impulse"),
     ("dt", float("nan"), "time step"), ("dt", -2e-3, "time step")])
 def test_warm_start_values_no_step_leaves_are_refused(tmp_path, field, value, match):
-    # A step leaves every impulse finite and each normal impulse >= 0; a file that says
-    # otherwise would be refused by every following step (non-finite velocities), so it is
-    # refused at loading, naming the entry. The unmodified memory loads.
+    # A step leaves every impulse finite and each normal impulse >= 0 (without a bond); a
+    # file that says otherwise would be refused by every following step (non-finite
+    # velocities), so it is refused at loading, naming the entry. The unmodified memory
+    # loads. (Written in version 3's layout, whose entries carry no bond.)
     sim = _periodic_box()
     sim.run(3, 2e-3)
-    version = struct.unpack_from("<I", _peclet.dem.checkpoint_dumps(sim._sim), 8)[0]
-    sections = _sections(_peclet.dem.checkpoint_dumps(sim._sim)[HEADER:])
+    version = 3
+    sections = _as_version_3(_as_version_4(_sections(_peclet.dem.checkpoint_dumps(sim._sim)[HEADER:])))
     tags = [tag for tag, _ in sections]
     cache_dt, start, entries = _warm_memory(sections)
     assert entries, "no warm-start entry to corrupt"
@@ -380,7 +442,7 @@ def test_warm_start_memory_holds_each_contact_of_the_step_once():
     sim.run(1, dt)
     dv_solver = sim.get_velocities().astype(np.float64) - v0
     stats = sim.stats()
-    sections = _sections(_peclet.dem.checkpoint_dumps(sim._sim)[HEADER:])
+    sections = _as_version_3(_as_version_4(_sections(_peclet.dem.checkpoint_dumps(sim._sim)[HEADER:])))
     _, start, entries = _warm_memory(sections)
     n = sim.num_particles
     ids = np.frombuffer(dict(sections)[b"GRNS"][-4 * n:], "<i4")  # stored grain -> user index

@@ -36,10 +36,12 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
   auto& grid = sim.scratch().grid;
   const std::int64_t n = sim.size();
   // each grain's reach: how far its surface may travel this step (1.5 |v*| dt, plus a
-  // sliver of its radius for what the solve adds), capped at its radius. A pair is a
-  // contact candidate when its gap is below the sum of the two reaches.
+  // sliver of its radius for what the solve adds), capped at its radius, and with
+  // cohesion at least what its bonds may span (materials.cpp). A pair is a contact
+  // candidate when its gap is below the sum of the two reaches.
   grid.reach.resize(static_cast<size_t>(n));
   const float travel = ctx.dynamics ? 1.5f * ctx.dt : 0.0f;
+  const std::vector<float>& bond_reach = sim.scratch().materials.reach;
   // per fixed block of grains the largest radius and reach (a maximum is the same in any order)
   constexpr std::int64_t kBlock = 4096;
   std::vector<float> block_r(static_cast<size_t>((n + kBlock - 1) / kBlock)), block_m(block_r.size());
@@ -47,7 +49,8 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
     float r_max = 0.0f, m_max = 0.0f;
     for (std::int64_t i = lo; i < hi; ++i) {
       const float r = grains.radius[i];
-      const float m = std::min(travel * length(grains.body[i].v) + 0.025f * r, r);
+      float m = std::min(travel * length(grains.body[i].v) + 0.025f * r, r);
+      if (!bond_reach.empty()) m = std::max(m, bond_reach[static_cast<size_t>(sim.state.material_of(i))]);
       grid.reach[i] = m;
       r_max = std::max(r_max, r);
       m_max = std::max(m_max, m);

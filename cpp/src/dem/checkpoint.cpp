@@ -27,27 +27,32 @@
 //           mangling), u32 version, u32 byte-order mark 0x0A0B0C0D, u64 payload size,
 //           u64 checksum of the payload (FNV-1a, 64-bit)
 //   payload sections in a fixed order, each: 4-byte tag, u64 byte length, bytes:
-//           MODL model settings, the escape policy and the number of outlets; WALL one
-//           per wall, ending with its last loads and whether it is enabled and removed;
-//           OUTL one per outlet: its tree, whether it is removed, its counts; GRNS
-//           grains, in storage order with their user indices; WARM warm-start memory;
-//           DIAG the last step's largest overlap, the step counter, the escapes' counts
-//           and the grains the last step removed
+//           MODL model settings, the material table and the thermostat, the escape
+//           policy and the number of outlets; WALL one per wall, with its material id,
+//           ending with its last loads and whether it is enabled and removed; OUTL one
+//           per outlet: its tree, whether it is removed, its counts; GRNS grains, in
+//           storage order with their user indices and material ids; WARM warm-start
+//           memory, each entry with its bond; DIAG the last step's largest overlap, the
+//           step counter, the escapes' counts, the grains the last step removed and the
+//           last loads per wall and material
 //
-// Version 3 files (before outlets, the escape policy and wall switching) load with no
-// outlets, the refusing policy and every wall enabled.
 // Version 1 files (before spatial storage, so without user indices) load with every grain
 // stored at its user index. Version 2 files kept each pair's warm start under its smaller
 // grain; version 3 keeps it under either grain, oriented for that one (commit.cpp), and
 // the look-up searches both, so version 2 memory reads the same. A version 2 reader would
-// miss the entries kept under the larger grain, hence the new number.
+// miss the entries kept under the larger grain, hence the new number. Version 4 added
+// outlets, the escape policy and wall switching: a version 3 file loads with no outlets,
+// the refusing policy and every wall enabled. Version 5 added the materials (table, ids,
+// wall ids, bonds, per-material loads) and the thermostat: a version 3 or 4 file loads
+// as a simulation of material 0 without cohesion or thermostat.
 //
 // Arrays are a u64 element count followed by the elements, written field by field (never
 // a struct memcpy, so compiler padding never reaches the file). Loading checks the
 // magic, version, byte order, size and checksum before reading a field, then that every
 // section has its tag, is consumed exactly, and that every count and index is consistent
 // (n <= capacity, per-grain arrays of n, warm-start rows monotone, keys in range and
-// impulses finite, the normal one >= 0, as a step leaves them), and
+// impulses finite, the normal one >= 0 unless a bond holds the entry, as a step leaves
+// them; material ids defined), and
 // throws CheckpointError (ValueError) naming what is wrong: a corrupt, truncated or foreign
 // file never becomes a half-built simulation.
 //
@@ -205,6 +210,31 @@ void write_counts(Writer& w, const RemovalCounts& c) {
   w.put(c.number), w.put(c.mass), w.put(c.total_number), w.put(c.total_mass);
 }
 
+// In MODL: the material table (its species, then the pairs set_pair_material gave, each
+// once) and the thermostat.
+void write_materials(Writer& w, const Model& model) {
+  const MaterialTable& table = model.materials;
+  w.put(static_cast<std::uint32_t>(table.count()));
+  for (const Species& sp : table.species) w.put(static_cast<std::uint8_t>(sp.defined));
+  std::uint32_t given = 0;
+  for (int a = 0; a < table.count(); ++a)
+    for (int b = a; b < table.count(); ++b) given += table.given[table.pair_index(a, b)];
+  w.put(given);
+  for (int a = 0; a < table.count(); ++a)
+    for (int b = a; b < table.count(); ++b) {
+      if (!table.given[table.pair_index(a, b)]) continue;
+      const PairMaterial& m = table.pairs[table.pair_index(a, b)];
+      const Cohesion& c = m.cohesion;
+      w.put(static_cast<std::uint32_t>(a)), w.put(static_cast<std::uint32_t>(b));
+      w.put(m.restitution), w.put(m.friction), w.put(m.rolling_friction);
+      w.put(static_cast<std::int32_t>(c.law));
+      w.put(c.surface_tension), w.put(c.contact_angle), w.put(c.volume);
+      w.put(c.pull_off_force), w.put(c.pull_off_per_radius), w.put(c.rupture_distance);
+    }
+  w.put(static_cast<std::uint8_t>(model.thermostat.on));
+  w.put(model.thermostat.temperature), w.put(model.thermostat.coupling_time);
+}
+
 // MODL: the settings; then a WALL section per wall: its tree as given, its material,
 // pose and surface velocity, (format 3 keeps them there) its loads of the last step and
 // its switches; then an OUTL section per outlet: its tree as given and its counts.
@@ -220,6 +250,7 @@ void write_model(Writer& w, const Model& model, const StepResults& results) {
   w.put(static_cast<std::int32_t>(model.position_iterations));
   w.put(static_cast<std::int32_t>(model.velocity_iterations));
   w.put(model.dt);
+  write_materials(w, model);
   w.put(static_cast<std::uint64_t>(model.walls.size()));
   w.put(static_cast<std::uint8_t>(model.on_escape));
   w.put(static_cast<std::uint64_t>(model.outlets.size()));
@@ -232,7 +263,7 @@ void write_model(Writer& w, const Model& model, const StepResults& results) {
     w.put_array(wall.node_reals);
     w.put(wall.root);
     w.put(static_cast<std::uint8_t>(wall.invert));
-    w.put(wall.restitution), w.put(wall.friction);
+    w.put(wall.restitution), w.put(wall.friction), w.put(wall.material);
     w.put(wall.translation), w.put(wall.rotation);
     w.put(wall.lin_vel), w.put(wall.ang_vel), w.put(wall.center);
     const WallLoad& load = results.wall_loads[k];
@@ -262,6 +293,7 @@ void write_state(Writer& w, const State& state) {
   w.put_array(state.x), w.put_array(state.v), w.put_array(state.w), w.put_array(state.q);
   w.put_array(state.inv_mass), w.put_array(state.scale), w.put_array(state.inv_inertia);
   w.put_array(state.ids);
+  w.put_array(state.material);
   w.end();
 
   const WarmStartMemory& warm = state.warm;
@@ -269,18 +301,19 @@ void write_state(Writer& w, const State& state) {
   w.put(warm.dt);
   w.put_array(warm.start);
   w.put(static_cast<std::uint64_t>(warm.entries()));
-  // each entry as its key (the partner), its normal and tangential impulses and its
-  // rolling impulse, zero when the memory keeps none
+  // each entry as its key (the partner), its normal and tangential impulses, its rolling
+  // impulse (zero when the memory keeps none) and its bond (0 when none)
   for (size_t i = 0; i < warm.entries(); ++i) {
     const WarmStart& f = warm.impulse[i];
     w.put(warm.partner[i]), w.put(f.lambda_n), w.put(f.lambda_t);
     w.put(warm.rolling_of(static_cast<std::int32_t>(i)));
+    w.put(static_cast<std::uint8_t>(warm.bonded_at(static_cast<std::int32_t>(i))));
   }
   w.end();
 }
 
-// DIAG: the largest overlap of the last step, the step counter, the escapes' counts and
-// the grains the last step removed.
+// DIAG: the largest overlap of the last step, the step counter, the escapes' counts,
+// the grains the last step removed, and the last loads per wall and material.
 void write_diagnostics(Writer& w, const Simulation& sim) {
   w.begin("DIAG");
   w.put(sim.results.max_overlap);
@@ -289,6 +322,12 @@ void write_diagnostics(Writer& w, const Simulation& sim) {
   const RemovedGrains& removed = sim.results.removed;
   w.put_array(removed.ids), w.put_array(removed.outlet), w.put_array(removed.x), w.put_array(removed.v);
   w.put_array(removed.inv_mass);
+  w.put(sim.results.load_materials);
+  w.put(static_cast<std::uint64_t>(sim.results.wall_material_loads.size()));
+  for (const WallLoad& load : sim.results.wall_material_loads) {
+    for (double f : load.force) w.put(f);
+    for (double m : load.moment) w.put(m);
+  }
   w.end();
 }
 
@@ -358,8 +397,53 @@ RemovalCounts read_counts(Reader& r) {
   return c;
 }
 
+// In MODL (version 5): the material table and the thermostat, each pair checked as
+// set_pair_material checks it.
+void read_materials(Reader& m, Model& model) {
+  const auto n = m.get<std::uint32_t>();
+  if (n < 1 || n > static_cast<std::uint32_t>(MaterialTable::kMaxMaterials))
+    m.fail("a material table of " + std::to_string(n) + " materials");
+  MaterialTable table;
+  table.species.assign(n, Species{});
+  table.pairs.assign(static_cast<size_t>(n) * n, PairMaterial{});
+  table.given.assign(table.pairs.size(), 0);
+  for (Species& sp : table.species) sp.defined = m.get<std::uint8_t>() != 0;
+  if (!table.species[0].defined) m.fail("material 0 is not defined");
+  const auto given = m.get<std::uint32_t>();
+  for (std::uint32_t k = 0; k < given; ++k) {
+    const auto a = m.get<std::uint32_t>(), b = m.get<std::uint32_t>();
+    PairMaterial p;
+    p.restitution = m.get<float>(), p.friction = m.get<float>(), p.rolling_friction = m.get<float>();
+    Cohesion& c = p.cohesion;
+    const auto law = m.get<std::int32_t>();
+    c.surface_tension = m.get<float>(), c.contact_angle = m.get<float>(), c.volume = m.get<float>();
+    c.pull_off_force = m.get<float>(), c.pull_off_per_radius = m.get<float>(), c.rupture_distance = m.get<float>();
+    if (a >= n || b >= n || !table.species[a].defined || !table.species[b].defined)
+      m.fail("pair material (" + std::to_string(a) + ", " + std::to_string(b) + ") of an undefined material");
+    if (law < 0 || law > static_cast<std::int32_t>(CohesionLaw::kAdhesion))
+      m.fail("pair material (" + std::to_string(a) + ", " + std::to_string(b) + ") has cohesion law " +
+             std::to_string(law));
+    c.law = static_cast<CohesionLaw>(law);
+    const float values[] = {p.restitution, p.friction, p.rolling_friction, c.surface_tension, c.contact_angle,
+                            c.volume, c.pull_off_force, c.pull_off_per_radius, c.rupture_distance};
+    if (!std::all_of(std::begin(values), std::end(values), [](float v) { return std::isfinite(v) && v >= 0.0f; }) ||
+        p.restitution > 1.0f)
+      m.fail("pair material (" + std::to_string(a) + ", " + std::to_string(b) + ") holds a value out of range");
+    table.pairs[table.pair_index(a, b)] = table.pairs[table.pair_index(b, a)] = p;
+    table.given[table.pair_index(a, b)] = table.given[table.pair_index(b, a)] = 1;
+  }
+  model.materials = std::move(table);
+  Thermostat& t = model.thermostat;
+  t.on = m.get<std::uint8_t>() != 0;
+  t.temperature = m.get<float>(), t.coupling_time = m.get<float>();
+  if (t.on && !(std::isfinite(t.temperature) && t.temperature >= 0.0f && std::isfinite(t.coupling_time) &&
+                t.coupling_time > 0.0f))
+    m.fail("a thermostat with temperature " + std::to_string(t.temperature) + " and coupling time " +
+           std::to_string(t.coupling_time));
+}
+
 // MODL after the capacity: the settings; returns the number of walls that follow.
-std::uint64_t read_settings(Reader& m, Model& model) {
+std::uint64_t read_settings(Reader& m, std::uint32_t version, Model& model) {
   model.domain_lo = m.vec();
   model.domain_hi = m.vec();
   for (bool& p : model.periodic) p = m.get<std::uint8_t>() != 0;
@@ -373,6 +457,7 @@ std::uint64_t read_settings(Reader& m, Model& model) {
   model.position_iterations = m.get<std::int32_t>();
   model.velocity_iterations = m.get<std::int32_t>();
   model.dt = m.get<float>();
+  if (version >= 5) read_materials(m, model);
   return m.get<std::uint64_t>();
 }
 
@@ -387,6 +472,9 @@ void read_wall(Reader& s, std::uint32_t version, Simulation& sim) {
   const auto root = s.get<std::int64_t>();
   const bool invert = s.get<std::uint8_t>() != 0;
   const float e = s.get<float>(), mu = s.get<float>();
+  const std::int32_t material = version >= 5 ? s.get<std::int32_t>() : -1;
+  if (material != -1 && !sim.model.materials.defined(material))
+    s.fail("wall of material " + std::to_string(material) + ", which is not defined");
   const auto n_nodes = static_cast<std::int64_t>(ints.size() / geom::kNodeInts);
   std::int32_t id;
   try {
@@ -398,6 +486,7 @@ void read_wall(Reader& s, std::uint32_t version, Simulation& sim) {
   const Quat q = s.quat();
   sim.model.set_wall_transform(id, t, q);
   Wall& wall = sim.model.walls[static_cast<std::size_t>(id)];
+  wall.material = material;
   wall.lin_vel = s.vec();
   wall.ang_vel = s.vec();
   wall.center = s.vec();
@@ -435,7 +524,7 @@ std::unique_ptr<Simulation> read_model(Reader& r, std::uint32_t version) {
   const auto capacity = m.get<std::int64_t>();
   if (capacity <= 0) m.fail("capacity " + std::to_string(capacity));
   auto sim = std::make_unique<Simulation>(capacity);
-  const std::uint64_t n_walls = read_settings(m, sim->model);
+  const std::uint64_t n_walls = read_settings(m, version, sim->model);
   std::uint64_t n_outlets = 0;
   if (version >= 4) {
     const auto policy = m.get<std::uint8_t>();
@@ -487,6 +576,13 @@ void read_grains(Reader& g, std::uint32_t version, Simulation& sim) {
     state.ids = g.array<std::int32_t>("user indices");
     check_user_indices(g, state.ids, n);
   }
+  if (version >= 5) {
+    state.material = g.array<std::uint8_t>("material ids");
+    if (!state.material.empty() && state.material.size() != static_cast<std::size_t>(n))
+      g.fail("per-grain arrays of different lengths");
+    for (const std::uint8_t id : state.material)
+      if (!sim.model.materials.defined(id)) g.fail("a grain of material " + std::to_string(id) + ", which is not defined");
+  }
   g.finish();
   const auto un = static_cast<std::size_t>(n);
   if (state.v.size() != un || state.w.size() != un || state.q.size() != un || state.inv_mass.size() != un ||
@@ -498,11 +594,13 @@ void read_grains(Reader& g, std::uint32_t version, Simulation& sim) {
 inline bool finite(Vec3 a) { return std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z); }
 
 // The entries of the WARM section, each checked as a step leaves it: a key that names a
-// grain or a wall part, finite impulses, the normal one >= 0.
-void read_warm_entries(Reader& c, WarmStartMemory& warm, std::uint64_t n_entries, std::int64_t n_grains,
-                       std::int64_t n_parts) {
+// grain or a wall part, finite impulses, the normal one >= 0 unless a bond holds it
+// (version 4 keeps a byte of bond per entry).
+void read_warm_entries(Reader& c, std::uint32_t version, WarmStartMemory& warm, std::uint64_t n_entries,
+                       std::int64_t n_grains, std::int64_t n_parts) {
   warm.size_entries(static_cast<std::size_t>(n_entries));
   warm.rolling.resize(static_cast<std::size_t>(n_entries));
+  warm.bonded.assign(static_cast<std::size_t>(n_entries), 0);
   for (size_t i = 0; i < warm.entries(); ++i) {
     std::int32_t& key = warm.partner[i];
     float& lambda_n = warm.impulse[i].lambda_n;
@@ -511,13 +609,17 @@ void read_warm_entries(Reader& c, WarmStartMemory& warm, std::uint64_t n_entries
     lambda_n = c.get<float>();
     lambda_t = c.vec();
     warm.rolling[i] = c.vec();
+    if (version >= 5) warm.bonded[i] = c.get<std::uint8_t>();
+    if (warm.bonded[i] > 1) c.fail("warm-start entry " + std::to_string(i) + " holds a bond of " + std::to_string(warm.bonded[i]));
     const bool ok = key >= 0 ? key < n_grains : -static_cast<std::int64_t>(key) - 1 < n_parts;
     if (!ok) c.fail("warm-start key " + std::to_string(key) + " names no grain or wall part");
     if (!(std::isfinite(lambda_n) && finite(lambda_t) && finite(warm.rolling[i])))
       c.fail("warm-start entry " + std::to_string(i) + " holds a non-finite impulse");
-    if (lambda_n < 0.0f)
-      c.fail("warm-start entry " + std::to_string(i) + " holds a negative normal impulse " + std::to_string(lambda_n));
+    if (lambda_n < 0.0f && !warm.bonded[i])
+      c.fail("warm-start entry " + std::to_string(i) + " holds a negative normal impulse " + std::to_string(lambda_n) +
+             " without a bond");
   }
+  if (std::all_of(warm.bonded.begin(), warm.bonded.end(), [](std::uint8_t b) { return b == 0; })) warm.bonded.clear();
   // only +0 (what a memory without rolling impulses writes): kept as the empty array,
   // which writes back the same bytes
   const auto plus_zero = [](float v) { return v == 0.0f && !std::signbit(v); };
@@ -540,14 +642,14 @@ void check_warm_rows(const Reader& c, const std::vector<std::int32_t>& start, st
 }
 
 // WARM: the warm-start memory of the grains just read.
-void read_warm_memory(Reader& c, Simulation& sim) {
+void read_warm_memory(Reader& c, std::uint32_t version, Simulation& sim) {
   WarmStartMemory& warm = sim.state.warm;
   warm.dt = c.get<float>();
   if (!(std::isfinite(warm.dt) && warm.dt >= 0.0f))
     c.fail("warm-start time step " + std::to_string(warm.dt) + " is not a finite number >= 0");
   warm.start = c.array<std::int32_t>("warm-start rows");
   const auto n_entries = c.count(32, "warm-start entries");
-  read_warm_entries(c, warm, n_entries, sim.size(), static_cast<std::int64_t>(sim.model.parts.size()));
+  read_warm_entries(c, version, warm, n_entries, sim.size(), static_cast<std::int64_t>(sim.model.parts.size()));
   c.finish();
   check_warm_rows(c, warm.start, static_cast<std::size_t>(sim.size()), n_entries);
 }
@@ -557,10 +659,11 @@ void read_state(Reader& r, std::uint32_t version, Simulation& sim) {
   Reader g = r.section("GRNS");
   read_grains(g, version, sim);
   Reader c = r.section("WARM");
-  read_warm_memory(c, sim);
+  read_warm_memory(c, version, sim);
 }
 
-// DIAG; from version 4 with the escapes' counts and the grains the last step removed.
+// DIAG; from version 4 with the escapes' counts and the grains the last step removed,
+// from version 5 with the last loads per wall and material.
 void read_diagnostics(Reader& r, std::uint32_t version, Simulation& sim) {
   Reader d = r.section("DIAG");
   sim.results.max_overlap = d.get<float>();
@@ -580,6 +683,19 @@ void read_diagnostics(Reader& r, std::uint32_t version, Simulation& sim) {
     for (size_t i = 0; i < k; ++i)
       if (removed.ids[i] < 0 || removed.outlet[i] < -1 || removed.outlet[i] >= n_outlets)
         d.fail("a removed grain of a negative index or of an outlet that does not exist");
+  }
+  if (version >= 5) {
+    const auto materials = d.get<std::int32_t>();
+    const auto n_loads = d.count(48, "loads per wall and material");
+    if (materials < 0 || materials > MaterialTable::kMaxMaterials ||
+        n_loads != static_cast<std::uint64_t>(materials) * sim.model.walls.size())
+      d.fail("loads per wall and material do not match the walls");
+    sim.results.load_materials = materials;
+    sim.results.wall_material_loads.resize(static_cast<std::size_t>(n_loads));
+    for (WallLoad& load : sim.results.wall_material_loads) {
+      for (double& f : load.force) f = d.get<double>();
+      for (double& mo : load.moment) mo = d.get<double>();
+    }
   }
   d.finish();
 }

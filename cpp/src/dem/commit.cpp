@@ -14,6 +14,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "cohesion.h"
 #include "stages.h"
 
 namespace peclet::dem {
@@ -42,11 +43,13 @@ void write_grains(Simulation& sim, const StepContext& ctx) {
   auto& g = s.commit;
   const std::int64_t n = sim.size();
   const bool user_inertia = !state.inv_inertia.empty();
+  const bool materials = !state.material.empty();
   g.q.resize(static_cast<size_t>(n));
   g.inv_mass.resize(static_cast<size_t>(n));
   g.scale.resize(static_cast<size_t>(n));
   g.inv_inertia.resize(user_inertia ? static_cast<size_t>(n) : 0);
   g.ids.resize(static_cast<size_t>(n));
+  g.material.resize(materials ? static_cast<size_t>(n) : 0);
   auto& rank = g.rank;  // rank[old] = new
   rank.resize(static_cast<size_t>(n));
   auto& wall_count = g.wall_count;  // per new index, counted by write_warm_memory
@@ -66,12 +69,13 @@ void write_grains(Simulation& sim, const StepContext& ctx) {
     g.scale[j] = state.scale[i];
     if (user_inertia) g.inv_inertia[j] = state.inv_inertia[i];
     g.ids[j] = state.ids[i];
+    if (materials) g.material[j] = state.material[i];
   });
 }
 
 // Warm-start memory in the new numbering, CSR by grain: every contact is an entry of its
-// grain a, with its partner renumbered and its impulses as its row holds them, oriented
-// for a. The pair list is CSR by the slot of a (contacts.cpp), which is the new
+// grain a, with its partner renumbered, its impulses as its row holds them, oriented for
+// a, and with cohesion its bond (cohesion.h). The pair list is CSR by the slot of a (contacts.cpp), which is the new
 // numbering; a grain's entries are its pairs in list order, then its wall contacts. So
 // the pairs are written in list order, grain by grain, each entry after the one before,
 // reading each contact's impulses, and each grain's first entry is its first pair plus
@@ -101,10 +105,13 @@ void write_warm_memory(Simulation& sim) {
   warm.size_entries(contacts.size());
   const bool rolling = !s.rows.rolling.empty();
   warm.rolling.resize(rolling ? contacts.size() : 0);
+  const bool cohesive = !s.contacts.bond.empty();
+  warm.bonded.resize(cohesive ? contacts.size() : 0);
   const auto write_entry = [&](std::int64_t k, std::int32_t entry, std::int32_t partner) {
     warm.partner[entry] = partner;
     warm.impulse[entry] = s.contacts.impulse[k];
     if (rolling) warm.rolling[entry] = rolling_impulse(s, k);
+    if (cohesive) warm.bonded[entry] = bonded_after(s, k);
   };
   warm.start.resize(static_cast<size_t>(n) + 1);
   parallel_blocks(sim.threads, n, kCommitChunk, [&](std::int64_t task, std::int64_t lo, std::int64_t hi) {
@@ -140,6 +147,8 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   State& state = sim.state;
   sim.results.max_overlap = measure_overlap(sim);
   sim.results.wall_loads.swap(s.wall_loads);
+  sim.results.wall_material_loads.swap(s.wall_material_loads);
+  sim.results.load_materials = s.materials.table ? s.materials.count : 0;
   if (!ctx.dynamics) {
     parallel_for(sim.threads, sim.size(), [&](std::int64_t i) { state.x[i] = s.grains.pos[i].x; });
     return;
@@ -150,6 +159,7 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   state.q.swap(g.q);
   state.inv_mass.swap(g.inv_mass), state.scale.swap(g.scale), state.inv_inertia.swap(g.inv_inertia);
   state.ids.swap(g.ids);
+  state.material.swap(g.material);
   state.warm.dt = ctx.dt;
   state.time += ctx.dt;
   sim.stats.steps += 1;
@@ -164,13 +174,15 @@ ContactReport Simulation::last_contacts() const {
   const auto& contacts = s.contacts.list;
   const auto& rank = s.commit.rank;  // contacts hold last step's storage indices (-1: removed)
   const auto n_pairs = s.contacts.n_pairs;
+  const bool cohesive = !s.contacts.bond.empty();
   for (std::int64_t k = 0; k < static_cast<std::int64_t>(contacts.size()); ++k) {
     const ContactPoint& c = contacts[k];
     const WarmStart& impulse = s.contacts.impulse[k];
     const Vec3 rolling = rolling_impulse(s, k);
     const Vec3& t = impulse.lambda_t;
+    const bool bonded = cohesive && bonded_after(s, k);
     if (impulse.lambda_n == 0.0f && t.x == 0.0f && t.y == 0.0f && t.z == 0.0f && rolling.x == 0.0f &&
-        rolling.y == 0.0f && rolling.z == 0.0f)
+        rolling.y == 0.0f && rolling.z == 0.0f && !bonded)
       continue;  // a speculative contact that stayed apart
     const std::int32_t a = rank[c.a];
     const bool pair = k < n_pairs;
@@ -185,6 +197,7 @@ ContactReport Simulation::last_contacts() const {
     r.force_n.push_back(inv_dt * impulse.lambda_n);
     r.force_t.push_back(inv_dt * t);
     r.torque_r.push_back(inv_dt * rolling);
+    r.bonded.push_back(bonded);
   }
   return r;
 }

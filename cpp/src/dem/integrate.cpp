@@ -2,8 +2,9 @@
 // Time integration: the explicit half of the step around the contact solve.
 //
 // predict_velocities() copies the state into the solver's per-grain records and adds
-// gravity (v* = v + g dt) to every grain with mass; a grain of zero inverse mass is
-// kinematic: it keeps the velocity the user gave it. The solved velocities then move the
+// gravity (v* = v + g dt) to every grain with mass, after the thermostat's rescaling if
+// one is on (thermostat.cpp); a grain of zero inverse mass is kinematic: it keeps the
+// velocity the user gave it. The solved velocities then move the
 // grains (x' = x + v dt, symplectic Euler) and turn their orientations (commit_step,
 // commit.cpp), and the position pass corrects x' without touching v, so overlap removal
 // never creates kinetic energy.
@@ -23,6 +24,7 @@ void predict_velocities(Simulation& sim, const StepContext& ctx) {
   const bool user_inertia = !state.inv_inertia.empty();
   const Vec3 dv = ctx.dynamics ? ctx.dt * sim.model.gravity : Vec3{};
   const float base = sim.model.base_radius * sim.model.global_scale;
+  const ThermostatScale heat = thermostat_scale(sim, ctx);  // thermostat.cpp
   parallel_for(sim.threads, n, [&](std::int64_t i) {
     const float r = base * state.scale[i];
     const float im = state.inv_mass[i];
@@ -30,7 +32,8 @@ void predict_velocities(Simulation& sim, const StepContext& ctx) {
     b.inv_mass = im;
     // a uniform solid sphere of the grain's actual radius: I = (2/5) m r^2
     b.inv_inertia = user_inertia ? state.inv_inertia[i] : 2.5f * im / (r * r);
-    b.v = im > 0.0f ? state.v[i] + dv : state.v[i];
+    const Vec3 v = heat.on && im > 0.0f ? heat.mean + heat.factor * (state.v[i] - heat.mean) : state.v[i];
+    b.v = im > 0.0f ? v + dv : v;
     b.w = state.w[i];
     grains.pos[i] = {state.x[i], r};
     grains.radius[i] = r;

@@ -115,6 +115,13 @@ struct alignas(32) ImpactBlock {
   float vtx[kLanes], vty[kLanes], vtz[kLanes];  // tangential relative velocity before the solve
 };
 
+// A cohesive contact's bounds, in the same blocks, only in a simulation with cohesion
+// (cohesion.h): 64 bytes a block that a simulation without it does not keep.
+struct alignas(32) CohesionBlock {
+  float lo[kLanes];   // the lowest normal impulse: -F dt while bonded, else 0
+  float adh[kLanes];  // what the bond adds to the load of the friction cones: F dt while touching, else 0
+};
+
 // Per row, in sweep order, only with rolling resistance (mu_r > 0): 16 bytes a row that a
 // simulation without it does not keep.
 struct RowRolling {
@@ -141,6 +148,19 @@ struct PartnerGroup {
 };
 
 struct Scratch {
+  // This step's materials (materials.cpp): the pair table as the row build reads it.
+  struct Materials {
+    bool table = false;     // grains or walls of materials of their own: each row looks its pair up
+    bool cohesive = false;  // a pair of the table has cohesion
+    bool rolling = false;   // a pair of the table has rolling resistance
+    int count = 1;          // material ids
+    // every pair resolved (count^2, symmetric) with the table, else the one pair (0, 0)
+    std::vector<PairMaterial> pairs;
+    // per material, with cohesion: how far beyond its surface a grain of it must find its
+    // partners for every bond it may hold to be a contact (contacts.cpp, walls.cpp)
+    std::vector<float> reach;
+  } materials;
+
   // The solvers' copies of the grains by storage index (predict_velocities), moved by the
   // passes and written to the state by commit_step. The row build appends to body a
   // virtual body per wall contact and a dummy per slab, and to pos a dummy slot per slab.
@@ -175,6 +195,7 @@ struct Scratch {
     // velocity pass, this step's (velocity_solver.cpp)
     std::vector<WarmStart> impulse;
     std::vector<std::int32_t> warm_entry;  // each contact's entry in the warm-start memory, or -1
+    std::vector<std::uint8_t> bond;        // with cohesion, each contact's Bond (cohesion.h)
   } contacts;
 
   // The wall search's blocks of grains (walls.cpp): per block the largest cutoff and the
@@ -217,6 +238,8 @@ struct Scratch {
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
     std::vector<RowRolling> rolling;       // empty without rolling resistance
+    std::vector<float> rolling_mu;         // per row, with rolling resistance and a table: its mu_r
+    std::vector<CohesionBlock> cohesion;   // empty without cohesion
     std::vector<PositionBlock> positions;
     std::vector<std::int32_t> contact_row;  // the row of each contact, for rolling resistance
   } rows;
@@ -227,10 +250,13 @@ struct Scratch {
     std::vector<std::int32_t> rows, slab_rows;
     std::vector<RowBlock> blocks;
     std::vector<ImpactBlock> impacts;
+    std::vector<CohesionBlock> cohesion;  // empty without cohesion
     std::vector<std::vector<std::int32_t>> colliding, packed;
   } restitution;
 
-  std::vector<WallLoad> wall_loads;  // accumulate_wall_loads', which commit_step publishes
+  // accumulate_wall_loads', which commit_step publishes: per wall, and with a table per
+  // wall and material of the grains
+  std::vector<WallLoad> wall_loads, wall_material_loads;
 
   // What remove_leaving_grains reads (outlets.cpp): how many grains check_state let leave
   // the domain (to be removed, or taken by an outlet that reaches past it), and per block
@@ -248,6 +274,7 @@ struct Scratch {
     std::vector<Quat> q;
     std::vector<float> inv_mass, scale, inv_inertia;
     std::vector<std::int32_t> ids;
+    std::vector<std::uint8_t> material;
   } commit;
 };
 

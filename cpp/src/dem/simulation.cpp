@@ -83,6 +83,7 @@ void Simulation::resize(std::int64_t n) {
   state.inv_mass.assign(un, 1.0f);
   state.scale.assign(un, 1.0f);
   state.inv_inertia.clear();
+  state.material.clear();
   state.ids.resize(un);
   for (size_t i = 0; i < un; ++i) state.ids[i] = static_cast<std::int32_t>(i);
   forget_warm_starts();
@@ -90,7 +91,7 @@ void Simulation::resize(std::int64_t n) {
 }
 
 void Simulation::append_grains(std::int64_t k, const float* x3, const float* v3, const float* w3,
-                               const float* scales, const float* inv_masses) {
+                               const float* scales, const float* inv_masses, const std::uint8_t* materials) {
   const std::int64_t n = size();
   if (k < 0) throw InputError("a negative number of grains to add: " + std::to_string(k));
   require_capacity(n + k);
@@ -105,6 +106,11 @@ void Simulation::append_grains(std::int64_t k, const float* x3, const float* v3,
     state.scale[i] = scales[a];
     state.inv_mass[i] = inv_masses[a];
     state.ids[i] = static_cast<std::int32_t>(i);
+  }
+  const bool any_material = materials && std::any_of(materials, materials + k, [](std::uint8_t id) { return id != 0; });
+  if (any_material || !state.material.empty()) {  // material 0 for the others if they kept none
+    state.material.resize(m, 0);
+    if (materials) std::copy(materials, materials + k, state.material.begin() + n);
   }
   if (!state.inv_inertia.empty()) {  // explicit values for the others: solid spheres for these
     state.inv_inertia.resize(m);
@@ -131,6 +137,7 @@ std::vector<std::int32_t> Simulation::remove_grains(const std::uint8_t* gone) {
   std::vector<std::int32_t> start(static_cast<size_t>(kept) + 1, 0), partner;
   std::vector<WarmStart> impulse;
   std::vector<Vec3> rolling;
+  std::vector<std::uint8_t> bonded;
   for (size_t i = 0; i < n; ++i) {
     if (slot[i] < 0) continue;
     start[static_cast<size_t>(slot[i])] = static_cast<std::int32_t>(partner.size());
@@ -140,6 +147,7 @@ std::vector<std::int32_t> Simulation::remove_grains(const std::uint8_t* gone) {
       partner.push_back(p);
       impulse.push_back(warm.impulse[e]);
       if (!warm.rolling.empty()) rolling.push_back(warm.rolling[e]);
+      if (!warm.bonded.empty()) bonded.push_back(warm.bonded[e]);
     }
   }
   start.back() = static_cast<std::int32_t>(partner.size());
@@ -148,6 +156,7 @@ std::vector<std::int32_t> Simulation::remove_grains(const std::uint8_t* gone) {
   std::copy(partner.begin(), partner.end(), warm.partner.begin());
   warm.impulse = std::move(impulse);
   warm.rolling = std::move(rolling);
+  warm.bonded = std::move(bonded);
   const auto compact = [&](auto& a) {
     if (a.empty()) return;
     for (size_t i = 0; i < n; ++i)
@@ -155,12 +164,22 @@ std::vector<std::int32_t> Simulation::remove_grains(const std::uint8_t* gone) {
     a.resize(static_cast<size_t>(kept));
   };
   compact(state.x), compact(state.v), compact(state.w), compact(state.q);
-  compact(state.inv_mass), compact(state.scale), compact(state.inv_inertia);
+  compact(state.inv_mass), compact(state.scale), compact(state.inv_inertia), compact(state.material);
   for (size_t i = 0; i < n; ++i)
     if (slot[i] >= 0) state.ids[static_cast<size_t>(slot[i])] = user[static_cast<size_t>(state.ids[i])];
   state.ids.resize(static_cast<size_t>(kept));
   contacts_committed = false;
   return slot;
+}
+
+void Simulation::set_materials(const std::uint8_t* user_ids) {
+  const size_t n = state.x.size();
+  if (std::all_of(user_ids, user_ids + n, [](std::uint8_t id) { return id == 0; })) {
+    state.material.clear();  // every grain material 0: the uniform arithmetic (materials.cpp)
+    return;
+  }
+  state.material.resize(n);
+  for (size_t i = 0; i < n; ++i) state.material[i] = user_ids[state.ids[i]];
 }
 
 std::int32_t Simulation::add_wall(const std::int32_t* ints, const float* reals, std::int64_t n_nodes,

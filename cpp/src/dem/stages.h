@@ -11,12 +11,18 @@
 
 namespace peclet::dem {
 
+// Slow contacts with gaps below this fraction of the summed radii are resting: the
+// velocity pass treats them as touching (velocity_solver.cpp, "Resting gaps"), and a
+// cohesive bond forms at them (cohesion.h).
+constexpr float kRestingSlop = 0.001f;
+
 struct StepContext {
   float dt;
   bool dynamics;  // false for dt == 0: a relaxation step
   float rest_threshold;  // below this approach speed a contact is resting: no restitution
 };
 
+void resolve_materials(Simulation& sim, const StepContext& ctx);       // materials.cpp
 void predict_velocities(Simulation& sim, const StepContext& ctx);      // integrate.cpp
 void build_cell_grid(Simulation& sim, const StepContext& ctx);         // broad_phase.cpp
 void find_particle_contacts(Simulation& sim, const StepContext& ctx);  // contacts.cpp
@@ -35,6 +41,14 @@ void remove_leaving_grains(Simulation& sim, const StepContext& ctx);   // outlet
 void partition_slabs(Simulation& sim);        // partition.cpp, from build_cell_grid
 void bin_wall_blocks(Simulation& sim);        // walls.cpp, from build_cell_grid
 float measure_overlap(const Simulation& sim);  // position_solver.cpp, from commit_step
+// thermostat.cpp, from predict_velocities: the factor and mean velocity of this step's
+// rescaling of the grains' velocities (factor 1 with the thermostat off)
+struct ThermostatScale {
+  bool on = false;
+  Vec3 mean;
+  float factor = 1.0f;
+};
+ThermostatScale thermostat_scale(const Simulation& sim, const StepContext& ctx);
 
 // Whether last step's impulses warm-start this step: a dynamic step after a dynamic step
 // whose memory is in this numbering (match_warm_starts fills the contacts' impulses with

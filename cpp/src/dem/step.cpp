@@ -3,7 +3,8 @@
 //
 // peclet's solver is position-based DEM with one substep per step(dt):
 //
-//   predict_velocities     v* = v + g dt                                (integrate.cpp)
+//   resolve_materials      the pair table as the rows read it           (materials.cpp)
+//   predict_velocities     v* = v + g dt, the thermostat's rescaling    (integrate.cpp)
 //   build_cell_grid        counting sort of grains into cells, and      (broad_phase.cpp)
 //                          beside it their wall-search blocks           (walls.cpp)
 //   find_particle_contacts grain pairs within the margin, canonical     (contacts.cpp)
@@ -47,6 +48,7 @@ struct StageTimer {
 
 void run_stages(Simulation& sim, const StepContext& ctx) {
   StageTimer timer{sim.stats};
+  resolve_materials(sim, ctx);
   predict_velocities(sim, ctx);
   timer.lap(kStagePredict);
   build_cell_grid(sim, ctx);

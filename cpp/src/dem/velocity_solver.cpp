@@ -59,6 +59,14 @@
 // leave its own rule (a tangential impulse whose square underflows escapes the zero
 // disc, a huge spin overflows to NaN): there the skip keeps what the rule says.
 //
+// Materials. A uniform simulation (one material, walls with their own coefficients:
+// materials.cpp) splats its one pair's friction and restitution over a block, as the
+// build did before there were materials; with a table, the lanes look their pairs up
+// after (mend_material_lanes), so the uniform arithmetic is untouched. Cohesion lowers
+// a bonded row's normal bound below zero and widens its friction cones (cohesion.h); its
+// kernels are compiled apart (template <bool Cohesive>), so a simulation without it runs
+// the kernels it always ran.
+//
 // Lanes. Rows come in blocks of kLanes = 8 that share no grain (partition.cpp), and each
 // kernel below solves a whole block at once, one row per F8 lane (core/simd.h): the
 // grains of the eight rows are gathered into lanes, updated, and scattered back. Because
@@ -70,6 +78,7 @@
 
 #include "peclet/core/simd.h"
 #include "bits.h"
+#include "cohesion.h"
 #include "pack_blocks.h"
 #include "slab_schedule.h"
 #include "stages.h"
@@ -77,9 +86,6 @@
 namespace peclet::dem {
 
 namespace {
-
-// Slow contacts with gaps below this fraction of the summed radii are resting (see the essay).
-constexpr float kRestingSlop = 0.001f;
 
 // What a padding lane of the row build reads as its contact and its warm start: zeros.
 constexpr ContactPoint kNoContact{0, 0, Vec3{}, 0.0f, 0.0f, 0.0f};
@@ -169,6 +175,8 @@ inline void store_v8(float* x, float* y, float* z, V8 v) {
 struct RowBuild {
   Scratch& s;
   const Model& model;
+  const Scratch::Materials& mats;
+  const std::vector<std::uint8_t>& material;  // the grains' (State::material)
   const WarmStartMemory& memory;
   std::int64_t n;            // grains: the first virtual body of a wall contact
   std::int64_t first_wall;   // the first wall contact
@@ -193,6 +201,7 @@ struct BlockLanes {
 // slots zeroed.
 void size_rows(Simulation& sim, bool rolling) {
   Scratch& s = sim.scratch();
+  const auto& mats = s.materials;
   const std::int64_t n = sim.size();
   const auto n_contacts = s.contacts.list.size();
   const std::int64_t first_dummy = n + static_cast<std::int64_t>(n_contacts) - s.contacts.n_pairs;
@@ -204,6 +213,9 @@ void size_rows(Simulation& sim, bool rolling) {
   s.rows.impacts.resize(s.rows.blocks.size());
   s.rows.contact_row.resize(rolling ? n_contacts : 0);
   s.rows.rolling.resize(rolling ? static_cast<size_t>(n_rows) : 0);
+  s.rows.rolling_mu.resize(rolling && mats.table ? static_cast<size_t>(n_rows) : 0);
+  s.rows.cohesion.resize(mats.cohesive ? s.rows.blocks.size() : 0);
+  s.contacts.bond.resize(mats.cohesive ? n_contacts : 0);
   s.rows.positions.resize(s.rows.blocks.size());
   s.grains.pos.resize(static_cast<size_t>(n) + n_slabs);  // a dummy slot per slab
   std::fill(s.grains.pos.begin() + n, s.grains.pos.end(), PointRadius{});
@@ -237,7 +249,7 @@ PECLET_FORCE_INLINE BlockLanes lanes_of_block(const RowBuild& build, std::int64_
 // The contacts' fields in lanes (the padding's are zeros), stored as grain pairs on every
 // lane; the wall and padding lanes are mended after (a branch per lane on the kind of
 // contact would wait for the contact's load).
-PECLET_FORCE_INLINE void store_pair_rows(const F8 field[kContactFields], const Material& mat, RowBlock& B,
+PECLET_FORCE_INLINE void store_pair_rows(const F8 field[kContactFields], const PairMaterial& mat, RowBlock& B,
                                          ImpactBlock& I, PositionBlock& P) {
   store8(reinterpret_cast<float*>(B.a), field[kContactA]);
   store8(reinterpret_cast<float*>(P.a), field[kContactA]);
@@ -294,11 +306,72 @@ PECLET_FORCE_INLINE void mend_padding_lanes(const RowBuild& build, unsigned padd
   }
 }
 
+inline int material_of(const RowBuild& build, std::int32_t grain) {
+  return build.material.empty() ? 0 : build.material[static_cast<size_t>(grain)];
+}
+
+// With a table: contact c's pair material, its grains' or, for a wall of a material, its
+// grain's and its wall's; null for a wall that keeps coefficients of its own.
+inline const PairMaterial* pair_of(const RowBuild& build, const ContactPoint& c) {
+  const auto& mats = build.mats;
+  const size_t first = static_cast<size_t>(material_of(build, c.a)) * static_cast<size_t>(mats.count);
+  if (c.b >= 0) return &mats.pairs[first + static_cast<size_t>(material_of(build, c.b))];
+  const std::int32_t wall_material =
+      build.model.walls[static_cast<size_t>(build.model.parts[static_cast<size_t>(-1 - c.b)].wall)].material;
+  return wall_material >= 0 ? &mats.pairs[first + static_cast<size_t>(wall_material)] : nullptr;
+}
+
+// With a table, each lane's friction and restitution from its pair (a wall of its own
+// coefficients keeps what mend_wall_lanes gave it), and its rolling friction: its pair's,
+// or for such a wall its grain's own material's.
+PECLET_FORCE_INLINE void mend_material_lanes(const RowBuild& build, const BlockLanes& lanes, std::int64_t blk,
+                                             RowBlock& B, ImpactBlock& I) {
+  Scratch& s = build.s;
+  for (unsigned m = ~lanes.padding & ((1u << kLanes) - 1); m != 0; m &= m - 1) {
+    const int l = lowest_set_bit(m);
+    const ContactPoint& c = s.contacts.list[lanes.contact[l]];
+    const PairMaterial* pair = pair_of(build, c);
+    if (pair) {
+      B.mu[l] = pair->friction;
+      I.e[l] = pair->restitution;
+    }
+    if (build.rolling) {
+      const int own = material_of(build, c.a);
+      const PairMaterial& rolling = pair ? *pair : build.mats.pairs[static_cast<size_t>(own) * build.mats.count + own];
+      s.rows.rolling_mu[static_cast<size_t>(blk * kLanes + l)] = rolling.rolling_friction;
+    }
+  }
+}
+
+// With cohesion, each lane's bounds and each contact's bond (cohesion.h): the law of its
+// pair (uniform: grain pairs only), and its bond of the last step from the memory.
+PECLET_FORCE_INLINE void cohesion_lanes(const RowBuild& build, const BlockLanes& lanes, std::int64_t blk) {
+  Scratch& s = build.s;
+  CohesionBlock& C = s.rows.cohesion[static_cast<size_t>(blk)];
+  for (int l = 0; l < kLanes; ++l) {
+    const std::int32_t k = lanes.contact[l];
+    ContactCohesion cc;
+    if (k >= 0) {
+      const ContactPoint& c = s.contacts.list[k];
+      const PairMaterial* pair = build.mats.table ? pair_of(build, c) : c.b >= 0 ? &build.mats.pairs[0] : nullptr;
+      if (pair) {
+        const std::int32_t entry = build.warm ? s.contacts.warm_entry[k] : -1;
+        cc = contact_cohesion(pair->cohesion, c, entry >= 0 && build.memory.bonded_at(entry), build.dt);
+      }
+      s.contacts.bond[static_cast<size_t>(k)] = cc.bond;
+    }
+    C.lo[l] = cc.lo;
+    C.adh[l] = cc.adh;
+  }
+}
+
 // Each lane's rolling warm start: the memory's rolling impulse, oriented for a, in this
-// step's tangent plane, rescaled, inside the rolling cone of the rescaled normal impulse.
+// step's tangent plane, rescaled, inside the rolling cone of the rescaled normal impulse
+// (with cohesion, of its load: the impulse and the bond's adh, at least the bond's bound).
+template <bool Cohesive>
 PECLET_FORCE_INLINE void rolling_warm_starts(const RowBuild& build, const BlockLanes& lanes, std::int64_t blk) {
   Scratch& s = build.s;
-  const float mu_r = build.model.material.rolling_friction;
+  const float single_mu_r = build.mats.pairs[0].rolling_friction;
   for (int l = 0; l < kLanes; ++l) {
     const std::int64_t row = blk * kLanes + l;
     const std::int32_t k = lanes.contact[l];
@@ -306,7 +379,12 @@ PECLET_FORCE_INLINE void rolling_warm_starts(const RowBuild& build, const BlockL
     const std::int32_t entry = build.warm && k >= 0 ? s.contacts.warm_entry[k] : -1;
     if (entry >= 0) {
       const ContactPoint& c = s.contacts.list[k];
-      const float ln = build.warm_scale * s.contacts.impulse[k].lambda_n;
+      const float mu_r = build.mats.table ? s.rows.rolling_mu[static_cast<size_t>(row)] : single_mu_r;
+      float ln = build.warm_scale * s.contacts.impulse[k].lambda_n;
+      if constexpr (Cohesive) {
+        const CohesionBlock& C = s.rows.cohesion[static_cast<size_t>(blk)];
+        ln = std::max(std::max(ln, C.lo[l]) + C.adh[l], 0.0f);
+      }
       const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
       // kept for a when the entry's partner is b, else for b
       const float orient = build.memory.partner[entry] == c.b ? 1.0f : -1.0f;
@@ -318,15 +396,23 @@ PECLET_FORCE_INLINE void rolling_warm_starts(const RowBuild& build, const BlockL
 }
 
 // What needs the lanes' grains: the warm start's impulses (the tangential one in this
-// step's tangent plane, scaled, inside the friction cone), the effective masses, the
-// pre-solve relative velocity and the bias.
+// step's tangent plane, scaled, inside the friction cone; with cohesion the normal one no
+// lower than the bond's bound, the cone on its load), the effective masses, the pre-solve
+// relative velocity and the bias.
+template <bool Cohesive>
 PECLET_FORCE_INLINE void solve_inputs(const RowBuild& build, const BlockLanes& lanes, const F8 field[kContactFields],
                                       std::int64_t blk, RowBlock& B, ImpactBlock& I, PositionBlock& P) {
   const F8 zero = splat8(0.0f);
   // the warm starts in lanes (zeros: none, or cold)
   F8 impulse[kWarmStartFields];
   transpose8x4(lanes.warm_start, impulse);
-  const F8 scale = splat8(build.warm_scale), lambda_n = scale * impulse[kWarmLambdaN];
+  const F8 scale = splat8(build.warm_scale);
+  F8 lambda_n = scale * impulse[kWarmLambdaN], load = lambda_n;
+  if constexpr (Cohesive) {
+    const CohesionBlock& C = build.s.rows.cohesion[static_cast<size_t>(blk)];
+    lambda_n = max8(lambda_n, load8(C.lo));
+    load = max8(lambda_n + load8(C.adh), zero);
+  }
   store8(B.lambda_n, lambda_n);
   // the lanes' grains (a wall's virtual body and the padding's dummy have no mass)
   const LaneBodies L(build.s, B);
@@ -335,7 +421,7 @@ PECLET_FORCE_INLINE void solve_inputs(const RowBuild& build, const BlockLanes& l
   // clamp_length on eight lanes; no warm start gives +0 on every lane, as the scale would
   const V8 kept{impulse[kWarmLambdaTx], impulse[kWarmLambdaTy], impulse[kWarmLambdaTz]};
   V8 lt = scale * (kept - dot(kept, nrm) * nrm);
-  const F8 limit = load8(B.mu) * lambda_n, l2 = dot(lt, lt), len = sqrt8(l2);
+  const F8 limit = load8(B.mu) * load, l2 = dot(lt, lt), len = sqrt8(l2);
   lt = select8(l2 > limit * limit, select8(len > zero, (limit / len) * lt, V8{zero, zero, zero}), lt);
   store_v8(B.ltx, B.lty, B.ltz, lt);
   const F8 im = L.am + L.bm;
@@ -362,6 +448,7 @@ PECLET_FORCE_INLINE void solve_inputs(const RowBuild& build, const BlockLanes& l
 
 // Block `blk` of the slab at sweep position `slab`, which names its dummy body and
 // position slot.
+template <bool Cohesive>
 PECLET_FORCE_INLINE void build_block(const RowBuild& build, std::int64_t blk, int slab) {
   RowBlock& B = build.s.rows.blocks[blk];
   ImpactBlock& I = build.s.rows.impacts[blk];
@@ -369,21 +456,25 @@ PECLET_FORCE_INLINE void build_block(const RowBuild& build, std::int64_t blk, in
   const BlockLanes lanes = lanes_of_block(build, blk, slab);
   F8 field[kContactFields];
   transpose8(lanes.fields, field);
-  store_pair_rows(field, build.model.material, B, I, P);
+  store_pair_rows(field, build.mats.pairs[0], B, I, P);
   mend_wall_lanes(build, lanes, slab, B, I, P);
   mend_padding_lanes(build, lanes.padding, slab, B, I, P);
-  if (build.rolling) rolling_warm_starts(build, lanes, blk);
-  solve_inputs(build, lanes, field, blk, B, I, P);
+  if (build.mats.table) mend_material_lanes(build, lanes, blk, B, I);
+  if constexpr (Cohesive) cohesion_lanes(build, lanes, blk);
+  if (build.rolling) rolling_warm_starts<Cohesive>(build, lanes, blk);
+  solve_inputs<Cohesive>(build, lanes, field, blk, B, I, P);
 }
 
 void build_rows(Simulation& sim, const StepContext& ctx) {
-  const bool rolling = sim.model.material.rolling_friction > 0.0f;
-  size_rows(sim, rolling);
   Scratch& s = sim.scratch();
+  const bool rolling = s.materials.rolling;
+  size_rows(sim, rolling);
   const bool warm = warm_starts_apply(sim, ctx);  // matched to the contacts (warm_starts.cpp)
   const std::int64_t n = sim.size();
   const RowBuild build{s,
                     sim.model,
+                    s.materials,
+                    sim.state.material,
                     sim.state.warm,
                     n,
                     s.contacts.n_pairs,
@@ -396,10 +487,14 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
                     ctx.rest_threshold};
   // slab by slab, each on the thread that sweeps it
   const auto& slab_rows = s.partition.slab_rows;
-  for_each_slab(sim, [&](int slab) {
-    for (std::int64_t blk = slab_rows[slab] / kLanes; blk < slab_rows[slab + 1] / kLanes; ++blk)
-      build_block(build, blk, slab);
-  });
+  const auto build_slabs = [&](auto cohesive) {
+    for_each_slab(sim, [&](int slab) {
+      for (std::int64_t blk = slab_rows[slab] / kLanes; blk < slab_rows[slab + 1] / kLanes; ++blk)
+        build_block<decltype(cohesive)::value>(build, blk, slab);
+    });
+  };
+  if (s.materials.cohesive) build_slabs(std::true_type{});
+  else build_slabs(std::false_type{});
 }
 
 // Moves the tangential impulses of lanes `on` toward the target tangential velocity,
@@ -431,9 +526,26 @@ inline M8 carries_nothing(const RowBlock& B, F8 lambda_n) {
          (abs8(load8(B.ltz)) <= zero);
 }
 
-// One projected Gauss-Seidel update of a block's rows. Returns whether a row changed its
-// relative velocity by more than tol. This is the inner loop of the solver.
-inline bool relax_block(Scratch& s, RowBlock& B, F8 tol) {
+// The load of the friction cones: the normal impulse, and with cohesion the bond's adh
+// (cohesion.h).
+template <bool Cohesive>
+PECLET_FORCE_INLINE F8 cone_load(F8 ln, const CohesionBlock* C) {
+  if constexpr (Cohesive) return max8(ln + load8(C->adh), splat8(0.0f));
+  else return ln;
+}
+
+// The lowest normal impulse: 0, or with cohesion the bond's bound.
+template <bool Cohesive>
+PECLET_FORCE_INLINE F8 normal_bound(const CohesionBlock* C) {
+  if constexpr (Cohesive) return load8(C->lo);
+  else return splat8(0.0f);
+}
+
+// One projected Gauss-Seidel update of a block's rows (C: its bonds' bounds, with
+// cohesion). Returns whether a row changed its relative velocity by more than tol. This
+// is the inner loop of the solver.
+template <bool Cohesive>
+inline bool relax_block(Scratch& s, RowBlock& B, const CohesionBlock* C, F8 tol) {
   const F8 mass_n = load8(B.mass_n), lambda_n = load8(B.lambda_n), zero = splat8(0.0f);
   const bool unloaded = all8(carries_nothing(B, lambda_n));
   LaneBodies L(s, B);
@@ -443,15 +555,18 @@ inline bool relax_block(Scratch& s, RowBlock& B, F8 tol) {
   V8 vr = L.relative_velocity(n, ra, rb);
   // normal
   const F8 pushed = lambda_n + mass_n * (load8(B.bias) - dot(vr, n));
-  if (unloaded && all8(pushed <= zero)) return false;  // rows at rest and still apart: see "Idle rows"
-  const F8 ln = max8(pushed, zero);
+  const F8 lo = normal_bound<Cohesive>(C);
+  // rows at rest and still apart, none bonded: see "Idle rows"
+  if (unloaded && all8((pushed <= zero) & (lo >= zero))) return false;
+  const F8 ln = max8(pushed, lo);
   const F8 dn = ln - lambda_n;
   store8(B.lambda_n, ln);
   vr += L.push_normal(n, dn);
   const M8 moved = live & (abs8(dn) > tol * mass_n);
   // Coulomb friction on the surface velocity
   const F8 mu = load8(B.mu);
-  const M8 slid = relax_tangential(B, L, n, ra, rb, vr, V8{zero, zero, zero}, mu * ln, live & (mu > zero), tol);
+  const M8 slid = relax_tangential(B, L, n, ra, rb, vr, V8{zero, zero, zero}, mu * cone_load<Cohesive>(ln, C),
+                                   live & (mu > zero), tol);
   L.store();
   return any8(moved | slid);
 }
@@ -462,7 +577,9 @@ inline bool relax_block(Scratch& s, RowBlock& B, F8 tol) {
 // sliding impact gets its full mu (1 + e) m v_n of friction. Iterated like the relax
 // sweeps: one sweep over simultaneous impacts can leave a pair separating faster than
 // it came in, and the iteration converges to the energy-consistent answer.
-inline bool restitute_block(Scratch& s, RowBlock& B, const ImpactBlock& I, F8 threshold, F8 beta, F8 tol) {
+template <bool Cohesive>
+inline bool restitute_block(Scratch& s, RowBlock& B, const ImpactBlock& I, const CohesionBlock* C, F8 threshold,
+                            F8 beta, F8 tol) {
   const F8 mass_n = load8(B.mass_n), lambda_n = load8(B.lambda_n), vn0 = load8(B.vn0), zero = splat8(0.0f);
   const M8 colliding = (mass_n > zero) & (lambda_n > zero) & (vn0 < zero - threshold);
   if (!any8(colliding)) return false;
@@ -471,14 +588,16 @@ inline bool restitute_block(Scratch& s, RowBlock& B, const ImpactBlock& I, F8 th
   const F8 ra = load8(B.ra), rb = load8(B.rb), e = load8(I.e);
   V8 vr = L.relative_velocity(n, ra, rb);
   const M8 bounce = colliding & (e > zero);
-  const F8 ln = select8(bounce, max8(lambda_n + mass_n * ((zero - e) * vn0 - dot(vr, n)), zero), lambda_n);
+  const F8 ln =
+      select8(bounce, max8(lambda_n + mass_n * ((zero - e) * vn0 - dot(vr, n)), normal_bound<Cohesive>(C)), lambda_n);
   const F8 dn = ln - lambda_n;
   store8(B.lambda_n, ln);
   vr += L.push_normal(n, dn);
   const M8 moved = bounce & (abs8(dn) > tol * mass_n);
   const F8 mu = load8(B.mu);
   const V8 target = (zero - beta) * load_v8(I.vtx, I.vty, I.vtz);
-  const M8 slid = relax_tangential(B, L, n, ra, rb, vr, target, mu * ln, colliding & (mu > zero), tol);
+  const M8 slid =
+      relax_tangential(B, L, n, ra, rb, vr, target, mu * cone_load<Cohesive>(ln, C), colliding & (mu > zero), tol);
   L.store();
   return any8(moved | slid);
 }
@@ -498,8 +617,9 @@ inline void warm_start_block(Scratch& s, RowBlock& B) {
 }
 
 // Rolling resistance of one row: an angular impulse against the relative rolling rate,
-// bounded by mu_r r_eff lambda_n. Runs after the block's lanes (its rows are independent).
-inline void relax_rolling(Scratch& s, const RowBlock& B, int l, RowRolling& x, float mu_r) {
+// bounded by mu_r r_eff times its load (the normal impulse; with cohesion, cone_load's).
+// Runs after the block's lanes (its rows are independent).
+inline void relax_rolling(Scratch& s, const RowBlock& B, int l, RowRolling& x, float mu_r, float load) {
   if (!(x.mass_r > 0.0f)) return;
   BodyState& A = s.grains.body[B.a[l]];
   BodyState& Bb = s.grains.body[B.b[l]];
@@ -507,7 +627,7 @@ inline void relax_rolling(Scratch& s, const RowBlock& B, int l, RowRolling& x, f
   const float ra = B.ra[l], rb = B.rb[l];
   const Vec3 wr = tangential(A.w - Bb.w, n);
   const float r_eff = rb > 0.0f ? ra * rb / (ra + rb) : ra;
-  const Vec3 lr = clamp_length(x.lambda_r - x.mass_r * wr, mu_r * r_eff * B.lambda_n[l]);
+  const Vec3 lr = clamp_length(x.lambda_r - x.mass_r * wr, mu_r * r_eff * load);
   const Vec3 d = lr - x.lambda_r;
   x.lambda_r = lr;
   A.w += A.inv_inertia * d;
@@ -559,6 +679,8 @@ void gather_impacts(Simulation& sim, const StepContext& ctx) {
   const std::int64_t first_dummy = n + static_cast<std::int64_t>(s.contacts.list.size()) - s.contacts.n_pairs;
   restitution.blocks.resize(restitution.rows.size() / kLanes);
   restitution.impacts.resize(restitution.blocks.size());
+  const bool cohesive = !s.rows.cohesion.empty();
+  restitution.cohesion.resize(cohesive ? restitution.blocks.size() : 0);
   const auto copy_block = [&](std::int64_t blk, std::int32_t slab) {
     RowBlock& C = restitution.blocks[blk];
     ImpactBlock& J = restitution.impacts[blk];
@@ -569,6 +691,7 @@ void gather_impacts(Simulation& sim, const StepContext& ctx) {
         C.nx[l] = C.ny[l] = C.nz[l] = C.ra[l] = C.rb[l] = C.ltx[l] = C.lty[l] = C.ltz[l] = 0.0f;
         C.mass_n[l] = C.mass_t[l] = C.bias[l] = C.vn0[l] = C.lambda_n[l] = C.mu[l] = 0.0f;
         J.e[l] = J.vtx[l] = J.vty[l] = J.vtz[l] = 0.0f;
+        if (cohesive) restitution.cohesion[blk].lo[l] = restitution.cohesion[blk].adh[l] = 0.0f;
         continue;
       }
       const RowBlock& B = s.rows.blocks[row / kLanes];
@@ -580,11 +703,57 @@ void gather_impacts(Simulation& sim, const StepContext& ctx) {
       C.mass_n[l] = B.mass_n[k], C.mass_t[l] = B.mass_t[k], C.bias[l] = B.bias[k], C.vn0[l] = B.vn0[k];
       C.lambda_n[l] = B.lambda_n[k], C.mu[l] = B.mu[k];
       J.e[l] = I.e[k], J.vtx[l] = I.vtx[k], J.vty[l] = I.vty[k], J.vtz[l] = I.vtz[k];
+      if (cohesive) {
+        const CohesionBlock& from = s.rows.cohesion[row / kLanes];
+        restitution.cohesion[blk].lo[l] = from.lo[k], restitution.cohesion[blk].adh[l] = from.adh[k];
+      }
     }
   };
   for_each_slab(sim, [&](int p) {
     for (std::int64_t blk = at[p] / kLanes; blk < at[p + 1] / kLanes; ++blk) copy_block(blk, p);
   });
+}
+
+// The relax sweeps, then the restitution sweeps, on the rows (with cohesion, on their bounds).
+template <bool Cohesive>
+void sweep_rows(Simulation& sim, const StepContext& ctx) {
+  Scratch& s = sim.scratch();
+  const auto& rows = s.partition.slab_rows;
+  const bool rolling = s.materials.rolling, table = s.materials.table;
+  const float mu_r = s.materials.pairs[0].rolling_friction;
+  const auto bounds = [&](std::vector<CohesionBlock>& blocks, std::int64_t blk) {
+    return Cohesive ? &blocks[static_cast<size_t>(blk)] : nullptr;
+  };
+  // sweeps stop early once no row changes a relative velocity by more than 2% of the
+  // resting threshold; with no gravity they always run to the count
+  const F8 tol = splat8(0.02f * ctx.rest_threshold);
+  sim.stats.relax_sweeps = sweep_slabs_until(sim, rows, sim.model.velocity_iterations, [&](int k) {
+    bool moved = false;
+    for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk) {
+      RowBlock& B = s.rows.blocks[blk];
+      const CohesionBlock* C = bounds(s.rows.cohesion, blk);
+      moved |= relax_block<Cohesive>(s, B, C, tol);
+      if (!rolling) continue;
+      for (int l = 0; l < kLanes; ++l) {
+        const std::int64_t row = blk * kLanes + l;
+        float load = B.lambda_n[l];
+        if constexpr (Cohesive) load = std::max(load + C->adh[l], 0.0f);
+        relax_rolling(s, B, l, s.rows.rolling[row], table ? s.rows.rolling_mu[row] : mu_r, load);
+      }
+    }
+    return moved;
+  });
+  gather_impacts(sim, ctx);
+  const F8 threshold = splat8(ctx.rest_threshold), beta = splat8(sim.model.material.tangential_restitution);
+  const auto& impact_rows = s.restitution.slab_rows;
+  sim.stats.restitution_sweeps = sweep_slabs_until(
+      sim, impact_rows, std::max(1, sim.model.velocity_iterations), [&](int k) {
+        bool moved = false;
+        for (std::int64_t blk = impact_rows[k] / kLanes; blk < impact_rows[k + 1] / kLanes; ++blk)
+          moved |= restitute_block<Cohesive>(s, s.restitution.blocks[blk], s.restitution.impacts[blk],
+                                             bounds(s.restitution.cohesion, blk), threshold, beta, tol);
+        return moved;
+      });
 }
 
 }  // namespace
@@ -593,8 +762,7 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
   build_rows(sim, ctx);
   if (!ctx.dynamics) return;
   Scratch& s = sim.scratch();
-  const float mu_r = sim.model.material.rolling_friction;
-  const bool rolling = mu_r > 0.0f;
+  const bool rolling = s.materials.rolling;
   // warm start: apply last step's impulses
   const auto& rows = s.partition.slab_rows;
   sweep_slabs(sim, 1, [&](int k) {
@@ -611,29 +779,9 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
       }
     }
   });
-  // sweeps stop early once no row changes a relative velocity by more than 2% of the
-  // resting threshold; with no gravity they always run to the count
-  const F8 tol = splat8(0.02f * ctx.rest_threshold);
-  sim.stats.relax_sweeps = sweep_slabs_until(sim, rows, sim.model.velocity_iterations, [&](int k) {
-    bool moved = false;
-    for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk) {
-      RowBlock& B = s.rows.blocks[blk];
-      moved |= relax_block(s, B, tol);
-      if (rolling)
-        for (int l = 0; l < kLanes; ++l) relax_rolling(s, B, l, s.rows.rolling[blk * kLanes + l], mu_r);
-    }
-    return moved;
-  });
-  gather_impacts(sim, ctx);
-  const F8 threshold = splat8(ctx.rest_threshold), beta = splat8(sim.model.material.tangential_restitution);
+  if (s.materials.cohesive) sweep_rows<true>(sim, ctx);
+  else sweep_rows<false>(sim, ctx);
   const auto& impact_rows = s.restitution.slab_rows;
-  sim.stats.restitution_sweeps = sweep_slabs_until(
-      sim, impact_rows, std::max(1, sim.model.velocity_iterations), [&](int k) {
-        bool moved = false;
-        for (std::int64_t blk = impact_rows[k] / kLanes; blk < impact_rows[k + 1] / kLanes; ++blk)
-          moved |= restitute_block(s, s.restitution.blocks[blk], s.restitution.impacts[blk], threshold, beta, tol);
-        return moved;
-      });
   // the impulses back to their rows, then every row's to its contact, over its warm start
   // (read by now), for the wall loads and the commit: a slab's rows hold a narrow range of
   // the contacts, so these writes stay close together (read through each contact's row,

@@ -521,22 +521,28 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
 
 // Blocks of wall contacts whose per-wall partial sums are combined in block order.
 constexpr std::int64_t kLoadBlock = 1024;
-// A partial sum per block and wall: the force, then the moment.
+// A partial sum per block and wall (and with a table, per block, wall and grain
+// material): the force, then the moment.
 constexpr size_t kLoadSums = 6;
 
 void accumulate_wall_loads(Simulation& sim, const StepContext& ctx) {
   Scratch& s = sim.scratch();
   const size_t n_walls = sim.model.walls.size();
+  // with a table, the loads are also split by the material of the grains that put them
+  const size_t n_materials = s.materials.table ? static_cast<size_t>(s.materials.count) : 0;
   s.wall_loads.assign(n_walls, WallLoad{});
+  s.wall_material_loads.assign(n_walls * n_materials, WallLoad{});
   if (n_walls == 0 || !ctx.dynamics) return;
   // the wall contacts, in canonical order
   const std::int64_t first = s.contacts.n_pairs;
   const auto count = static_cast<std::int64_t>(s.contacts.list.size()) - first;
   const std::int64_t n_blocks = (count + kLoadBlock - 1) / kLoadBlock;
-  std::vector<double> partial(static_cast<size_t>(n_blocks) * n_walls * kLoadSums, 0.0);
+  const size_t per_block = n_walls * (1 + n_materials) * kLoadSums;
+  std::vector<double> partial(static_cast<size_t>(n_blocks) * per_block, 0.0);
   const float inv_dt = 1.0f / ctx.dt;
   parallel_blocks(sim.threads, count, kLoadBlock, [&](std::int64_t blk, std::int64_t lo, std::int64_t hi) {
-    double* acc = &partial[static_cast<size_t>(blk) * n_walls * kLoadSums];
+    double* acc = &partial[static_cast<size_t>(blk) * per_block];
+    double* by_material = acc + n_walls * kLoadSums;
     for (std::int64_t k = first + lo; k < first + hi; ++k) {
       const ContactPoint& c = s.contacts.list[k];
       const WarmStart& impulse = s.contacts.impulse[k];
@@ -545,21 +551,29 @@ void accumulate_wall_loads(Simulation& sim, const StepContext& ctx) {
       const Vec3 f = -inv_dt * (impulse.lambda_n * c.n + impulse.lambda_t);
       const Vec3 p = sim.state.x[c.a] - c.ra * c.n;
       const Vec3 m = cross(p, f) - inv_dt * rolling_impulse(s, k);
-      double* force = acc + wall * kLoadSums;
-      double* moment = force + 3;
-      force[0] += f.x; force[1] += f.y; force[2] += f.z;
-      moment[0] += m.x; moment[1] += m.y; moment[2] += m.z;
+      const auto add = [&](double* force) {
+        double* moment = force + 3;
+        force[0] += f.x; force[1] += f.y; force[2] += f.z;
+        moment[0] += m.x; moment[1] += m.y; moment[2] += m.z;
+      };
+      add(acc + wall * kLoadSums);
+      if (n_materials > 0)
+        add(by_material + (wall * n_materials + static_cast<size_t>(sim.state.material_of(c.a))) * kLoadSums);
     }
   });
-  for (std::int64_t blk = 0; blk < n_blocks; ++blk)
-    for (size_t wall = 0; wall < n_walls; ++wall) {
-      const double* force = &partial[(static_cast<size_t>(blk) * n_walls + wall) * kLoadSums];
+  for (std::int64_t blk = 0; blk < n_blocks; ++blk) {
+    const double* acc = &partial[static_cast<size_t>(blk) * per_block];
+    const auto sum_into = [&](WallLoad& load, const double* force) {
       const double* moment = force + 3;
       for (int d = 0; d < 3; ++d) {
-        s.wall_loads[wall].force[d] += force[d];
-        s.wall_loads[wall].moment[d] += moment[d];
+        load.force[d] += force[d];
+        load.moment[d] += moment[d];
       }
-    }
+    };
+    for (size_t wall = 0; wall < n_walls; ++wall) sum_into(s.wall_loads[wall], acc + wall * kLoadSums);
+    for (size_t w = 0; w < n_walls * n_materials; ++w)
+      sum_into(s.wall_material_loads[w], acc + (n_walls + w) * kLoadSums);
+  }
 }
 
 }  // namespace peclet::dem

@@ -11,6 +11,7 @@ from peclet._validate import (F32_MAX, at_least, finite_float, flag, float_array
                               node_arrays, tree_root, unit_quaternion, whole_number)
 from peclet.core.geom.mesh import check_wall_scale
 from peclet.dem import _advice
+from peclet.dem._materials import MaterialsMixin
 from peclet.dem.outlets import RemovalCounts, RemovedGrains, region_tree
 
 # Limits of the compiled core: grains are indexed by int32; sweeps and threads are plain
@@ -69,7 +70,9 @@ class Contacts(NamedTuple):
     motion). The forces act on ``i`` and ``j`` feels their opposite: ``force_normal``
     (M,) >= 0 along the normal, ``force_tangential`` (M, 3) in the contact plane,
     ``torque_rolling`` (M, 3) the rolling-resistance torque (zeros without it). Each is
-    the step's impulse divided by dt, as get_wall_force is.
+    the step's impulse divided by dt, as get_wall_force is. ``bonded`` (M,) marks the
+    contacts a cohesive bond holds (set_pair_material's cohesion): those are reported even
+    when they carried no force, and their ``force_normal`` may be negative (a pull).
     """
     i: np.ndarray
     j: np.ndarray
@@ -80,6 +83,7 @@ class Contacts(NamedTuple):
     force_normal: np.ndarray
     force_tangential: np.ndarray
     torque_rolling: np.ndarray
+    bonded: np.ndarray
 
     @property
     def force(self) -> np.ndarray:
@@ -101,7 +105,7 @@ def _check_radii(base: float, global_scale: float, scales: np.ndarray) -> None:
                          "(1.1e-19 < radius < 1.8e19 expected)")
 
 
-class Simulation:
+class Simulation(MaterialsMixin):
     """Grains (spheres) and analytic CSG walls, stepped by a deterministic position-based DEM.
 
     Parameters
@@ -210,7 +214,8 @@ class Simulation:
         """Grain-grain material: Newton restitution e, Walton tangential restitution beta, Coulomb mu.
 
         The default is frictionless with e = 0 (upstream's); a deep frictionless bed
-        behaves like a liquid, so set a friction for granular work.
+        behaves like a liquid, so set a friction for granular work. With materials, these
+        seed every pair that ``set_pair_material`` has not given (beta stays global).
         """
         e = finite_float("restitution", restitution, minimum=0.0, maximum=1.0)
         beta = finite_float("tangential_restitution", tangential_restitution, minimum=0.0, maximum=1.0)
@@ -295,11 +300,12 @@ class Simulation:
         self._sim.set_positions(pos)
         self._placement_checked = False
 
-    def add_grains(self, positions, velocities=None, radii=None, inv_mass=None) -> np.ndarray:
+    def add_grains(self, positions, velocities=None, radii=None, inv_mass=None, material=0) -> np.ndarray:
         """Append grains (K, 3) and return their indices, ``num_particles`` on.
 
         ``velocities`` (K, 3) default to zero, ``radii`` (K,) to the base radius times the
-        global scale, ``inv_mass`` (K,) to 1; spins start at zero. Every grain already there
+        global scale, ``inv_mass`` (K,) to 1, ``material`` (one id, or (K,) ids) to 0;
+        spins start at zero. Every grain already there
         keeps its state and its warm starts, so a resting bed stays at rest (set_positions
         with a new count would reset them all). Refused like set_positions: over the
         capacity, or outside the domain.
@@ -314,7 +320,9 @@ class Simulation:
                   else self._scales_of("radii", float_array("radii", radii, (k,))))
         im = np.ones(k, np.float32) if inv_mass is None else float_array("inv_mass", inv_mass, (k,))
         at_least("inv_mass", im, 0.0, strict=False)
-        self._sim.add_grains(pos, vel, np.zeros((k, 3), np.float32), scales, im)
+        mat = int_array("material", np.broadcast_to(material, (k,)) if np.ndim(material) == 0 else material, (k,))
+        self._check_ids("material", mat)
+        self._sim.add_grains(pos, vel, np.zeros((k, 3), np.float32), scales, im, mat.astype(np.uint8))
         self._masses_set |= inv_mass is not None
         self._placement_checked = False
         return np.arange(n, n + k)
@@ -578,6 +586,8 @@ class Simulation:
         return wall
 
     def set_wall_material(self, wall: int, restitution: float, friction: float) -> None:
+        """The wall's own restitution and friction, which its contacts take unless
+        ``set_wall_material_id`` gave it a material."""
         self._sim.set_wall_material(self._wall(wall),
                                     finite_float("restitution", restitution, minimum=0.0, maximum=1.0),
                                     finite_float("friction", friction, minimum=0.0))
@@ -659,19 +669,23 @@ class Simulation:
         """
         return Contacts(**self._sim.get_contacts())
 
-    def get_wall_force(self, wall: int) -> np.ndarray:
-        """Force (3,) the grains exerted on the wall over the last step (impulse / dt)."""
+    def get_wall_force(self, wall: int, material: int | None = None) -> np.ndarray:
+        """Force (3,) the grains exerted on the wall over the last step (impulse / dt);
+        with ``material``, only the grains of that material."""
         w = self._wall(wall)
+        m = -1 if material is None else self._require_material("material", material)
         if not self._masses_set:
             _advice.warn_unit_masses(self)
-        return np.asarray(self._sim.get_wall_force(w))
+        return np.asarray(self._sim.get_wall_force(w, m))
 
-    def get_wall_torque(self, wall: int, center=(0.0, 0.0, 0.0)) -> np.ndarray:
-        """Torque (3,) about ``center`` the grains exerted on the wall over the last step."""
+    def get_wall_torque(self, wall: int, center=(0.0, 0.0, 0.0), material: int | None = None) -> np.ndarray:
+        """Torque (3,) about ``center`` the grains exerted on the wall over the last step;
+        with ``material``, only the grains of that material."""
         w, c = self._wall(wall), float_vector("center", center, 3)
+        m = -1 if material is None else self._require_material("material", material)
         if not self._masses_set:
             _advice.warn_unit_masses(self)
-        return np.asarray(self._sim.get_wall_torque(w, c))
+        return np.asarray(self._sim.get_wall_torque(w, c, m))
 
     # -- outlets and escapes (peclet.dem.outlets) --------------------------------------------
 

@@ -18,7 +18,14 @@ tracer fraction of bin ``i`` and ``s^2`` their variance across bins (``ddof=1``)
 The bins must not move with the grains, or the measure changes for reasons that are not
 mixing. :class:`LaceyBinning` therefore fixes them once, from a reference state, exactly as
 the stirred-column page does: equal-area annuli about the column axis crossed with equal
-slices along it, and only bins holding at least ``min_per_bin`` grains take part.
+slices along it, and only bins holding at least ``min_per_bin`` grains take part. The two
+species may be two material ids (:meth:`LaceyBinning.of_materials`): the grains of other
+materials are then left out of the index.
+
+Per material. :func:`kinetic_energy` and :func:`granular_temperature` take
+``material=`` to measure the grains of one material only; :func:`kinetic_energy_by_material`
+gives every material's at once. Wall loads per material are the Simulation's own
+(``get_wall_force(wall, material=...)``).
 """
 
 from __future__ import annotations
@@ -32,8 +39,8 @@ from peclet._validate import float_array
 
 __all__ = [
     "LaceyBinning", "MixingResult", "lacey_index", "ashton_valentin_index", "relative_standard_deviation",
-    "MeridionalMap", "meridional_average", "KineticEnergy", "kinetic_energy", "peak_speed",
-    "PeakSpeedSummary", "peak_speed_summary", "WallLoadRecorder",
+    "MeridionalMap", "meridional_average", "KineticEnergy", "kinetic_energy", "kinetic_energy_by_material",
+    "granular_temperature", "peak_speed", "PeakSpeedSummary", "peak_speed_summary", "WallLoadRecorder",
 ]
 
 _AXES = {"x": 0, "y": 1, "z": 2, 0: 0, 1: 1, 2: 2}
@@ -146,11 +153,16 @@ class LaceyBinning:
         Bins holding fewer grains are left out of the index.
     axis, origin:
         The column axis (``'y'`` by default) and a point on it.
+    members:
+        (N,) booleans, the grains that take part (default: all); ``tracer`` then marks
+        the tracer among them, and positions are still given for all N grains.
 
-    Use :meth:`equal_area` to build the page's binning from a reference state.
+    Use :meth:`equal_area` to build the page's binning from a reference state, and
+    :meth:`of_materials` for two species given by material ids.
     """
 
-    def __init__(self, r_edges, y_edges, tracer, min_per_bin: int = 50, axis="y", origin=(0.0, 0.0, 0.0)):
+    def __init__(self, r_edges, y_edges, tracer, min_per_bin: int = 50, axis="y", origin=(0.0, 0.0, 0.0),
+                 members=None):
         self.r_edges = np.asarray(r_edges, dtype=np.float64).ravel()
         self.y_edges = np.asarray(y_edges, dtype=np.float64).ravel()
         for name, e in (("r_edges", self.r_edges), ("y_edges", self.y_edges)):
@@ -159,6 +171,14 @@ class LaceyBinning:
         t = np.asarray(tracer)
         if t.ndim != 1 or t.dtype != np.bool_:
             raise TypeError(f"tracer must be a 1-D boolean array, got dtype {t.dtype} and shape {t.shape}")
+        self.members = None
+        if members is not None:
+            mm = np.asarray(members)
+            if mm.shape != t.shape or mm.dtype != np.bool_:
+                raise TypeError(f"members must be a boolean array of the tracer's shape {t.shape}, got "
+                                f"dtype {mm.dtype} and shape {mm.shape}")
+            self.members = mm.copy()
+            t = t[mm]
         self.tracer = t.copy()
         self.p = float(self.tracer.mean()) if t.size else 0.0
         if not 0.0 < self.p < 1.0:
@@ -182,15 +202,35 @@ class LaceyBinning:
         y_edges = np.linspace(h.min() - 1e-6, h.max() + 1e-6, int(n_y) + 1)
         return cls(r_edges, y_edges, tracer, min_per_bin, axis, origin)
 
+    @classmethod
+    def of_materials(cls, r_edges, y_edges, material_ids, species, min_per_bin: int = 50, axis="y",
+                     origin=(0.0, 0.0, 0.0)) -> "LaceyBinning":
+        """Two species given by material ids (``Simulation.get_material_ids()``):
+        ``species = (tracer_id, other_id)``; grains of any other material are left out."""
+        ids = np.asarray(material_ids)
+        if ids.ndim != 1 or ids.dtype.kind not in "iu":
+            raise TypeError(f"material_ids must be a 1-D integer array, got dtype {ids.dtype} and shape {ids.shape}")
+        a, b = (int(x) for x in species)
+        if a == b:
+            raise ValueError(f"species must be two different material ids, got {species}")
+        for m in (a, b):
+            if not (ids == m).any():
+                raise ValueError(f"no grain of material {m} (species {species})")
+        return cls(r_edges, y_edges, ids == a, min_per_bin, axis, origin, members=(ids == a) | (ids == b))
+
     @property
     def shape(self) -> tuple[int, int]:
         return self.r_edges.size - 1, self.y_edges.size - 1
 
     def assign(self, positions) -> np.ndarray:
-        """Bin index ``i_r * n_y + i_y`` of every grain (N,)."""
-        r, h, _, _ = _cylindrical(positions, self.axis, self.origin)
-        if r.shape[0] != self.tracer.shape[0]:
-            raise ValueError(f"{r.shape[0]} positions for a tracer of {self.tracer.shape[0]} grains")
+        """Bin index ``i_r * n_y + i_y`` of every grain that takes part (all N, or the members)."""
+        p = _points("positions", positions)
+        n = self.tracer.shape[0] if self.members is None else self.members.shape[0]
+        if p.shape[0] != n:
+            raise ValueError(f"{p.shape[0]} positions for a tracer of {n} grains")
+        if self.members is not None:
+            p = p[self.members]
+        r, h, _, _ = _cylindrical(p, self.axis, self.origin)
         nr, ny = self.shape
         ir = np.clip(np.digitize(r, self.r_edges) - 1, 0, nr - 1)
         iy = np.clip(np.digitize(h, self.y_edges) - 1, 0, ny - 1)
@@ -301,27 +341,52 @@ class KineticEnergy(NamedTuple):
         return self.translational + self.rotational
 
 
-def kinetic_energy(sim=None, *, velocities=None, angular_velocities=None, inv_mass=None,
-                   inv_inertia=None) -> KineticEnergy:
-    """Translational ``sum m v^2 / 2`` and rotational ``sum I w^2 / 2`` kinetic energy.
-
-    Pass a Simulation (its masses and moments of inertia are used: ``1 / inv_mass`` and
-    ``1 / inv_inertia``), or the arrays by keyword. Kinematic grains (inverse mass 0: the
-    user drives them) have no finite mass and are left out; so is the spin of a grain with
-    inverse inertia 0. Sums are in double precision.
-    """
+def _moving_masses(what: str, sim, velocities, inv_mass, material, materials):
+    """(velocities (N, 3), masses (N,), the grains of `material` or None) in double
+    precision: a kinematic grain's mass (and with `material`, that of a grain of another
+    material) is 0."""
     if sim is not None:
         velocities = sim.get_velocities() if velocities is None else velocities
-        angular_velocities = sim.get_angular_velocities() if angular_velocities is None else angular_velocities
         inv_mass = sim.get_inv_mass() if inv_mass is None else inv_mass
-        inv_inertia = sim.get_inv_inertia() if inv_inertia is None else inv_inertia
     if velocities is None or inv_mass is None:
-        raise TypeError("kinetic_energy needs a Simulation or velocities= and inv_mass=")
+        raise TypeError(f"{what} needs a Simulation or velocities= and inv_mass=")
     v = _points("velocities", velocities)
     im = np.asarray(inv_mass, dtype=np.float64).ravel()
     if im.shape[0] != v.shape[0]:
         raise ValueError(f"{v.shape[0]} velocities but {im.shape[0]} inverse masses")
     m = np.divide(1.0, im, out=np.zeros_like(im), where=im > 0)
+    chosen = _of_material(sim, materials, material, v.shape[0])
+    return v, (m if chosen is None else np.where(chosen, m, 0.0)), chosen
+
+
+def _of_material(sim, materials, material, n: int) -> np.ndarray | None:
+    """The grains of `material` (None: all) as a mask, from `materials` or the Simulation's ids."""
+    if material is None:
+        return None
+    if materials is None:
+        if sim is None:
+            raise TypeError("material= needs a Simulation or materials= (the grains' material ids)")
+        materials = sim.get_material_ids()
+    ids = np.asarray(materials).ravel()
+    if ids.shape[0] != n or ids.dtype.kind not in "iu":
+        raise ValueError(f"materials must be {n} integer material ids, got dtype {ids.dtype} and shape {ids.shape}")
+    return ids == int(material)
+
+
+def kinetic_energy(sim=None, *, velocities=None, angular_velocities=None, inv_mass=None,
+                   inv_inertia=None, material: int | None = None, materials=None) -> KineticEnergy:
+    """Translational ``sum m v^2 / 2`` and rotational ``sum I w^2 / 2`` kinetic energy.
+
+    Pass a Simulation (its masses and moments of inertia are used: ``1 / inv_mass`` and
+    ``1 / inv_inertia``), or the arrays by keyword. Kinematic grains (inverse mass 0: the
+    user drives them) have no finite mass and are left out; so is the spin of a grain with
+    inverse inertia 0. With ``material``, only the grains of that material id count (their
+    ids from the Simulation, or ``materials=``). Sums are in double precision.
+    """
+    if sim is not None:
+        angular_velocities = sim.get_angular_velocities() if angular_velocities is None else angular_velocities
+        inv_inertia = sim.get_inv_inertia() if inv_inertia is None else inv_inertia
+    v, m, chosen = _moving_masses("kinetic_energy", sim, velocities, inv_mass, material, materials)
     et = 0.5 * float(np.sum(m * np.einsum("ij,ij->i", v, v)))
     er = 0.0
     if angular_velocities is not None:
@@ -332,8 +397,30 @@ def kinetic_energy(sim=None, *, velocities=None, angular_velocities=None, inv_ma
         if w.shape[0] != v.shape[0] or ii.shape[0] != v.shape[0]:
             raise ValueError("angular velocities and inv_inertia must have one row per grain")
         inertia = np.divide(1.0, ii, out=np.zeros_like(ii), where=ii > 0)
+        if chosen is not None:
+            inertia = np.where(chosen, inertia, 0.0)
         er = 0.5 * float(np.sum(inertia * np.einsum("ij,ij->i", w, w)))
     return KineticEnergy(et, er)
+
+
+def kinetic_energy_by_material(sim) -> dict:
+    """{material id: KineticEnergy} for every material a grain of ``sim`` has."""
+    ids = sim.get_material_ids()
+    return {int(m): kinetic_energy(sim, material=int(m), materials=ids) for m in np.unique(ids)}
+
+
+def granular_temperature(sim=None, *, velocities=None, inv_mass=None, material: int | None = None,
+                         materials=None) -> float:
+    """``T = (1/3) sum m |v - u|^2 / sum m``, ``u`` the mass-weighted mean velocity, over the
+    grains with mass (of one material with ``material=``): the temperature the thermostat
+    (``Simulation.set_thermostat``) holds. NaN without such grains."""
+    v, m, _ = _moving_masses("granular_temperature", sim, velocities, inv_mass, material, materials)
+    total = float(m.sum())
+    if not total > 0:
+        return math.nan
+    u = (m[:, None] * v).sum(axis=0) / total
+    d = v - u
+    return float((m * np.einsum("ij,ij->i", d, d)).sum() / (3.0 * total))
 
 
 def peak_speed(velocities) -> float:

@@ -1,11 +1,12 @@
 // SPDX-License-Identifier: MIT
 // The model: what the user set, which every step reads and no step writes.
 //
-// The domain and its periodic axes, gravity, the grains' radius scales, the material, the
-// solver's sweep counts, the default time step, and the walls: their trees, poses,
-// surface velocities and materials. A new setting of the physics (a material per grain
-// class, a contact model's parameters, a grain shape's description) is a field here, set
-// through the bindings and written by the checkpoint's model sections (checkpoint.cpp).
+// The domain and its periodic axes, gravity, the grains' radius scales, the material and
+// the table of pair materials (materials.h), the thermostat, the solver's sweep counts,
+// the default time step, and the walls: their trees, poses, surface velocities and
+// materials. A new setting of the physics (a contact model's parameters, a grain shape's
+// description) is a field here, set through the bindings and written by the checkpoint's
+// model sections (checkpoint.cpp).
 //
 // Derived data is kept beside what it is derived from, and rebuilt from it, never
 // stored on its own: a wall keeps its tree as given (node_ints, node_reals, root,
@@ -28,10 +29,13 @@
 #include <vector>
 
 #include "peclet/core/vec3.h"
+#include "peclet/dem/materials.h"
 #include "peclet/geom/csg.h"
 
 namespace peclet::dem {
 
+// The global material: every pair of the table that set_pair_material has not given
+// takes its restitution, friction and rolling friction (materials.h).
 struct Material {
   float restitution = 0.0f;             // Newton normal restitution e in [0, 1]
   float tangential_restitution = 0.0f;  // Walton beta in [0, 1]: colliding contacts only
@@ -57,6 +61,7 @@ struct Wall {
   bool invert = false;
   float restitution = 0.0f;
   float friction = 0.0f;
+  std::int32_t material = -1;  // a material id: its contacts take the pair table's values, not these two
   Vec3 translation;
   Quat rotation;
   Vec3 lin_vel, ang_vel, center;  // the surface velocity lin + ang x (p - center)
@@ -94,6 +99,8 @@ struct Model {
   Vec3 gravity;
   float base_radius = 1.0f, global_scale = 1.0f;  // a grain's radius: base_radius * global_scale * its scale
   Material material;
+  MaterialTable materials;
+  Thermostat thermostat;
   int position_iterations = 4, velocity_iterations = 4;  // sweeps of the two passes
   float dt = 0.0f;  // set_dt: the default for run()
   std::vector<Wall> walls;

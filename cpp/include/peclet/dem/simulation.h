@@ -93,6 +93,10 @@ struct RemovedGrains {
 // Of the last committed step (see the essay).
 struct StepResults {
   std::vector<WallLoad> wall_loads;  // per wall
+  // with a material table in use (grains or walls of materials of their own), per wall and
+  // grain material: wall_material_loads[wall * load_materials + id]; else empty
+  std::vector<WallLoad> wall_material_loads;
+  std::int32_t load_materials = 0;
   float max_overlap = 0.0f;          // the largest overlap left among its contacts
   std::vector<RemovalCounts> outlet_counts;  // per outlet
   RemovalCounts escape_counts;               // grains removed for leaving the domain
@@ -131,12 +135,15 @@ struct StepStats {
 // the node of its tree that the touched part is rooted at (walls.cpp splits walls; -1 for
 // a pair).
 // Forces and the rolling torque act on i (j feels their opposite); the normal points from
-// j or the wall to i, and the point is i's committed centre less its radius along it.
+// j or the wall to i, and the point is i's committed centre less its radius along it. A
+// contact that a cohesive bond holds (materials.h) is reported, and marked bonded, even
+// when it carried no impulse.
 struct ContactReport {
   std::vector<std::int32_t> i, j, wall;
   std::vector<std::int64_t> node;
   std::vector<Vec3> normal, point, force_t, torque_r;
   std::vector<float> force_n;
+  std::vector<std::uint8_t> bonded;
 };
 
 struct Scratch;  // cpp/src/dem/scratch.h
@@ -177,10 +184,13 @@ class Simulation {
   void require_capacity(std::int64_t n) const;  // InputError if n grains would not fit
   void resize(std::int64_t n);
   // k more grains (user indices n .. n + k - 1) from user arrays: positions, velocities
-  // and spins (3 floats each), scales and inverse masses; every other grain keeps its
-  // state and its warm starts, and the last step's contacts stay valid (simulation.cpp)
+  // and spins (3 floats each), scales, inverse masses and material ids (null: material
+  // 0); every other grain keeps its state and its warm starts, and the last step's
+  // contacts stay valid (simulation.cpp)
   void append_grains(std::int64_t k, const float* x3, const float* v3, const float* w3, const float* scales,
-                     const float* inv_masses);
+                     const float* inv_masses, const std::uint8_t* materials);
+  // The grains' material ids, from a user array (n ids, defined ones); all 0 keeps none.
+  void set_materials(const std::uint8_t* user_ids);
   // the grains whose user index i has gone[i] != 0 leave; the others keep their state,
   // their storage order and their warm starts with each other and with the walls, and
   // their user indices close up in order. Returns each stored grain's new storage index

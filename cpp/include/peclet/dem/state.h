@@ -3,11 +3,11 @@
 // continuation that is bit-identical to a run never interrupted.
 //
 // Storage order. The grain arrays (positions, velocities, spins, orientations, inverse
-// masses, scales, inverse inertias) are flat and in *storage order*, which is spatial:
-// every step ends by permuting the grains into that step's cell order (commit_step,
-// commit.cpp), so grains that touch are close in memory and every stage after the cell
-// sort reads memory nearly in order. ids[i] is the user's index of stored grain i; the
-// bindings translate at the boundary, so users only ever see their own order.
+// masses, scales, inverse inertias, material ids) are flat and in *storage order*, which
+// is spatial: every step ends by permuting the grains into that step's cell order
+// (commit_step, commit.cpp), so grains that touch are close in memory and every stage
+// after the cell sort reads memory nearly in order. ids[i] is the user's index of stored
+// grain i; the bindings translate at the boundary, so users only ever see their own order.
 //
 // The warm-start memory is state, not scratch: a step's impulses start from the last
 // step's, so a continuation that lost them would take a different path. It is kept CSR
@@ -52,6 +52,9 @@ struct WarmStartMemory {
   // leaves it empty (12 bytes a contact that a simulation without rolling resistance does
   // not write), and so does a checkpoint that holds only zeros
   std::vector<Vec3> rolling;
+  // each entry's bond (1: its cohesion holds the pair, materials.h), or empty when none
+  // is: a simulation without cohesion keeps no byte of it
+  std::vector<std::uint8_t> bonded;
   float dt = 0.0f;  // the step the impulses were accumulated over (0: none); scales them
 
   std::size_t entries() const { return impulse.size(); }
@@ -61,11 +64,13 @@ struct WarmStartMemory {
     impulse.resize(n);
   }
   Vec3 rolling_of(std::int32_t entry) const { return rolling.empty() ? Vec3{} : rolling[entry]; }
+  bool bonded_at(std::int32_t entry) const { return !bonded.empty() && bonded[entry] != 0; }
   // No entries, for `grains` grains.
   void forget(std::size_t grains) {
     start.assign(grains + 1, 0);
     size_entries(0);
     rolling.clear();
+    bonded.clear();
   }
 };
 
@@ -74,11 +79,13 @@ struct State {
   std::vector<Quat> q;
   std::vector<float> inv_mass, scale;
   std::vector<float> inv_inertia;  // explicit values, or empty: solid spheres of the real radius
+  std::vector<std::uint8_t> material;  // material ids (materials.h), or empty: every grain is material 0
   std::vector<std::int32_t> ids;   // ids[i]: the user's index of stored grain i
   double time = 0.0;
   WarmStartMemory warm;
 
   std::int64_t size() const { return static_cast<std::int64_t>(x.size()); }
+  int material_of(std::int64_t i) const { return material.empty() ? 0 : material[static_cast<size_t>(i)]; }
 };
 
 }  // namespace peclet::dem
