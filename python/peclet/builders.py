@@ -1,4 +1,6 @@
-"""Ready-made walls (column, pitched-blade impeller, drum, hopper) and a lattice fill.
+"""Ready-made walls (column, pitched-blade impeller, drum, hopper), a lattice fill, and bed
+preparation: a packing grown in place (:func:`grow_packing`) and grains poured in over time
+(:func:`pour`), polydisperse from a :class:`SizeDistribution`.
 
 Each builder returns a :class:`WallTree`: it unpacks as ``(node_ints, node_reals, root)``,
 the arrays ``Simulation.add_analytic_wall`` takes, and also carries the
@@ -30,7 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -38,7 +40,8 @@ from peclet._validate import finite_float, float_vector, whole_number
 from peclet.core import geom
 
 __all__ = ["WallTree", "column", "pitched_blade_impeller", "drum", "hopper", "ConicalHopper", "conical_hopper",
-           "lattice_fill", "quat_about", "quat_mul", "rotate"]
+           "lattice_fill", "quat_about", "quat_mul", "rotate", "SizeDistribution", "BoxRegion", "CylinderRegion",
+           "grow_packing", "Packing", "pour", "Pour"]
 
 
 # -- quaternions (x, y, z, w), the encoding's order -----------------------------------------
@@ -538,3 +541,336 @@ def _fill_report(n_kept, n_sites, n_asked, count, min_fraction, dropped, solid, 
     hints.append("check invert, the domain, lo/hi and spacing" if not hints else
                  "(pass min_fraction=0 if so few sites are meant)")
     return "\n".join(lines + ["Check: " + "; ".join(hints)])
+
+
+# -- bed preparation: size distributions, regions, growth, pouring --------------------------------
+
+class SizeDistribution:
+    """Grain diameters to draw from: a sieve table or a lognormal, by number or by mass.
+
+    ``basis="mass"`` reads the distribution as the mass (volume) fraction of grains of
+    each size, as a sieve analysis gives it; ``"number"`` as the fraction of grains.
+    Draws are always grains, so a mass basis is turned into the number distribution that
+    has it (a grain of diameter d carries d^3 of the mass). Build one with
+    :meth:`table`, :meth:`lognormal` or :meth:`mono`, and draw with :meth:`sample`.
+    """
+
+    def __init__(self, kind: str, params: tuple, basis: str):
+        if basis not in ("number", "mass"):
+            raise ValueError(f"basis must be 'number' or 'mass', got {basis!r}")
+        self.kind, self.params, self.basis = kind, params, basis
+
+    @classmethod
+    def mono(cls, diameter: float) -> "SizeDistribution":
+        return cls("mono", (_positive("diameter", diameter),), "number")
+
+    @classmethod
+    def table(cls, diameters, cumulative, basis: str = "mass") -> "SizeDistribution":
+        """Sizes ``d_0 < d_1 < ... < d_k`` and the fraction finer than each,
+        ``0 = F_0 <= ... <= F_k = 1`` (a cumulative sieve curve); within a class
+        ``[d_{i-1}, d_i]`` the fraction (of the basis) is spread evenly over d."""
+        d = np.asarray(diameters, dtype=np.float64).ravel()
+        f = np.asarray(cumulative, dtype=np.float64).ravel()
+        if d.size < 2 or d.shape != f.shape:
+            raise ValueError(f"a size table needs at least 2 sizes and one cumulative fraction each, got "
+                             f"{d.size} sizes and {f.size} fractions")
+        if not (np.isfinite(d).all() and d[0] > 0 and (np.diff(d) > 0).all()):
+            raise ValueError(f"table diameters must be positive and strictly increasing, got {d.tolist()}")
+        if not (np.isfinite(f).all() and f[0] == 0.0 and f[-1] == 1.0 and (np.diff(f) >= 0).all()):
+            raise ValueError(f"cumulative fractions must rise from 0 to 1, got {f.tolist()}")
+        return cls("table", (d, f), basis)
+
+    @classmethod
+    def lognormal(cls, median: float, sigma: float, basis: str = "number",
+                  clip: tuple[float, float] | None = None) -> "SizeDistribution":
+        """``ln d`` normal about ``ln median`` with standard deviation ``sigma``, in the
+        basis given (the mass median of a number lognormal is ``median exp(3 sigma^2)``,
+        Hatch & Choate), optionally cut to ``clip = (d_min, d_max)`` (redrawn outside)."""
+        m, s = _positive("median", median), _positive("sigma", sigma)
+        lo, hi = (0.0, math.inf) if clip is None else (float(clip[0]), float(clip[1]))
+        if not 0 <= lo < hi:
+            raise ValueError(f"clip must be (d_min, d_max) with 0 <= d_min < d_max, got {clip}")
+        return cls("lognormal", (m, s, lo, hi), basis)
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` diameters (float64) drawn grain by grain."""
+        if self.kind == "mono":
+            return np.full(int(n), self.params[0])
+        if self.kind == "lognormal":
+            m, s, lo, hi = self.params
+            median = m * math.exp(-3 * s * s) if self.basis == "mass" else m
+            out = np.empty(0)
+            while out.size < n:
+                d = np.exp(rng.normal(math.log(median), s, max(2 * (int(n) - out.size), 16)))
+                out = np.concatenate([out, d[(d >= lo) & (d <= hi)]])
+            return out[:int(n)]
+        d, f = self.params
+        a, b = d[:-1], d[1:]
+        share = np.diff(f)
+        if self.basis == "mass":  # mass even over d in a class: grains ~ d^-3 there, in all ~ (a^-2 - b^-2) / 2
+            share = share / (b - a) * 0.5 * (a ** -2.0 - b ** -2.0)
+        k = rng.choice(share.size, size=int(n), p=share / share.sum())
+        u = rng.random(int(n))
+        if self.basis == "number":
+            return a[k] + u * (b[k] - a[k])
+        # mass spread evenly over d: number density ~ d^-3, drawn by its inverse
+        ia, ib = a[k] ** -2, b[k] ** -2
+        return (ia - u * (ia - ib)) ** -0.5
+
+
+class BoxRegion:
+    """The box ``[lo, hi]``: where grains are placed (grow_packing, pour)."""
+
+    def __init__(self, lo, hi):
+        self.lo = np.asarray(lo, dtype=np.float64).reshape(3)
+        self.hi = np.asarray(hi, dtype=np.float64).reshape(3)
+        if not (np.isfinite(self.lo).all() and np.isfinite(self.hi).all() and (self.hi > self.lo).all()):
+            raise ValueError(f"a box region needs finite lo < hi on every axis, got {self.lo} and {self.hi}")
+
+    @property
+    def volume(self) -> float:
+        return float(np.prod(self.hi - self.lo))
+
+    def bounds(self):
+        return self.lo, self.hi
+
+    def contains(self, p) -> np.ndarray:
+        p = np.asarray(p, dtype=np.float64)
+        return ((p >= self.lo) & (p <= self.hi)).all(axis=1)
+
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        return self.lo + rng.random((int(n), 3)) * (self.hi - self.lo)
+
+
+class CylinderRegion:
+    """The cylinder about the y axis (through ``centre = (x, z)``) of ``radius``, from
+    ``y0`` to ``y1``: a silo's inside, as the builders' containers are."""
+
+    def __init__(self, radius: float, y0: float, y1: float, centre=(0.0, 0.0)):
+        self.radius = _positive("radius", radius)
+        self.y0, self.y1 = float(y0), float(y1)
+        if not self.y1 > self.y0:
+            raise ValueError(f"a cylinder region needs y0 < y1, got {y0} and {y1}")
+        self.centre = np.asarray(centre, dtype=np.float64).reshape(2)
+
+    @property
+    def volume(self) -> float:
+        return math.pi * self.radius ** 2 * (self.y1 - self.y0)
+
+    def bounds(self):
+        c, r = self.centre, self.radius
+        return np.array([c[0] - r, self.y0, c[1] - r]), np.array([c[0] + r, self.y1, c[1] + r])
+
+    def contains(self, p) -> np.ndarray:
+        p = np.asarray(p, dtype=np.float64)
+        return (np.hypot(p[:, 0] - self.centre[0], p[:, 2] - self.centre[1]) <= self.radius) & \
+            (p[:, 1] >= self.y0) & (p[:, 1] <= self.y1)
+
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        rho = self.radius * np.sqrt(rng.random(int(n)))
+        phi = 2 * math.pi * rng.random(int(n))
+        y = self.y0 + (self.y1 - self.y0) * rng.random(int(n))
+        return np.column_stack([self.centre[0] + rho * np.cos(phi), y, self.centre[1] + rho * np.sin(phi)])
+
+
+def _region(region):
+    """A region: a BoxRegion, a CylinderRegion, (lo, hi) for a box, or any object with
+    their ``volume``, ``bounds()``, ``contains(points)`` and ``sample(rng, n)``."""
+    if isinstance(region, (tuple, list)) and len(region) == 2:
+        return BoxRegion(*region)
+    if all(hasattr(region, a) for a in ("volume", "bounds", "contains", "sample")):
+        return region
+    raise TypeError(f"region must be a BoxRegion, a CylinderRegion, (lo, hi) or an object with volume, bounds(), "
+                    f"contains() and sample(), got {region!r}")
+
+
+def _clear_of_walls(sim, walls, points, radii) -> np.ndarray:
+    """Which points lie at least their radius inside every wall (the distance the narrow
+    phase reads)."""
+    ok = np.ones(len(points), dtype=bool)
+    wall_ids = range(sim.num_walls) if walls is None else ([walls] if np.isscalar(walls) else list(walls))
+    for w in wall_ids:
+        if ok.any():
+            idx = np.flatnonzero(ok)
+            sdf = np.asarray(sim.wall_sdf_at(w, np.ascontiguousarray(points[idx], np.float32)), np.float64)
+            ok[idx[sdf < radii[idx]]] = False
+    return ok
+
+
+def _inverse_masses(radii, density):
+    if density is None:
+        return None
+    rho = _positive("density", density)
+    return (1.0 / (rho * 4.0 / 3.0 * math.pi * np.asarray(radii, np.float64) ** 3)).astype(np.float32)
+
+
+class Packing(NamedTuple):
+    """What :func:`grow_packing` made: the new grains' indices, their packing fraction in
+    the region (their volume over its volume), the largest overlap left, and the
+    relaxation steps it took."""
+    indices: np.ndarray
+    packing_fraction: float
+    max_overlap: float
+    steps: int
+
+
+def grow_packing(sim, region, packing_fraction: float, sizes: SizeDistribution, *, walls=None,
+                 rate: float = 0.02, start_factor: float = 0.5, seed: int = 0, material: int = 0,
+                 density: float | None = None, steps_per_growth: int = 4, tolerance: float = 1e-3,
+                 max_steps: int = 20_000) -> Packing:
+    """Fill ``region`` to ``packing_fraction`` by growing grains in place, and add them.
+
+    Grains are drawn from ``sizes`` until their volume is ``packing_fraction`` of the
+    region's, put at random in it (clear of ``walls``, default all, at their starting
+    radius) at ``start_factor`` times their radius, and grown by the factor ``1 + rate``
+    every ``steps_per_growth`` relaxation steps (``sim.step()``: overlaps projected out,
+    no dynamics, the grains already there pushed too) until they reach their radius;
+    then relaxed until no overlap exceeds ``tolerance`` times the smallest radius
+    (upstream's ``set_growth_params(rate, new_factor)`` is this ``rate`` and
+    ``start_factor``). ``density`` gives the new grains solid-sphere masses (default:
+    unit mass), ``material`` their material id. Raises ValueError if the overlaps do not
+    go within ``max_steps`` (too dense a packing for growth, about 0.6 and above).
+    """
+    reg = _region(region)
+    phi = float(packing_fraction)
+    if not (math.isfinite(phi) and 0 < phi < 0.74):
+        raise ValueError(f"packing_fraction must be in (0, 0.74), got {packing_fraction!r}")
+    if not isinstance(sizes, SizeDistribution):
+        raise TypeError(f"sizes must be a SizeDistribution, got {sizes!r}")
+    g = _positive("rate", rate)
+    f0 = float(start_factor)
+    if not 0 < f0 <= 1:
+        raise ValueError(f"start_factor must be in (0, 1], got {start_factor!r}")
+    rng = np.random.default_rng(seed)
+    target = phi * reg.volume
+    d = np.empty(0)
+    while (math.pi / 6) * float((d ** 3).sum()) < target:
+        d = np.concatenate([d, sizes.sample(max(64, d.size), rng)])
+    cum = (math.pi / 6) * np.cumsum(d ** 3)
+    k = int(np.searchsorted(cum, target))          # the grain that reaches the target
+    k = k + 1 if k == 0 or abs(cum[k] - target) < abs(cum[k - 1] - target) else k
+    radii = 0.5 * d[:k]
+    pos, todo = np.empty((k, 3)), np.arange(k)
+    for _ in range(1000):
+        cand = reg.sample(rng, todo.size)
+        ok = _clear_of_walls(sim, walls, cand, f0 * radii[todo])
+        pos[todo[ok]] = cand[ok]
+        todo = todo[~ok]
+        if not todo.size:
+            break
+    else:
+        raise ValueError("could not place the grains clear of the walls in the region")
+    new = sim.add_grains(pos, radii=f0 * radii, inv_mass=_inverse_masses(radii, density), material=material)
+    all_radii = np.asarray(sim.get_radii(), np.float64)
+    factor, steps = f0, 0
+    while True:
+        for _ in range(steps_per_growth):
+            sim.step()
+        steps += steps_per_growth
+        if factor >= 1.0:
+            if sim.max_overlap() <= tolerance * float(radii.min()):
+                break
+        else:
+            factor = min(1.0, factor * (1.0 + g))
+            all_radii[new] = factor * radii
+            sim.set_radii(all_radii.astype(np.float32))
+        if steps >= max_steps:
+            raise ValueError(f"grow_packing: overlaps of {sim.max_overlap():.3g} left after {steps} relaxation "
+                             f"steps at packing fraction {phi}; lower it, or allow more max_steps")
+    return Packing(new, float((4 / 3) * math.pi * (radii ** 3).sum() / reg.volume), float(sim.max_overlap()), steps)
+
+
+class Pour(NamedTuple):
+    """What :func:`pour` did: the inserted grains' indices, the simulated time it ran,
+    and the grains it could not place (the region was too full when their turn came)."""
+    indices: np.ndarray
+    duration: float
+    not_inserted: int
+
+
+def _free_places(sim, region, radii, rng, walls, attempts: int) -> tuple[np.ndarray, np.ndarray]:
+    """Positions in the region for as many of these radii as fit, clear of the grains
+    there, of each other and of the walls; returns (positions, which radii fit)."""
+    lo, hi = region.bounds()
+    r_max = float(radii.max())
+    x = np.asarray(sim.get_positions(), np.float64)
+    r = np.asarray(sim.get_radii(), np.float64)
+    near = ((x >= lo - 2 * r_max - r[:, None]) & (x <= hi + 2 * r_max + r[:, None])).all(axis=1)
+    xs, rs = x[near], r[near]
+    placed, fits = [], np.zeros(len(radii), dtype=bool)
+    for k, ri in enumerate(radii):
+        for _ in range(attempts):
+            p = region.sample(rng, 1)
+            if not _clear_of_walls(sim, walls, p, np.array([ri]))[0]:
+                continue
+            if len(xs) and (np.linalg.norm(xs - p[0], axis=1) < rs + ri).any():
+                continue
+            placed.append(p[0])
+            fits[k] = True
+            xs, rs = np.vstack([xs, p]), np.append(rs, ri)
+            break
+    return np.array(placed).reshape(-1, 3), fits
+
+
+def pour(sim, region, rate: float, sizes: SizeDistribution, *, count: int | None = None,
+         duration: float | None = None, dt: float | None = None, insert_every: float | None = None,
+         velocity=(0.0, 0.0, 0.0), walls=None, material: int = 0, density: float | None = None, seed: int = 0,
+         attempts: int = 100, callback=None) -> Pour:
+    """Insert grains into ``region`` at ``rate`` grains per unit time while the simulation
+    runs, as LIGGGHTS' ``fix insert/rate/region`` fills a silo.
+
+    Every ``insert_every`` (default: the time a grain takes to fall through the region
+    under gravity from rest, or less if the grains due then would fill more than a tenth
+    of the region's volume; at least 20 steps) the grains due by then (``rate`` times the
+    time, fractions carried over) are drawn from ``sizes`` and put at random in the
+    region where they overlap no grain, each other or a wall, with ``velocity``; a grain
+    that finds no place in ``attempts`` tries waits for the next insertion. Pouring stops
+    once ``count`` grains are in, or after ``duration`` (the last period cut to it, with
+    its share of the grains); then it returns, the grains still falling. ``density`` gives solid-sphere masses (default unit mass), ``material`` the
+    material id; ``callback(sim, inserted)`` runs after each insertion. ``dt`` defaults to
+    ``sim.get_dt()``.
+    """
+    reg = _region(region)
+    q = _positive("rate", rate)
+    if count is None and duration is None:
+        raise TypeError("pour needs count= or duration= to know when to stop")
+    step = float(sim.get_dt()) if dt is None else _positive("dt", dt)
+    if not step > 0:
+        raise ValueError("pour needs a time step: pass dt or call sim.set_dt first")
+    if not isinstance(sizes, SizeDistribution):
+        raise TypeError(f"sizes must be a SizeDistribution, got {sizes!r}")
+    lo, hi = reg.bounds()
+    g = float(np.linalg.norm(sim.get_gravity()))
+    rng = np.random.default_rng(seed)
+    if insert_every is None:
+        # a free fall through the region, but no batch of more than a tenth of its volume
+        fall = math.sqrt(2 * float(np.max(hi - lo)) / g) if g > 0 else math.inf
+        grain = (math.pi / 6) * float(np.mean(sizes.sample(256, np.random.default_rng(seed)) ** 3))
+        every = max(int(min(fall, 0.1 * reg.volume / (q * grain)) / step), 20)
+    else:
+        every = max(int(round(_positive("insert_every", insert_every) / step)), 1)
+    v0 = np.asarray(velocity, dtype=np.float64).reshape(3)
+    inserted: list[np.ndarray] = []
+    due, waiting = 0.0, np.empty(0)
+    total, steps = 0, 0
+    limit = math.inf if count is None else int(count)
+    end = math.inf if duration is None else math.ceil(float(duration) / step - 1e-9)  # in steps
+    while total < limit and steps < end:
+        interval = int(min(every, end - steps))     # the last one ends at the duration
+        due += q * interval * step
+        n_new = int(min(math.floor(due + 1e-9), limit - total - waiting.size))
+        due -= n_new
+        radii = np.concatenate([waiting, 0.5 * sizes.sample(n_new, rng)]) if n_new > 0 else waiting
+        if radii.size:
+            pos, fits = _free_places(sim, reg, radii, rng, walls, attempts)
+            if fits.any():
+                idx = sim.add_grains(pos, velocities=np.tile(v0, (len(pos), 1)), radii=radii[fits],
+                                     inv_mass=_inverse_masses(radii[fits], density), material=material)
+                inserted.append(idx)
+                total += len(pos)
+                if callback is not None:
+                    callback(sim, idx)
+            waiting = radii[~fits]
+        sim.run(interval, step)
+        steps += interval
+    return Pour(np.concatenate(inserted) if inserted else np.empty(0, np.int64), steps * step, int(waiting.size))

@@ -293,3 +293,49 @@ def test_bad_material_input_is_refused_and_changes_nothing(call, error, match):
 def test_bad_cohesion_is_refused(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+def _wet_table_gas(threads):
+    """A periodic box of two materials with bridges between them and a thermostat."""
+    rng = np.random.default_rng(8)
+    n_side, spacing = 7, 1.3
+    ext = n_side * spacing
+    sim = dem.Simulation(n_side ** 3)
+    sim.set_num_threads(threads)
+    sim.set_domain((0, 0, 0), (ext, ext, ext))
+    sim.enable_periodicity(True, True, True)
+    sim.set_sphere_shape(0.5)
+    sim.set_pair_material(0, 0, 0.5, 0.3, 0.05, cohesion=dem.LiquidBridge(0.5, 10.0, 0.005))
+    sim.set_pair_material(0, 1, 0.7, 0.2, cohesion=dem.Adhesion(0.3))
+    sim.set_pair_material(1, 1, 0.9, 0.1)
+    g = (np.arange(n_side) + 0.5) * spacing
+    p = np.column_stack([a.ravel() for a in np.meshgrid(g, g, g, indexing="ij")])
+    sim.set_positions((p + rng.uniform(-0.1, 0.1, p.shape)).astype(np.float32))
+    sim.set_velocities(rng.normal(0.0, 0.5, p.shape).astype(np.float32))
+    sim.set_material_ids(rng.integers(0, 2, len(p)))
+    sim.set_thermostat(0.2, 0.5)
+    return sim
+
+
+def test_materials_cohesion_and_the_thermostat_give_the_same_bits_at_every_thread_count(tmp_path):
+    digests = []
+    for threads in (1, 2):
+        sim = _wet_table_gas(threads)
+        sim.run(150, 2e-3)
+        assert sim.get_contacts().bonded.sum() > 20
+        digests.append(state_digest(sim))
+    assert digests[0] == digests[1]
+    # and a checkpoint carries the bonds and the thermostat: the resumed run is the same run
+    sim = _wet_table_gas(1)
+    sim.run(100, 2e-3)
+    sim.save_checkpoint(tmp_path / "wet.ckpt")
+    got = dem.Simulation.load_checkpoint(tmp_path / "wet.ckpt")
+    assert got.get_thermostat() == sim.get_thermostat()
+    assert got.get_pair_material(0, 0) == sim.get_pair_material(0, 0)
+    sim.run(50, 2e-3)
+    got.run(50, 2e-3)
+    assert state_digest(got) == digests[0] == state_digest(sim)
+    fresh = _wet_table_gas(1)                 # without the bonds the run parts: the memory matters
+    fresh.set_positions(fresh.get_positions())
+    fresh.run(150, 2e-3)
+    assert state_digest(fresh) != digests[0]

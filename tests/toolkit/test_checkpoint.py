@@ -313,6 +313,21 @@ def test_version_1_files_load_with_grains_in_user_order(tmp_path):
         assert getattr(got, getter)().tobytes() == getattr(sim, getter)().tobytes(), getter
 
 
+def test_version_3_files_load_as_material_zero_and_continue_bit_for_bit(tmp_path):
+    # version 3 had no materials, bonds or thermostat: the same simulation written in its
+    # layout loads with every grain of material 0 and continues as the version 4 file does
+    sim = _periodic_box()
+    sim.run(10, 2e-3)
+    blob = _peclet.dem.checkpoint_dumps(sim._sim)
+    old = dem.Simulation.load_checkpoint(_write(tmp_path / "v3.ckpt", _as_version_3(blob)))
+    new = dem.Simulation.load_checkpoint(_write(tmp_path / "v4.ckpt", blob))
+    assert (old.get_material_ids() == 0).all() and old.get_thermostat() is None
+    assert not old.get_pair_material(0, 0).given
+    for resumed in (old, new):
+        resumed.run(10, 2e-3)
+    _assert_bitwise(_state(old), _state(new))
+
+
 def test_user_indices_that_are_not_a_permutation_are_refused(tmp_path):
     sim = _fresh_three()
     sections = _as_version_3(_as_version_4(_sections(_peclet.dem.checkpoint_dumps(sim._sim)[HEADER:])))

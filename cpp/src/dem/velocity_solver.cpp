@@ -63,9 +63,10 @@
 // materials.cpp) splats its one pair's friction and restitution over a block, as the
 // build did before there were materials; with a table, the lanes look their pairs up
 // after (mend_material_lanes), so the uniform arithmetic is untouched. Cohesion lowers
-// a bonded row's normal bound below zero and widens its friction cones (cohesion.h); its
-// kernels are compiled apart (template <bool Cohesive>), so a simulation without it runs
-// the kernels it always ran.
+// a bonded row's normal bound below zero and widens its friction cones (cohesion.h). The
+// row build is compiled apart for a table and for cohesion (template <bool Table, bool
+// Cohesive>), and so are the sweeps' kernels for cohesion, so a uniform simulation without
+// cohesion runs the code it always ran, with no look-up in its loops.
 //
 // Lanes. Rows come in blocks of kLanes = 8 that share no grain (partition.cpp), and each
 // kernel below solves a whole block at once, one row per F8 lane (core/simd.h): the
@@ -125,17 +126,17 @@ struct LaneBodies {
   }
   // relative velocity of the surfaces at the contact point: the arms lie along n, so it
   // is (v_a - v_b) - (r_a w_a + r_b w_b) x n
-  V8 relative_velocity(V8 n, F8 ra, F8 rb) const { return (av - bv) - cross(ra * aw + rb * bw, n); }
+  PECLET_FORCE_INLINE V8 relative_velocity(V8 n, F8 ra, F8 rb) const { return (av - bv) - cross(ra * aw + rb * bw, n); }
   // Normal impulse change dn: along n through both centres, so it moves no spin.
   // Returns the relative-velocity change.
-  V8 push_normal(V8 n, F8 dn) {
+  PECLET_FORCE_INLINE V8 push_normal(V8 n, F8 dn) {
     av += (am * dn) * n;
     bv -= (bm * dn) * n;
     return ((am + bm) * dn) * n;
   }
   // Tangential impulse change d at the contact point: a changes spin by -(i r_a) (n x d),
   // b by +(...) with its own arm, through the arm -r_a n and +r_b n.
-  void push_tangential(V8 n, F8 ra, F8 rb, V8 d) {
+  PECLET_FORCE_INLINE void push_tangential(V8 n, F8 ra, F8 rb, V8 d) {
     const V8 c = cross(n, d);
     av += am * d;
     bv -= bm * d;
@@ -368,7 +369,7 @@ PECLET_FORCE_INLINE void cohesion_lanes(const RowBuild& build, const BlockLanes&
 // Each lane's rolling warm start: the memory's rolling impulse, oriented for a, in this
 // step's tangent plane, rescaled, inside the rolling cone of the rescaled normal impulse
 // (with cohesion, of its load: the impulse and the bond's adh, at least the bond's bound).
-template <bool Cohesive>
+template <bool Table, bool Cohesive>
 PECLET_FORCE_INLINE void rolling_warm_starts(const RowBuild& build, const BlockLanes& lanes, std::int64_t blk) {
   Scratch& s = build.s;
   const float single_mu_r = build.mats.pairs[0].rolling_friction;
@@ -379,7 +380,7 @@ PECLET_FORCE_INLINE void rolling_warm_starts(const RowBuild& build, const BlockL
     const std::int32_t entry = build.warm && k >= 0 ? s.contacts.warm_entry[k] : -1;
     if (entry >= 0) {
       const ContactPoint& c = s.contacts.list[k];
-      const float mu_r = build.mats.table ? s.rows.rolling_mu[static_cast<size_t>(row)] : single_mu_r;
+      const float mu_r = Table ? s.rows.rolling_mu[static_cast<size_t>(row)] : single_mu_r;
       float ln = build.warm_scale * s.contacts.impulse[k].lambda_n;
       if constexpr (Cohesive) {
         const CohesionBlock& C = s.rows.cohesion[static_cast<size_t>(blk)];
@@ -448,7 +449,7 @@ PECLET_FORCE_INLINE void solve_inputs(const RowBuild& build, const BlockLanes& l
 
 // Block `blk` of the slab at sweep position `slab`, which names its dummy body and
 // position slot.
-template <bool Cohesive>
+template <bool Table, bool Cohesive>
 PECLET_FORCE_INLINE void build_block(const RowBuild& build, std::int64_t blk, int slab) {
   RowBlock& B = build.s.rows.blocks[blk];
   ImpactBlock& I = build.s.rows.impacts[blk];
@@ -459,9 +460,9 @@ PECLET_FORCE_INLINE void build_block(const RowBuild& build, std::int64_t blk, in
   store_pair_rows(field, build.mats.pairs[0], B, I, P);
   mend_wall_lanes(build, lanes, slab, B, I, P);
   mend_padding_lanes(build, lanes.padding, slab, B, I, P);
-  if (build.mats.table) mend_material_lanes(build, lanes, blk, B, I);
+  if constexpr (Table) mend_material_lanes(build, lanes, blk, B, I);
   if constexpr (Cohesive) cohesion_lanes(build, lanes, blk);
-  if (build.rolling) rolling_warm_starts<Cohesive>(build, lanes, blk);
+  if (build.rolling) rolling_warm_starts<Table, Cohesive>(build, lanes, blk);
   solve_inputs<Cohesive>(build, lanes, field, blk, B, I, P);
 }
 
@@ -487,14 +488,16 @@ void build_rows(Simulation& sim, const StepContext& ctx) {
                     ctx.rest_threshold};
   // slab by slab, each on the thread that sweeps it
   const auto& slab_rows = s.partition.slab_rows;
-  const auto build_slabs = [&](auto cohesive) {
+  const auto build_slabs = [&](auto table, auto cohesive) {
     for_each_slab(sim, [&](int slab) {
       for (std::int64_t blk = slab_rows[slab] / kLanes; blk < slab_rows[slab + 1] / kLanes; ++blk)
-        build_block<decltype(cohesive)::value>(build, blk, slab);
+        build_block<decltype(table)::value, decltype(cohesive)::value>(build, blk, slab);
     });
   };
-  if (s.materials.cohesive) build_slabs(std::true_type{});
-  else build_slabs(std::false_type{});
+  if (!s.materials.table && !s.materials.cohesive) build_slabs(std::false_type{}, std::false_type{});
+  else if (!s.materials.table) build_slabs(std::false_type{}, std::true_type{});
+  else if (!s.materials.cohesive) build_slabs(std::true_type{}, std::false_type{});
+  else build_slabs(std::true_type{}, std::true_type{});
 }
 
 // Moves the tangential impulses of lanes `on` toward the target tangential velocity,
@@ -556,8 +559,12 @@ inline bool relax_block(Scratch& s, RowBlock& B, const CohesionBlock* C, F8 tol)
   // normal
   const F8 pushed = lambda_n + mass_n * (load8(B.bias) - dot(vr, n));
   const F8 lo = normal_bound<Cohesive>(C);
-  // rows at rest and still apart, none bonded: see "Idle rows"
-  if (unloaded && all8((pushed <= zero) & (lo >= zero))) return false;
+  // rows at rest and still apart (and none bonded): see "Idle rows"
+  if constexpr (Cohesive) {
+    if (unloaded && all8((pushed <= zero) & (lo >= zero))) return false;
+  } else {
+    if (unloaded && all8(pushed <= zero)) return false;
+  }
   const F8 ln = max8(pushed, lo);
   const F8 dn = ln - lambda_n;
   store8(B.lambda_n, ln);

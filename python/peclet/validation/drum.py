@@ -124,7 +124,7 @@ class Drum:
     def __init__(self, radius: float = 12.0, length: float = 6.0, dt: float = DT, seed: int = 11,
                  threads: int | None = None, wall_friction: float = WALL_FRICTION,
                  iterations=ITERATIONS, tangential_restitution: float = 0.0, rolling_friction: float = 0.0,
-                 friction: float = BULK_FRICTION):
+                 friction: float = BULK_FRICTION, cohesion=None, fill: float = FILL):
         self.R, self.L, self.dt = radius, length, dt
         self.runs = 0
         rng = np.random.default_rng(seed)
@@ -134,7 +134,7 @@ class Drum:
         root = b.add_leaf("cylinder", [R, 2.0 * length], rotation=list(qaxis([1, 0, 0], 0.5 * math.pi)))
         # fill: a lattice in the lower part of the drum holding the fill fraction once settled
         spacing = 1.1 * D
-        n_target = int(FILL * math.pi * R * R * length * 0.6 / (math.pi / 6.0))
+        n_target = int(fill * math.pi * R * R * length * 0.6 / (math.pi / 6.0))
         xs = np.arange(-R + 0.6, R - 0.6 + 1e-9, spacing)
         zs = np.arange(-0.5 * length + 0.5 * spacing, 0.5 * length - 0.49 * spacing, spacing)
         ys = np.arange(-R + 0.6, R - 0.6 + 1e-9, spacing)
@@ -149,6 +149,8 @@ class Drum:
                              tangential_restitution=tangential_restitution, rolling_friction=rolling_friction,
                              friction=friction)
         self.wall = add_wall(sim, b, root, invert=True, restitution=BULK_RESTITUTION, friction=wall_friction)
+        if cohesion is not None:  # between the grains only: the drum's wall keeps its own coefficients
+            sim.set_pair_material(0, 0, BULK_RESTITUTION, friction, rolling_friction, cohesion=cohesion)
         self.sim = sim
         set_grains(sim, pts, polydisperse_radii(self.n, RADIUS_SPREAD, rng))
         settle(sim, dt, max_time=30.0, min_time=5.0, speed=0.05)

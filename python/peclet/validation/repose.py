@@ -124,8 +124,9 @@ def heap_angle(positions: np.ndarray, floor_top: float = D, sectors: int = 8, bi
 def lifted_cylinder(friction: float, rolling: float, *, dt: float = DT, tube_radius: float = 7.0,
                     fill_height: float = 14.0, lift_speed: float = 0.5, floor_half_width: float = 20.0,
                     rest_time: float = 15.0, seed: int = 3, threads: int | None = None,
-                    iterations=ITERATIONS, tangential_restitution: float = 0.0) -> Heap:
-    """Form a heap by lifting a filled tube and measure its angle of repose."""
+                    iterations=ITERATIONS, tangential_restitution: float = 0.0, cohesion=None) -> Heap:
+    """Form a heap by lifting a filled tube and measure its angle of repose; ``cohesion``
+    (a LiquidBridge or Adhesion) between the grains, the rough floor's included."""
     import time as _time
     t0 = _time.time()
     rng = np.random.default_rng(seed)
@@ -141,6 +142,8 @@ def lifted_cylinder(friction: float, rolling: float, *, dt: float = DT, tube_rad
     sim = new_simulation(len(p), (-box, -2.0, -box), (box, top + 3 * fill_height + 10.0, box), threads=threads,
                          friction=friction, rolling_friction=rolling, iterations=iterations,
                          tangential_restitution=tangential_restitution)
+    if cohesion is not None:
+        sim.set_pair_material(0, 0, BULK_RESTITUTION, friction, rolling, cohesion=cohesion)
     # the flat floor under the rough layer, and a fence far out so strays stay in the domain
     b = geom.SceneBuilder()
     flat = b.add_leaf("half_space", [0.0, 1.0, 0.0, 0.0])
