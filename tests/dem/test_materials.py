@@ -335,7 +335,9 @@ def test_materials_cohesion_and_the_thermostat_give_the_same_bits_at_every_threa
     sim.run(50, 2e-3)
     got.run(50, 2e-3)
     assert state_digest(got) == digests[0] == state_digest(sim)
-    fresh = _wet_table_gas(1)                 # without the bonds the run parts: the memory matters
-    fresh.set_positions(fresh.get_positions())
-    fresh.run(150, 2e-3)
-    assert state_digest(fresh) != digests[0]
+    # the resumed run is not the same by accident: forgetting the bonds and warm starts
+    # at the checkpoint (set_positions does) parts it
+    forgetful = dem.Simulation.load_checkpoint(tmp_path / "wet.ckpt")
+    forgetful.set_positions(forgetful.get_positions())
+    forgetful.run(50, 2e-3)
+    assert state_digest(forgetful) != digests[0]

@@ -86,6 +86,11 @@ class LiquidBridge:
         return (self.law, self.surface_tension, math.radians(self.contact_angle), self.volume, 0.0, 0.0,
                 self.rupture_distance)
 
+    def __eq__(self, other) -> bool:
+        return isinstance(other, LiquidBridge) and self._core() == other._core()
+
+    __hash__ = None
+
     def __repr__(self) -> str:
         return (f"LiquidBridge(surface_tension={self.surface_tension!r}, contact_angle={self.contact_angle!r}, "
                 f"volume={self.volume!r}, rupture_distance={self.rupture_distance!r})")
@@ -130,6 +135,12 @@ class Adhesion:
         if self.pull_off_force is not None:
             return (self.law, 0.0, 0.0, 0.0, self.pull_off_force, 0.0, self.rupture_distance)
         return (self.law, 0.0, 0.0, 0.0, 0.0, self._FACTOR[self.model] * self.surface_energy, self.rupture_distance)
+
+    def __eq__(self, other) -> bool:
+        # the same law acting with the same force: a DMT energy equals the JKR one of its pull-off force
+        return isinstance(other, Adhesion) and self._core() == other._core()
+
+    __hash__ = None
 
     def __repr__(self) -> str:
         what = (f"pull_off_force={self.pull_off_force!r}" if self.pull_off_force is not None else
