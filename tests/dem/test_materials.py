@@ -32,6 +32,7 @@ def _stirred(table: bool, rolling: float) -> str:
     w_col = builders.column(5.0, 25.0).add_to(sim, restitution=0.3, friction=0.4)
     w_imp = builders.pitched_blade_impeller(4, 4.0, 0.8, 0.3, 0.8, 45.0, 2.0, 0.6, 4.0).add_to(sim, 0.2, 0.5)
     builders.lattice_fill(sim, lo=(-5, 0.5, -5), hi=(5, 8, 5), jitter=0.02, seed=3)
+    sim.set_inv_mass(np.ones(sim.num_particles, np.float32))     # unit masses meant (the digest reads wall loads)
     if table:
         for a, b in ((0, 0), (0, 1), (1, 1)):
             sim.set_pair_material(a, b, 0.2, 0.5, rolling)
@@ -157,6 +158,7 @@ def test_material_ids_follow_the_grains_through_steps_additions_and_removals(tmp
     sim.set_material_params(0.2, 0.0, 0.5)
     builders.column(5.0, 25.0).add_to(sim, 0.2, 0.5)
     builders.lattice_fill(sim, lo=(-3, 0.5, -3), hi=(3, 6, 3), jitter=0.05, seed=2)
+    sim.set_inv_mass(np.ones(sim.num_particles, np.float32))     # unit masses meant
     for m in (1, 2):
         sim.set_pair_material(0, m, 0.2, 0.5)
     rng = np.random.default_rng(4)

@@ -328,6 +328,30 @@ def test_version_3_files_load_as_material_zero_and_continue_bit_for_bit(tmp_path
     _assert_bitwise(_state(old), _state(new))
 
 
+# A file the version-3 peclet wrote (tests/toolkit/data/make_version_3_checkpoint.py, run
+# with the core of b4cf53b): a column with walls, friction, rolling friction and warm
+# starts, and the digest of the state 60 steps on as that peclet computed it.
+VERSION_3_DIGEST = "dea494b4b380e024fc655c0433fc1fd5f1e8a1847b63210962521f88c365a39d"
+
+
+def test_a_file_the_version_3_peclet_wrote_continues_as_it_did():
+    import importlib.util
+    from pathlib import Path
+    spec = importlib.util.spec_from_file_location(
+        "make_version_3_checkpoint", Path(__file__).parent / "data" / "make_version_3_checkpoint.py")
+    v3 = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(v3)
+    blob = v3.FILE.read_bytes()
+    assert blob[8:12] == struct.pack("<I", 3)
+    assert _warm_memory(_sections(blob[HEADER:]))[2], "the file holds warm starts"
+    sim = dem.Simulation.load_checkpoint(v3.FILE)
+    assert sim.num_walls == 1
+    assert (sim.get_material_ids() == 0).all() and sim.get_thermostat() is None
+    assert sim.get_wall_material_id(0) is None
+    sim.run(v3.CONTINUE_STEPS, v3.DT)
+    assert v3.digest(sim) == VERSION_3_DIGEST
+
+
 def test_user_indices_that_are_not_a_permutation_are_refused(tmp_path):
     sim = _fresh_three()
     sections = _as_version_3(_as_version_4(_sections(_peclet.dem.checkpoint_dumps(sim._sim)[HEADER:])))

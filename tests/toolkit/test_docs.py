@@ -74,7 +74,7 @@ SLOW_DOCS = {"ensemble.md"}
 
 
 @pytest.mark.parametrize("doc", [pytest.param(p, marks=pytest.mark.slow) if p.name in SLOW_DOCS else p
-                                 for p in DOCS if p.name != "toolkit.md" and python_blocks(p)],
+                                 for p in DOCS if p.name not in ("toolkit.md", "materials.md") and python_blocks(p)],
                          ids=lambda p: p.name)
 def test_doc_examples_run(doc, tmp_path, monkeypatch):
     run_doc(doc, tmp_path, monkeypatch)
@@ -94,6 +94,14 @@ def test_toolkit_doc_examples_run(tmp_path, monkeypatch):
     angle = 2.0 * math.atan2(math.copysign(math.hypot(x, y, z), y), w)
     want = ns["OMEGA"] * sim.time
     assert abs(math.remainder(angle - want, 2 * math.pi)) < 1e-4, (angle, want)
+
+
+def test_materials_doc_examples_run(tmp_path, monkeypatch, capsys):
+    ns = run_doc(ROOT / "docs" / "materials.md", tmp_path, monkeypatch)
+    out = capsys.readouterr().out
+    assert "bonded contacts" in out and int(out.split(" bonded")[0].split()[-1]) > 0
+    assert ns["poured"].not_inserted == 0 and len(ns["poured"].indices) == 200
+    assert abs(ns["packing"].packing_fraction - 0.55) < 0.01
 
 
 def test_readme_example_prints_what_its_comment_says(capsys):
