@@ -562,7 +562,7 @@ class SizeDistribution:
 
     @classmethod
     def mono(cls, diameter: float) -> "SizeDistribution":
-        return cls("mono", (_positive("diameter", diameter),), "number")
+        return cls("mono", (finite_float("diameter", diameter, minimum=0.0, strict_minimum=True),), "number")
 
     @classmethod
     def table(cls, diameters, cumulative, basis: str = "mass") -> "SizeDistribution":
@@ -586,7 +586,8 @@ class SizeDistribution:
         """``ln d`` normal about ``ln median`` with standard deviation ``sigma``, in the
         basis given (the mass median of a number lognormal is ``median exp(3 sigma^2)``,
         Hatch & Choate), optionally cut to ``clip = (d_min, d_max)`` (redrawn outside)."""
-        m, s = _positive("median", median), _positive("sigma", sigma)
+        m = finite_float("median", median, minimum=0.0, strict_minimum=True)
+        s = finite_float("sigma", sigma, minimum=0.0, strict_minimum=True)
         lo, hi = (0.0, math.inf) if clip is None else (float(clip[0]), float(clip[1]))
         if not 0 <= lo < hi:
             raise ValueError(f"clip must be (d_min, d_max) with 0 <= d_min < d_max, got {clip}")
@@ -647,7 +648,7 @@ class CylinderRegion:
     ``y0`` to ``y1``: a silo's inside, as the builders' containers are."""
 
     def __init__(self, radius: float, y0: float, y1: float, centre=(0.0, 0.0)):
-        self.radius = _positive("radius", radius)
+        self.radius = finite_float("radius", radius, minimum=0.0, strict_minimum=True)
         self.y0, self.y1 = float(y0), float(y1)
         if not self.y1 > self.y0:
             raise ValueError(f"a cylinder region needs y0 < y1, got {y0} and {y1}")
@@ -700,7 +701,7 @@ def _clear_of_walls(sim, walls, points, radii) -> np.ndarray:
 def _inverse_masses(radii, density):
     if density is None:
         return None
-    rho = _positive("density", density)
+    rho = finite_float("density", density, minimum=0.0, strict_minimum=True)
     return (1.0 / (rho * 4.0 / 3.0 * math.pi * np.asarray(radii, np.float64) ** 3)).astype(np.float32)
 
 
@@ -737,7 +738,7 @@ def grow_packing(sim, region, packing_fraction: float, sizes: SizeDistribution, 
         raise ValueError(f"packing_fraction must be in (0, 0.74), got {packing_fraction!r}")
     if not isinstance(sizes, SizeDistribution):
         raise TypeError(f"sizes must be a SizeDistribution, got {sizes!r}")
-    g = _positive("rate", rate)
+    g = finite_float("rate", rate, minimum=0.0, strict_minimum=True)
     f0 = float(start_factor)
     if not 0 < f0 <= 1:
         raise ValueError(f"start_factor must be in (0, 1], got {start_factor!r}")
@@ -826,15 +827,16 @@ def pour(sim, region, rate: float, sizes: SizeDistribution, *, count: int | None
     region where they overlap no grain, each other or a wall, with ``velocity``; a grain
     that finds no place in ``attempts`` tries waits for the next insertion. Pouring stops
     once ``count`` grains are in, or after ``duration`` (the last period cut to it, with
-    its share of the grains); then it returns, the grains still falling. ``density`` gives solid-sphere masses (default unit mass), ``material`` the
-    material id; ``callback(sim, inserted)`` runs after each insertion. ``dt`` defaults to
+    its share of the grains); then it returns, the grains still falling. ``density`` gives
+    solid-sphere masses (default unit mass), ``material`` the material id;
+    ``callback(sim, inserted)`` runs after each insertion. ``dt`` defaults to
     ``sim.get_dt()``.
     """
     reg = _region(region)
-    q = _positive("rate", rate)
+    q = finite_float("rate", rate, minimum=0.0, strict_minimum=True)
     if count is None and duration is None:
         raise TypeError("pour needs count= or duration= to know when to stop")
-    step = float(sim.get_dt()) if dt is None else _positive("dt", dt)
+    step = float(sim.get_dt()) if dt is None else finite_float("dt", dt, minimum=0.0, strict_minimum=True)
     if not step > 0:
         raise ValueError("pour needs a time step: pass dt or call sim.set_dt first")
     if not isinstance(sizes, SizeDistribution):
@@ -848,7 +850,7 @@ def pour(sim, region, rate: float, sizes: SizeDistribution, *, count: int | None
         grain = (math.pi / 6) * float(np.mean(sizes.sample(256, np.random.default_rng(seed)) ** 3))
         every = max(int(min(fall, 0.1 * reg.volume / (q * grain)) / step), 20)
     else:
-        every = max(int(round(_positive("insert_every", insert_every) / step)), 1)
+        every = max(int(round(finite_float("insert_every", insert_every, minimum=0.0, strict_minimum=True) / step)), 1)
     v0 = np.asarray(velocity, dtype=np.float64).reshape(3)
     inserted: list[np.ndarray] = []
     due, waiting = 0.0, np.empty(0)

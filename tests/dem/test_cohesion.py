@@ -188,6 +188,7 @@ def test_a_bridge_gives_back_no_more_than_its_potential(escape):
         assert s < S_C                             # still bound
 
 
+@pytest.mark.slow   # 600 steps of a 216-grain gas
 def test_a_cohesive_gas_never_gains_energy():
     # a periodic box of grains with bridges, colliding at e = 0.5: kinetic energy plus the
     # potential of the bridges held never rises (the bonds and gaps read back each step)

@@ -1,57 +1,50 @@
 """Case 7: cohesive grains against the granular Bond number (see peclet.validation.cohesion
 for what is published, the set-ups and the bracket). Reduced sizes: slabs 5 d thick of a
 few hundred to 1 600 grains; a heap of about 500 grains; a drum of radius 8 d. The docs
-page scans the face height and the Bond number further."""
+page scans the face height and the Bond number further. The runs of each check go side
+by side on the cores."""
 
 import pytest
 
 from peclet.validation import cohesion as C
+from peclet.validation._common import side_by_side
+
+pytestmark = pytest.mark.slow
 
 BOND = 3.0
+# Mohr-Coulomb's h_c with Rumpf's cohesion, at the porosity the slabs are grown to
+CRITICAL_HEIGHT = C.mohr_coulomb_height(BOND, porosity=0.45)
 
 
 @pytest.fixture(scope="module")
-def critical_height():
-    # Mohr-Coulomb's h_c with Rumpf's cohesion, at the porosity the slabs are grown to
-    return C.mohr_coulomb_height(BOND, porosity=0.45)
+def faces():
+    low, high = CRITICAL_HEIGHT / C.FACE_BRACKET, CRITICAL_HEIGHT * C.FACE_BRACKET
+    wet_high, wet_low, dry_low = side_by_side(C.vertical_face, [
+        dict(bond=BOND, height=high, width=0.75 * high, watch_time=15.0),
+        dict(bond=BOND, height=low),
+        dict(bond=0.0, height=low)])     # the control: the same low block, dry
+    return {"wet low": wet_low, "wet high": wet_high, "dry low": dry_low}
 
 
-def test_a_face_below_the_critical_height_stands(critical_height):
-    face = C.vertical_face(BOND, critical_height / C.FACE_BRACKET)
+def test_a_face_below_the_critical_height_stands(faces):
+    face = faces["wet low"]
     assert face.porosity == pytest.approx(0.45, abs=0.01)
     assert face.stands, face
 
 
-def test_a_face_above_the_critical_height_falls(critical_height):
-    height = critical_height * C.FACE_BRACKET
-    face = C.vertical_face(BOND, height, width=0.75 * height, watch_time=15.0)
-    assert face.falls, face
+def test_a_face_above_the_critical_height_falls(faces):
+    assert faces["wet high"].falls, faces["wet high"]
 
 
-def test_without_cohesion_the_low_face_falls(critical_height):
-    # the control: the same low block, dry, does not hold a vertical face
-    face = C.vertical_face(0.0, critical_height / C.FACE_BRACKET)
-    assert face.falls, face
-
-
-def _heap(bond):
-    from peclet.validation import repose
-    heap = repose.lifted_cylinder(0.5, 0.1, tube_radius=5.0, fill_height=8.0, floor_half_width=12.0,
-                                  cohesion=C.bridge_for_bond_number(bond) if bond else None)
-    return C.heap_angle(heap.positions, floor_top=1.0)   # the rough floor's top: its grains' tops
+def test_without_cohesion_the_low_face_falls(faces):
+    assert faces["dry low"].falls, faces["dry low"]
 
 
 def test_the_angle_of_repose_rises_with_the_bond_number():
-    dry, wet = _heap(0.0), _heap(BOND)
+    dry, wet = side_by_side(C.heap_at, [dict(bond=0.0), dict(bond=BOND)])
     assert wet - dry >= C.MIN_RISE_DEG, (dry, wet)
 
 
-def _dynamic_angle(bond):
-    from peclet.validation import drum
-    d = drum.Drum(radius=8.0, length=4.0, cohesion=C.bridge_for_bond_number(bond) if bond else None)
-    return drum.sweep((1e-2,), drum=d, min_time=20.0)[0].angle_deg
-
-
 def test_the_drums_dynamic_angle_rises_with_the_bond_number():
-    dry, wet = _dynamic_angle(0.0), _dynamic_angle(BOND)
+    dry, wet = side_by_side(C.drum_angle_at, [dict(bond=0.0), dict(bond=BOND)])
     assert wet - dry >= C.MIN_RISE_DEG, (dry, wet)

@@ -9,6 +9,8 @@ import pytest
 
 from peclet.validation import segregation as S
 
+pytestmark = pytest.mark.slow
+
 REVOLUTIONS = 3.0 if os.environ.get("PECLET_LONG_TESTS") == "1" else 1.0
 
 

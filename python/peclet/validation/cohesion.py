@@ -44,6 +44,7 @@ import numpy as np
 
 from peclet import builders, dem
 from peclet.core import geom
+from peclet.validation import drum, repose
 from peclet.validation._common import (BULK_FRICTION, BULK_RESTITUTION, D, DT, G, RADIUS, add_wall, new_simulation,
                                        settle)
 
@@ -145,3 +146,19 @@ def heap_angle(positions, floor_top: float, apex_radius: float = 2.0 * D, base_p
     r = np.hypot(p[:, 0], p[:, 2])
     height = float((p[r <= apex_radius, 1] + RADIUS).max()) - floor_top
     return math.degrees(math.atan2(height, float(np.percentile(r, base_percentile))))
+
+
+def heap_at(bond: float, threads: int | None = None) -> float:
+    """The angle (heap_angle) of case 3's lifted-cylinder heap at reduced size (tube radius
+    5 d, 8 d of fill, mu = 0.5, mu_r = 0.1) with bridges of Bond number ``bond`` between
+    the grains, the rough floor's included (0: dry)."""
+    heap = repose.lifted_cylinder(0.5, 0.1, tube_radius=5.0, fill_height=8.0, floor_half_width=12.0,
+                                  threads=threads, cohesion=bridge_for_bond_number(bond) if bond else None)
+    return heap_angle(heap.positions, floor_top=1.0)   # the rough floor's top: its grains' tops
+
+
+def drum_angle_at(bond: float, froude: float = 1e-2, min_time: float = 20.0, threads: int | None = None) -> float:
+    """Case 5's dynamic angle at ``froude`` in a drum of radius 8 d, 4 d long, with bridges
+    of Bond number ``bond`` between the grains (the drum's wall is not wetted; 0: dry)."""
+    d = drum.Drum(radius=8.0, length=4.0, threads=threads, cohesion=bridge_for_bond_number(bond) if bond else None)
+    return drum.sweep((froude,), drum=d, min_time=min_time)[0].angle_deg
