@@ -102,6 +102,28 @@ def test_bridge_force_follows_willett_until_rupture(r1, r2):
         assert -force[0] == pytest.approx(2 * k * math.pi * r1 * GAMMA * math.cos(math.radians(THETA_DEG)), rel=1e-5)
 
 
+def test_a_bridge_to_a_moving_wall_follows_willett_until_rupture():
+    # the floor moves away from a heavy grain: a moving wall's contacts reach by the
+    # grain's speed relative to it, and a bond must still be found out to its rupture
+    r1, speed, dt = 1.5, 0.02, 0.01
+    sim = _bridged(r1, None)
+    wall = sim.num_walls - 1
+    out = []
+    for k in range(int(1.2 * S_C / (speed * dt))):
+        floor_y = -speed * k * dt
+        sim.set_wall_transform(wall, (0.0, floor_y, 0.0), (0.0, 0.0, 0.0, 1.0))
+        sim.set_wall_velocity(wall, (0.0, -speed, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        gap = float(sim.get_positions()[0, 1]) - r1 - floor_y
+        sim.step(dt)
+        c = sim.get_contacts()
+        out.append((gap, float(c.force_normal[0]) if len(c.i) else 0.0))
+    gap, force = np.array(out).T
+    held = gap <= S_C
+    assert held.sum() > 100 and (~held).sum() > 100
+    np.testing.assert_allclose(-force[held], willett(gap[held], r1), rtol=2e-4)
+    assert (force[~held] == 0.0).all()
+
+
 def test_a_ruptured_bridge_forms_again_only_at_contact():
     sim = _bridged(1.0, 1.0)
     _pull_apart(sim, 0.05, int(1.3 * S_C / (0.05 * 0.01)))

@@ -313,21 +313,6 @@ def test_version_1_files_load_with_grains_in_user_order(tmp_path):
         assert getattr(got, getter)().tobytes() == getattr(sim, getter)().tobytes(), getter
 
 
-def test_version_3_files_load_as_material_zero_and_continue_bit_for_bit(tmp_path):
-    # version 3 had no materials, bonds or thermostat: the same simulation written in its
-    # layout loads with every grain of material 0 and continues as the version 4 file does
-    sim = _periodic_box()
-    sim.run(10, 2e-3)
-    blob = _peclet.dem.checkpoint_dumps(sim._sim)
-    old = dem.Simulation.load_checkpoint(_write(tmp_path / "v3.ckpt", _as_version_3(blob)))
-    new = dem.Simulation.load_checkpoint(_write(tmp_path / "v4.ckpt", blob))
-    assert (old.get_material_ids() == 0).all() and old.get_thermostat() is None
-    assert not old.get_pair_material(0, 0).given
-    for resumed in (old, new):
-        resumed.run(10, 2e-3)
-    _assert_bitwise(_state(old), _state(new))
-
-
 # A file the version-3 peclet wrote (tests/toolkit/data/make_version_3_checkpoint.py, run
 # with the core of b4cf53b): a column with walls, friction, rolling friction and warm
 # starts, and the digest of the state 60 steps on as that peclet computed it.

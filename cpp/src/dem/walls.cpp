@@ -440,6 +440,7 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
     for (size_t p = 0; p < std::min(parts.size(), kBlockParts); ++p)
       if (!sim.model.part_active(p)) culled &= ~(std::uint64_t{1} << p);
     const float travel = ctx.dynamics ? 1.5f * ctx.dt : 0.0f;  // as the grain's own reach's
+    const std::vector<float>& bond_reach = s.materials.reach;   // per material; empty without cohesion
     parallel_blocks(sim.threads, n, kWallChunk, [&](std::int64_t c, std::int64_t lo, std::int64_t hi) {
       auto& out = chunks[static_cast<size_t>(c)];
       out.clear();
@@ -458,6 +459,9 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
             const Vec3 u = wall.lin_vel + cross(wall.ang_vel, xi - wall.center);
             const float relative = length(s.grains.body[i].v - u) + 2.0f * ri * length(wall.ang_vel);
             margin = std::min(travel * relative + 0.025f * ri, ri);
+            // and, with cohesion, at least what the grain's bonds span (materials.cpp)
+            if (!bond_reach.empty())
+              margin = std::max(margin, bond_reach[static_cast<size_t>(sim.state.material_of(i))]);
           }
           const float cutoff = part.sign > 0 ? ri + margin : INFINITY;
           if (part.cull_by_box) {
