@@ -4,24 +4,25 @@
 //
 // A checkpoint is the model and the state (simulation.h), and the results of the last
 // step. The model (model.h) is what a step reads: domain, periodicity, gravity, radii,
-// material, iterations, the walls (their trees, pose, surface velocity, and whether they
-// are enabled or removed), the escape policy and the outlets (their trees). The state
-// (state.h) is what a step evolves: the grains (x, v, w, q, inverse mass, scale, inverse
-// inertia, user indices), the time and the warm-start memory (last step's impulses per
-// contact, and the dt they were accumulated over, which scales them). All of it is
+// material, the material table and the thermostat, iterations, the walls (their trees,
+// pose, surface velocity, material id, and whether they are enabled or removed), the
+// escape policy and the outlets (their trees). The state (state.h) is what a step
+// evolves: the grains (x, v, w, q, inverse mass, scale, inverse inertia, user indices,
+// material ids), the time and the warm-start memory (last step's impulses per contact
+// and its bond, and the dt they were accumulated over, which scales them). All of it is
 // written. Derived data is not: compiled wall programs and wall parts are rebuilt by
 // add_wall() from the stored trees and placed with the stored pose, which reproduces
 // them exactly (compilation is deterministic and placement is absolute). The scratch is
 // rebuilt by the next step. The thread count is not state (results are bit-identical at
 // every count), so a loaded simulation takes the loading process's default. The last
-// step's results (wall loads, max_overlap, the outlets' and the escapes' counts, the
-// grains the last step removed) and the step counter are restored too, so
+// step's results (wall loads, per material too, max_overlap, the outlets' and the
+// escapes' counts, the grains the last step removed) and the step counter are restored too, so
 // get_wall_force(), max_overlap() and the counts read the same before and after a
 // save/load round trip. The solver's per-step statistics (contact counts, partition sizes) are not: they
 // describe the next step once it has run, and leaving them out keeps this file
 // independent of them.
 //
-// Format (version 4), little-endian, no padding:
+// Format (version 5), little-endian, no padding:
 //
 //   header  magic "\x89PECLCK\n" (8 bytes; the high byte and newline catch text-mode
 //           mangling), u32 version, u32 byte-order mark 0x0A0B0C0D, u64 payload size,
