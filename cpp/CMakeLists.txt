@@ -21,7 +21,12 @@ add_library(peclet_core STATIC
   src/dem/walls.cpp
   src/dem/checks.cpp
   src/dem/outlets.cpp
-  src/dem/checkpoint.cpp)
+  src/dem/checkpoint.cpp
+  src/dem/shapes/grain_shape.cpp
+  src/dem/shapes/mass_properties.cpp
+  src/dem/shapes/rotation.cpp
+  src/dem/shapes/shape_contacts.cpp
+  src/dem/shapes/surface_samples.cpp)
 target_include_directories(peclet_core PUBLIC include PRIVATE src)
 
 # Determinism: no fast-math, no FMA contraction (it differs between compilers and flags).

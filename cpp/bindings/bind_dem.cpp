@@ -96,6 +96,60 @@ void def_field(py::class_<Simulation>& cls, const char* name, Part Simulation::*
       [part, field](Simulation& sim, T value) { sim.*part.*field = value; });
 }
 
+void check_shape(const Simulation& sim, std::int64_t id) {
+  if (id < 1 || id > static_cast<std::int64_t>(sim.model.shapes.size()))
+    throw py::index_error("grain shape " + std::to_string(id) + " does not exist (shapes 1.." +
+                          std::to_string(sim.model.shapes.size()) + " are registered; 0 is the sphere)");
+}
+
+// The orientations of the grains' own frames (as drawn), in storage order: a shape's
+// stored orientation is its principal frame's (shape.h).
+std::vector<Quat> drawn_orientations(const Simulation& sim) {
+  std::vector<Quat> q = sim.state.q;
+  if (sim.state.shape.empty()) return q;
+  for (size_t i = 0; i < q.size(); ++i) {
+    const std::int32_t id = sim.state.shape[i];
+    if (id == 0) continue;
+    const Quat p = sim.model.shape(id).principal;
+    q[i] = peclet::qmul(q[i], Quat{-p.x, -p.y, -p.z, p.w});
+  }
+  return q;
+}
+
+py::dict shape_properties(const Simulation& sim, std::int64_t id) {
+  check_shape(sim, id);
+  const peclet::dem::GrainShape& s = sim.model.shape(static_cast<std::int32_t>(id));
+  py::dict d;
+  d["volume"] = s.mass.volume;
+  d["centre_of_mass"] = py::make_tuple(s.centre.x, s.centre.y, s.centre.z);
+  CArray<double> inertia({py::ssize_t{3}, py::ssize_t{3}});
+  std::copy(s.mass.inertia.begin(), s.mass.inertia.end(), inertia.mutable_data());
+  d["inertia"] = inertia;
+  d["principal_moments"] = py::make_tuple(s.unit_moments.x, s.unit_moments.y, s.unit_moments.z);
+  d["principal_axes"] = py::make_tuple(s.principal.x, s.principal.y, s.principal.z, s.principal.w);
+  d["bounding_radius"] = s.bounding_radius;
+  d["sample_spacing"] = s.spacing;
+  d["samples"] = s.samples.size();
+  d["quadrature_cell"] = s.mass.cell;
+  return d;
+}
+
+// A shape's samples and normals in its tree frame (as drawn), at unit scale.
+py::tuple shape_samples(const Simulation& sim, std::int64_t id) {
+  check_shape(sim, id);
+  const peclet::dem::GrainShape& s = sim.model.shape(static_cast<std::int32_t>(id));
+  const peclet::Mat3 r = peclet::to_matrix(s.principal);
+  const auto n = static_cast<py::ssize_t>(s.samples.size());
+  CArray<float> p({n, py::ssize_t{3}}), nr({n, py::ssize_t{3}});
+  for (py::ssize_t k = 0; k < n; ++k) {
+    const Vec3 a = peclet::mul(r, s.samples[static_cast<size_t>(k)]) + s.centre;
+    const Vec3 b = peclet::mul(r, s.normals[static_cast<size_t>(k)]);
+    std::memcpy(p.mutable_data() + 3 * k, &a, sizeof(Vec3));
+    std::memcpy(nr.mutable_data() + 3 * k, &b, sizeof(Vec3));
+  }
+  return py::make_tuple(p, nr);
+}
+
 // A wall id that names a wall; one that names a removed wall only where `removed_too`.
 void check_wall(const Simulation& sim, int wall, bool removed_too = false) {
   if (wall < 0 || wall >= static_cast<int>(sim.model.walls.size()))
@@ -284,7 +338,8 @@ void bind_dem(py::module_& m) {
            })
       .def("add_grains",
            [](Simulation& sim, const CArray<float>& x, const CArray<float>& v, const CArray<float>& w,
-              const CArray<float>& scales, const CArray<float>& inv_mass, const CArray<std::uint8_t>& materials) {
+              const CArray<float>& scales, const CArray<float>& inv_mass, const CArray<std::uint8_t>& materials,
+              const CArray<std::int32_t>& shapes) {
              require_shape(x, "positions", -1, 3);
              const std::int64_t k = x.shape(0);
              require_shape(v, "velocities", k, 3);
@@ -295,7 +350,11 @@ void bind_dem(py::module_& m) {
              for (std::int64_t i = 0; i < k; ++i)
                if (!sim.model.materials.defined(materials.data()[i]))
                  throw peclet::dem::InputError("material " + std::to_string(materials.data()[i]) + " is not defined");
-             sim.append_grains(k, x.data(), v.data(), w.data(), scales.data(), inv_mass.data(), materials.data());
+             require_shape(shapes, "shapes", k, -1);
+             for (std::int64_t a = 0; a < k; ++a)
+               if (shapes.data()[a] != 0) check_shape(sim, shapes.data()[a]);
+             sim.append_grains(k, x.data(), v.data(), w.data(), scales.data(), inv_mass.data(), materials.data(),
+                               shapes.data());
            })
       .def("remove_grains",
            [](Simulation& sim, const CArray<std::uint8_t>& gone) {
@@ -310,7 +369,52 @@ void bind_dem(py::module_& m) {
       .def("set_angular_velocities",
            [](Simulation& sim, const CArray<float>& a) { set_rows3(sim, sim.state.w, a, "angular velocities"); })
       .def("get_orientations",
-           [](const Simulation& sim) { return to_user(sim, sim.state.q, 4); })
+           [](const Simulation& sim) { return to_user(sim, drawn_orientations(sim), 4); })
+      .def("set_orientations",
+           [](Simulation& sim, const CArray<float>& a) {
+             require_shape(a, "orientations", sim.size(), 4);
+             from_user(sim, sim.state.q, a.data());
+             for (size_t i = 0; i < sim.state.shape.size(); ++i) {  // to the principal frames
+               const std::int32_t id = sim.state.shape[i];
+               if (id != 0) sim.state.q[i] = peclet::qmul(sim.state.q[i], sim.model.shape(id).principal);
+             }
+           })
+      .def("add_grain_shape",
+           [](Simulation& sim, const CArray<std::int32_t>& ints, const CArray<float>& reals, std::int64_t root,
+              float spacing, const CArray<float>& shell, std::array<float, 3> unit_inv_inertia) {
+             using peclet::geom::kNodeInts, peclet::geom::kNodeReals;
+             if (ints.ndim() != 1 || reals.ndim() != 1 || ints.size() % kNodeInts != 0 ||
+                 reals.size() != kNodeReals * (ints.size() / kNodeInts))
+               throw std::invalid_argument("node arrays must hold " + std::to_string(kNodeInts) + " ints and " +
+                                           std::to_string(kNodeReals) + " reals per node");
+             require_shape(shell, "shell", -1, 3);
+             peclet::dem::ShapeSpec spec;
+             spec.node_ints.assign(ints.data(), ints.data() + ints.size());
+             spec.node_reals.assign(reals.data(), reals.data() + reals.size());
+             spec.root = root;
+             spec.sample_spacing = spacing;
+             spec.shell.resize(static_cast<size_t>(shell.shape(0)));
+             if (shell.shape(0) > 0) std::memcpy(spec.shell.data(), shell.data(), spec.shell.size() * sizeof(Vec3));
+             spec.unit_inv_inertia = unit_inv_inertia;
+             py::gil_scoped_release release;
+             return sim.add_shape(std::move(spec));
+           })
+      .def_property_readonly("num_shapes", [](const Simulation& sim) { return sim.model.shapes.size(); })
+      .def("shape_properties", &shape_properties)
+      .def("shape_samples", &shape_samples)
+      .def("set_grain_shapes",
+           [](Simulation& sim, const CArray<std::int32_t>& ids) {
+             require_shape(ids, "shape ids", sim.size(), -1);
+             for (std::int64_t u = 0; u < sim.size(); ++u)
+               if (ids.data()[u] != 0) check_shape(sim, ids.data()[u]);
+             for (std::int64_t i = 0; i < sim.size(); ++i) sim.set_shape(i, ids.data()[sim.state.ids[i]]);
+           })
+      .def("get_grain_shapes",
+           [](const Simulation& sim) {
+             CArray<std::int32_t> out(sim.size());
+             for (std::int64_t i = 0; i < sim.size(); ++i) out.mutable_data()[sim.state.ids[i]] = sim.shape_of(i);
+             return out;
+           })
       .def("set_inv_mass",
            [](Simulation& sim, const CArray<float>& a) {
              require_shape(a, "inv_mass", sim.size(), -1);
@@ -345,10 +449,33 @@ void bind_dem(py::module_& m) {
              const peclet::dem::State& state = sim.state;
              std::vector<float> ii(state.inv_mass.size());
              for (size_t i = 0; i < ii.size(); ++i) {
+               const std::int32_t id = sim.shape_of(static_cast<std::int64_t>(i));
+               if (id != 0) {  // a shape: the mean of its principal values
+                 const Vec3 p = peclet::dem::principal_inv_inertia(sim.model.shape(id), state.inv_mass[i],
+                                                                   sim.model.global_scale * state.scale[i]);
+                 ii[i] = (p.x + p.y + p.z) / 3.0f;
+                 continue;
+               }
                const float r = sim.radius_of(static_cast<std::int64_t>(i));
                ii[i] = state.inv_inertia.empty() ? 2.5f * state.inv_mass[i] / (r * r) : state.inv_inertia[i];
              }
              return column(sim, ii);
+           })
+      .def("get_principal_inv_inertia",
+           [](const Simulation& sim) {
+             std::vector<Vec3> ii(sim.state.inv_mass.size());
+             for (size_t i = 0; i < ii.size(); ++i) {
+               const std::int32_t id = sim.shape_of(static_cast<std::int64_t>(i));
+               const float im = sim.state.inv_mass[i];
+               if (id != 0) {
+                 ii[i] = peclet::dem::principal_inv_inertia(sim.model.shape(id), im, sim.model.global_scale * sim.state.scale[i]);
+               } else {
+                 const float r = sim.radius_of(static_cast<std::int64_t>(i));
+                 const float v = sim.state.inv_inertia.empty() ? 2.5f * im / (r * r) : sim.state.inv_inertia[i];
+                 ii[i] = {v, v, v};
+               }
+             }
+             return rows3(sim, ii);
            })
       .def("step", [](Simulation& sim, float dt) {
         py::gil_scoped_release release;

@@ -209,7 +209,7 @@ _V5_MODL = struct.pack("<IBI", 1, 1, 0) + struct.pack("<Bff", 0, 0.0, 0.0)
 
 def _as_version_4(sections):
     out = []
-    for tag, body in sections:
+    for tag, body in _as_version_5(sections):
         if tag == b"MODL":   # ... materials, u64 walls, u8 escape policy, u64 outlets
             assert body[-17 - len(_V5_MODL):-17] == _V5_MODL
             body = body[:-17 - len(_V5_MODL)] + body[-17:]
@@ -244,6 +244,22 @@ def _fresh_three():
     return sim
 
 
+def _as_version_5(sections):
+    """The sections of a current (version 6) file of a simulation without grain shapes, in
+    version 5's layout: without the shape count that ends MODL and the shape ids that end
+    GRNS (empty: a u64 count of 0)."""
+    out = []
+    for tag, body in sections:
+        if tag == b"MODL":
+            assert body[-8:] == struct.pack("<Q", 0), "the simulation has grain shapes"
+            body = body[:-8]
+        elif tag == b"GRNS":
+            assert body[-8:] == struct.pack("<Q", 0), "the grains have shape ids"
+            body = body[:-8]
+        out.append((tag, body))
+    return out
+
+
 def _as_version_3(sections):
     """The sections of a version 4 checkpoint without outlets as version 3 wrote them:
     without the escape policy and outlet count of MODL, the switches of WALL, and the
@@ -251,6 +267,41 @@ def _as_version_3(sections):
     cut = {b"MODL": lambda body: body[:-9], b"WALL": lambda body: body[:-2], b"DIAG": lambda body: body[:12]}
     assert b"OUTL" not in [tag for tag, _ in sections]
     return [(tag, cut.get(tag, lambda body: body)(body)) for tag, body in sections]
+
+
+def test_version_5_files_load_without_shapes_and_continue_bit_for_bit(tmp_path):
+    # version 5 had no grain shapes: the same state written in its layout resumes as the
+    # current file does
+    sim = _periodic_box()
+    sim.run(10, 2e-3)
+    blob = _peclet.dem.checkpoint_dumps(sim._sim)
+    assert struct.unpack("<I", blob[8:12]) == (6,)
+    old = dem.Simulation.load_checkpoint(_write(tmp_path / "v5.ckpt",
+                                                _checkpoint(5, _as_version_5(_sections(blob[HEADER:])))))
+    new = dem.Simulation.load_checkpoint(_write(tmp_path / "v6.ckpt", blob))
+    for resumed in (old, new):
+        resumed.run(10, 2e-3)
+    _assert_bitwise(_state(old), _state(new))
+    assert old.num_shapes == 0 and (old.get_grain_shapes() == 0).all()
+
+
+def test_version_5_files_of_materials_and_cohesion_load_and_continue_bit_for_bit(tmp_path):
+    # what version 5 wrote of materials (ids, a pair table with a liquid bridge, bonds)
+    # is version 6's less the shapes: it loads with them and continues as the current file
+    sim = _periodic_box()
+    bridge = dem.LiquidBridge(0.07, 10.0, 0.002)
+    sim.set_pair_material(0, 1, 0.2, 0.6, cohesion=bridge)
+    sim.set_material_ids(np.arange(sim.num_particles) % 2)
+    sim.run(10, 2e-3)
+    blob = _peclet.dem.checkpoint_dumps(sim._sim)
+    old = dem.Simulation.load_checkpoint(_write(tmp_path / "v5.ckpt",
+                                                _checkpoint(5, _as_version_5(_sections(blob[HEADER:])))))
+    new = dem.Simulation.load_checkpoint(_write(tmp_path / "v6.ckpt", blob))
+    assert (old.get_material_ids() == sim.get_material_ids()).all()
+    assert old.get_pair_material(0, 1) == sim.get_pair_material(0, 1) and sim.get_pair_material(0, 1).cohesion is not None
+    for resumed in (old, new):
+        resumed.run(10, 2e-3)
+    _assert_bitwise(_state(old), _state(new))
 
 
 def test_version_4_files_load_as_material_zero_and_continue_bit_for_bit(tmp_path):
@@ -264,10 +315,10 @@ def test_version_4_files_load_as_material_zero_and_continue_bit_for_bit(tmp_path
     sim.add_outlet(dem.Box((0.0, 0.0, 0.0), (0.2, 0.2, 0.2)))
     sim.run(10, 2e-3)
     blob = _peclet.dem.checkpoint_dumps(sim._sim)
-    assert struct.unpack("<I", blob[8:12]) == (5,)
+    assert struct.unpack("<I", blob[8:12]) == (6,)
     v4 = _checkpoint(4, _as_version_4(_sections(blob[HEADER:])))
     old = dem.Simulation.load_checkpoint(_write(tmp_path / "v4.ckpt", v4))
-    new = dem.Simulation.load_checkpoint(_write(tmp_path / "v5.ckpt", blob))
+    new = dem.Simulation.load_checkpoint(_write(tmp_path / "v6.ckpt", blob))
     assert (old.get_material_ids() == 0).all() and old.get_thermostat() is None
     assert not old.get_pair_material(0, 0).given and old.get_wall_material_id(0) is None
     assert old.num_outlets == 1
@@ -284,11 +335,12 @@ def test_version_3_files_load_without_outlets_or_switches(tmp_path):
     sim.add_analytic_wall(*b.encode()[:2], ball, False, 0.0, 0.0)
     sim.run(5, 2e-3)
     blob = _peclet.dem.checkpoint_dumps(sim._sim)
-    assert struct.unpack("<I", blob[8:12]) == (5,)
+    assert struct.unpack("<I", blob[8:12]) == (6,)
     old = dem.Simulation.load_checkpoint(_write(tmp_path / "v3.ckpt",
                                                 _checkpoint(3, _as_version_3(_as_version_4(_sections(blob[HEADER:]))))))
-    new = dem.Simulation.load_checkpoint(_write(tmp_path / "v4.ckpt", blob))
+    new = dem.Simulation.load_checkpoint(_write(tmp_path / "v6.ckpt", blob))
     assert old.get_escape_policy() == "refuse" and old.num_outlets == 0 and old.get_wall_enabled(0)
+    assert old.num_shapes == 0
     for resumed in (old, new):
         resumed.run(10, 2e-3)
     _assert_bitwise(_state(old), _state(new))
@@ -296,12 +348,13 @@ def test_version_3_files_load_without_outlets_or_switches(tmp_path):
 
 def test_version_1_files_load_with_grains_in_user_order(tmp_path):
     # version 1 had no storage order (grains were stored in user order): written by hand
-    # from a current file (version 5, which less its material and outlet fields is version 3's, whose
-    # grain section is version 2's) of a simulation that has not stepped, whose storage
-    # order is the user's, by dropping the trailing user-index array of the grain section
+    # from a current file (version 6, which less its shape, material and outlet fields is
+    # version 3's, whose grain section is version 2's) of a simulation that has not stepped,
+    # whose storage order is the user's, by dropping the trailing user-index array of the
+    # grain section
     sim = _fresh_three()
     blob = _peclet.dem.checkpoint_dumps(sim._sim)
-    assert struct.unpack("<I", blob[8:12]) == (5,)
+    assert struct.unpack("<I", blob[8:12]) == (6,)
     sections = _as_version_3(_as_version_4(_sections(blob[HEADER:])))
     tags = [tag for tag, _ in sections]
     grains = sections[tags.index(b"GRNS")][1]

@@ -38,8 +38,10 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
   // each grain's reach: how far its surface may travel this step (1.5 |v*| dt, plus a
   // sliver of its radius for what the solve adds), capped at its radius, and with
   // cohesion at least what its bonds may span (materials.cpp). A pair is a contact
-  // candidate when its gap is below the sum of the two reaches.
+  // candidate when its gap is below the sum of the two reaches. A shaped grain's surface
+  // also turns: |w| times its bounding radius is added to |v*|.
   grid.reach.resize(static_cast<size_t>(n));
+  const bool shaped = !sim.state.shape.empty();
   const float travel = ctx.dynamics ? 1.5f * ctx.dt : 0.0f;
   const std::vector<float>& bond_reach = sim.scratch().materials.reach;
   // per fixed block of grains the largest radius and reach (a maximum is the same in any order)
@@ -49,7 +51,9 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
     float r_max = 0.0f, m_max = 0.0f;
     for (std::int64_t i = lo; i < hi; ++i) {
       const float r = grains.radius[i];
-      float m = std::min(travel * length(grains.body[i].v) + 0.025f * r, r);
+      const float speed = shaped && sim.state.shape[i] != 0 ? length(grains.body[i].v) + r * length(grains.body[i].w)
+                                                            : length(grains.body[i].v);
+      float m = std::min(travel * speed + 0.025f * r, r);
       if (!bond_reach.empty()) m = std::max(m, bond_reach[static_cast<size_t>(sim.state.material_of(i))]);
       grid.reach[i] = m;
       r_max = std::max(r_max, r);

@@ -22,20 +22,21 @@
 // describe the next step once it has run, and leaving them out keeps this file
 // independent of them.
 //
-// Format (version 5), little-endian, no padding:
+// Format (version 6), little-endian, no padding:
 //
 //   header  magic "\x89PECLCK\n" (8 bytes; the high byte and newline catch text-mode
 //           mangling), u32 version, u32 byte-order mark 0x0A0B0C0D, u64 payload size,
 //           u64 checksum of the payload (FNV-1a, 64-bit)
 //   payload sections in a fixed order, each: 4-byte tag, u64 byte length, bytes:
 //           MODL model settings, the material table and the thermostat, the escape
-//           policy and the number of outlets; WALL one per wall, with its material id,
-//           ending with its last loads and whether it is enabled and removed; OUTL one
-//           per outlet: its tree, whether it is removed, its counts; GRNS grains, in
-//           storage order with their user indices and material ids; WARM warm-start
-//           memory, each entry with its bond; DIAG the last step's largest overlap, the
-//           step counter, the escapes' counts, the grains the last step removed and the
-//           last loads per wall and material
+//           policy, the number of outlets and of grain shapes; WALL one per wall, with
+//           its material id, ending with its last loads and whether it is enabled and
+//           removed; OUTL one per outlet: its tree, whether it is removed, its counts;
+//           SHAP one per grain shape, its spec (shape.h); GRNS grains, in storage order
+//           with their user indices, material ids and shape ids; WARM warm-start memory,
+//           each entry with its bond; DIAG the last step's largest overlap, the step
+//           counter, the escapes' counts, the grains the last step removed and the last
+//           loads per wall and material
 //
 // Version 1 files (before spatial storage, so without user indices) load with every grain
 // stored at its user index. Version 2 files kept each pair's warm start under its smaller
@@ -46,6 +47,10 @@
 // the refusing policy and every wall enabled. Version 5 added the materials (table, ids,
 // wall ids, bonds, per-material loads) and the thermostat: a version 3 or 4 file loads
 // as a simulation of material 0 without cohesion or thermostat.
+// Version 6 added the grain shapes: their count at the end of MODL, a SHAP section each
+// after the outlets' (its spec only: the shape is rebuilt from it by make_grain_shape,
+// which is deterministic), and each grain's shape id at the end of GRNS; older files have
+// no shapes, every grain a sphere.
 //
 // Arrays are a u64 element count followed by the elements, written field by field (never
 // a struct memcpy, so compiler padding never reaches the file). Loading checks the
@@ -255,6 +260,7 @@ void write_model(Writer& w, const Model& model, const StepResults& results) {
   w.put(static_cast<std::uint64_t>(model.walls.size()));
   w.put(static_cast<std::uint8_t>(model.on_escape));
   w.put(static_cast<std::uint64_t>(model.outlets.size()));
+  w.put(static_cast<std::uint64_t>(model.shapes.size()));
   w.end();
 
   for (size_t k = 0; k < model.walls.size(); ++k) {
@@ -284,6 +290,18 @@ void write_model(Writer& w, const Model& model, const StepResults& results) {
     write_counts(w, results.outlet_counts[k]);
     w.end();
   }
+
+  for (const GrainShape& shape : model.shapes) {
+    const ShapeSpec& spec = shape.spec;
+    w.begin("SHAP");
+    w.put_array(spec.node_ints);
+    w.put_array(spec.node_reals);
+    w.put(spec.root);
+    w.put(spec.sample_spacing);
+    w.put_array(spec.shell);
+    for (float v : spec.unit_inv_inertia) w.put(v);
+    w.end();
+  }
 }
 
 // GRNS: the time and the grains in storage order with their user indices; WARM: the
@@ -295,6 +313,7 @@ void write_state(Writer& w, const State& state) {
   w.put_array(state.inv_mass), w.put_array(state.scale), w.put_array(state.inv_inertia);
   w.put_array(state.ids);
   w.put_array(state.material);
+  w.put_array(state.shape);
   w.end();
 
   const WarmStartMemory& warm = state.warm;
@@ -462,6 +481,25 @@ std::uint64_t read_settings(Reader& m, std::uint32_t version, Model& model) {
   return m.get<std::uint64_t>();
 }
 
+// One SHAP section: the shape rebuilt from its spec.
+void read_shape(Reader& s, Simulation& sim) {
+  ShapeSpec spec;
+  spec.node_ints = s.array<std::int32_t>("shape node_ints");
+  spec.node_reals = s.array<float>("shape node_reals");
+  if (spec.node_ints.size() % geom::kNodeInts != 0 ||
+      spec.node_reals.size() != geom::kNodeReals * (spec.node_ints.size() / geom::kNodeInts))
+    s.fail("shape node arrays of inconsistent lengths");
+  spec.root = s.get<std::int64_t>();
+  spec.sample_spacing = s.get<float>();
+  spec.shell = s.vec_array("shape shell");
+  for (float& v : spec.unit_inv_inertia) v = s.get<float>();
+  try {
+    sim.add_shape(std::move(spec));
+  } catch (const std::invalid_argument& err) {
+    s.fail(std::string("grain shape does not build: ") + err.what());
+  }
+}
+
 // One WALL section: the wall added from its tree (which rebuilds its compiled programs
 // and parts), placed at its pose, with its surface velocity, its last loads and (from
 // version 4) its switches.
@@ -518,7 +556,7 @@ void read_outlet(Reader& s, Simulation& sim) {
   sim.results.outlet_counts[static_cast<std::size_t>(id)] = read_counts(s);
 }
 
-// MODL, the WALL and the OUTL sections: a simulation of the stored capacity with the
+// MODL, the WALL, OUTL and SHAP sections: a simulation of the stored capacity with the
 // stored model.
 std::unique_ptr<Simulation> read_model(Reader& r, std::uint32_t version) {
   Reader m = r.section("MODL");
@@ -533,6 +571,7 @@ std::unique_ptr<Simulation> read_model(Reader& r, std::uint32_t version) {
     sim->model.on_escape = static_cast<EscapePolicy>(policy);
     n_outlets = m.get<std::uint64_t>();
   }
+  const std::uint64_t n_shapes = version >= 6 ? m.get<std::uint64_t>() : 0;
   m.finish();
   for (std::uint64_t k = 0; k < n_walls; ++k) {
     Reader s = r.section("WALL");
@@ -542,6 +581,11 @@ std::unique_ptr<Simulation> read_model(Reader& r, std::uint32_t version) {
   for (std::uint64_t k = 0; k < n_outlets; ++k) {
     Reader s = r.section("OUTL");
     read_outlet(s, *sim);
+    s.finish();
+  }
+  for (std::uint64_t k = 0; k < n_shapes; ++k) {
+    Reader s = r.section("SHAP");
+    read_shape(s, *sim);
     s.finish();
   }
   return sim;
@@ -584,6 +628,14 @@ void read_grains(Reader& g, std::uint32_t version, Simulation& sim) {
     for (const std::uint8_t id : state.material)
       if (!sim.model.materials.defined(id)) g.fail("a grain of material " + std::to_string(id) + ", which is not defined");
   }
+  if (version >= 6) {
+    state.shape = g.array<std::int32_t>("shape ids");
+    const auto n_shapes = static_cast<std::int32_t>(sim.model.shapes.size());
+    if (!state.shape.empty() && state.shape.size() != static_cast<std::size_t>(n))
+      g.fail("per-grain arrays of different lengths");
+    for (const std::int32_t id : state.shape)
+      if (id < 0 || id > n_shapes) g.fail("shape id " + std::to_string(id) + " names no grain shape");
+  }
   g.finish();
   const auto un = static_cast<std::size_t>(n);
   if (state.v.size() != un || state.w.size() != un || state.q.size() != un || state.inv_mass.size() != un ||
@@ -596,7 +648,7 @@ inline bool finite(Vec3 a) { return std::isfinite(a.x) && std::isfinite(a.y) && 
 
 // The entries of the WARM section, each checked as a step leaves it: a key that names a
 // grain or a wall part, finite impulses, the normal one >= 0 unless a bond holds it
-// (version 4 keeps a byte of bond per entry).
+// (from version 5 with a byte of bond per entry).
 void read_warm_entries(Reader& c, std::uint32_t version, WarmStartMemory& warm, std::uint64_t n_entries,
                        std::int64_t n_grains, std::int64_t n_parts) {
   warm.size_entries(static_cast<std::size_t>(n_entries));

@@ -12,9 +12,11 @@
 // the memory, and commits the positions only.
 #include <cmath>
 #include <cstdint>
+#include <type_traits>
 #include <vector>
 
 #include "cohesion.h"
+#include "shapes/shapes.h"
 #include "stages.h"
 
 namespace peclet::dem {
@@ -25,7 +27,8 @@ constexpr std::int64_t kCommitChunk = 1024;  // grains per task of the warm-star
 
 // Orientation: q' = normalise(q + dt/2 (w, 0) q), w in the world frame. Spheres do not
 // need it for their physics; it is kept so that output and user fields can show the
-// spin. It runs on the commit's pass over the state, with one division, not four.
+// spin. It runs on the commit's pass over the state, with one division, not four. A
+// shaped grain's rotation is integrated with its inertia instead (shapes/rotation.cpp).
 inline Quat integrate_orientation(Quat q, Vec3 w, float dt) {
   const Quat dq = qmul(Quat{w.x, w.y, w.z, 0.0f}, q);
   const float h = 0.5f * dt;
@@ -42,35 +45,55 @@ void write_grains(Simulation& sim, const StepContext& ctx) {
   State& state = sim.state;
   auto& g = s.commit;
   const std::int64_t n = sim.size();
-  const bool user_inertia = !state.inv_inertia.empty();
+  const bool user_inertia = !state.inv_inertia.empty(), shaped = !state.shape.empty();
   const bool materials = !state.material.empty();
   g.q.resize(static_cast<size_t>(n));
   g.inv_mass.resize(static_cast<size_t>(n));
   g.scale.resize(static_cast<size_t>(n));
   g.inv_inertia.resize(user_inertia ? static_cast<size_t>(n) : 0);
+  g.shape.resize(shaped ? static_cast<size_t>(n) : 0);
   g.ids.resize(static_cast<size_t>(n));
   g.material.resize(materials ? static_cast<size_t>(n) : 0);
   auto& rank = g.rank;  // rank[old] = new
   rank.resize(static_cast<size_t>(n));
   auto& wall_count = g.wall_count;  // per new index, counted by write_warm_memory
   wall_count.resize(static_cast<size_t>(n));
+  const Model& model = sim.model;
   const auto& sorted = s.grid.sorted;
   const auto& body = s.grains.body;
   const auto& pos = s.grains.pos;
-  parallel_for(sim.threads, n, [&](std::int64_t j) {
-    const std::int32_t i = sorted[j];
-    rank[i] = static_cast<std::int32_t>(j);
-    wall_count[j] = 0;
-    state.x[j] = pos[i].x;
-    state.v[j] = body[i].v;
-    state.w[j] = body[i].w;
-    g.q[j] = integrate_orientation(state.q[i], body[i].w, ctx.dt);
-    g.inv_mass[j] = state.inv_mass[i];
-    g.scale[j] = state.scale[i];
-    if (user_inertia) g.inv_inertia[j] = state.inv_inertia[i];
-    g.ids[j] = state.ids[i];
-    if (materials) g.material[j] = state.material[i];
-  });
+  // one kernel per case, so that a simulation of spheres runs the loop it always ran
+  const auto write = [&](auto has_shapes) {
+    constexpr bool kShaped = decltype(has_shapes)::value;
+    parallel_for(sim.threads, n, [&](std::int64_t j) {
+      const std::int32_t i = sorted[j];
+      rank[i] = static_cast<std::int32_t>(j);
+      wall_count[j] = 0;
+      state.x[j] = pos[i].x;
+      state.v[j] = body[i].v;
+      if (kShaped && state.shape[i] != 0) {  // a full inertia: the gyroscopic term (shapes/rotation.cpp)
+        Quat q = state.q[i];
+        Vec3 w = body[i].w;
+        rotate_rigid_body(q, w,
+                          principal_inv_inertia(model.shape(state.shape[i]), state.inv_mass[i],
+                                                model.global_scale * state.scale[i]),
+                          ctx.dt);
+        g.q[j] = q;
+        state.w[j] = w;
+      } else {
+        state.w[j] = body[i].w;
+        g.q[j] = integrate_orientation(state.q[i], body[i].w, ctx.dt);
+      }
+      g.inv_mass[j] = state.inv_mass[i];
+      g.scale[j] = state.scale[i];
+      if (user_inertia) g.inv_inertia[j] = state.inv_inertia[i];
+      if (kShaped) g.shape[j] = state.shape[i];
+      g.ids[j] = state.ids[i];
+      if (materials) g.material[j] = state.material[i];
+    });
+  };
+  if (shaped) write(std::true_type{});
+  else write(std::false_type{});
 }
 
 // Warm-start memory in the new numbering, CSR by grain: every contact is an entry of its
@@ -158,6 +181,7 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   auto& g = s.commit;
   state.q.swap(g.q);
   state.inv_mass.swap(g.inv_mass), state.scale.swap(g.scale), state.inv_inertia.swap(g.inv_inertia);
+  state.shape.swap(g.shape);
   state.ids.swap(g.ids);
   state.material.swap(g.material);
   state.warm.dt = ctx.dt;

@@ -10,6 +10,8 @@
 // never creates kinetic energy.
 #include <cmath>
 
+#include <type_traits>
+
 #include "stages.h"
 
 namespace peclet::dem {
@@ -25,19 +27,29 @@ void predict_velocities(Simulation& sim, const StepContext& ctx) {
   const Vec3 dv = ctx.dynamics ? ctx.dt * sim.model.gravity : Vec3{};
   const float base = sim.model.base_radius * sim.model.global_scale;
   const ThermostatScale heat = thermostat_scale(sim, ctx);  // thermostat.cpp
-  parallel_for(sim.threads, n, [&](std::int64_t i) {
-    const float r = base * state.scale[i];
-    const float im = state.inv_mass[i];
-    BodyState& b = grains.body[i];
-    b.inv_mass = im;
-    // a uniform solid sphere of the grain's actual radius: I = (2/5) m r^2
-    b.inv_inertia = user_inertia ? state.inv_inertia[i] : 2.5f * im / (r * r);
-    const Vec3 v = heat.on && im > 0.0f ? heat.mean + heat.factor * (state.v[i] - heat.mean) : state.v[i];
-    b.v = im > 0.0f ? v + dv : v;
-    b.w = state.w[i];
-    grains.pos[i] = {state.x[i], r};
-    grains.radius[i] = r;
-  });
+  const bool shaped = !state.shape.empty();
+  // one kernel per case, so that a simulation of spheres runs the loop it always ran
+  const auto predict = [&](auto has_shapes) {
+    constexpr bool kShaped = decltype(has_shapes)::value;
+    parallel_for(sim.threads, n, [&](std::int64_t i) {
+      // a shaped grain's radius is its bounding sphere's (shape.h)
+      const float r = kShaped && state.shape[i] != 0
+                          ? sim.model.shape(state.shape[i]).bounding_radius * (sim.model.global_scale * state.scale[i])
+                          : base * state.scale[i];
+      const float im = state.inv_mass[i];
+      BodyState& b = grains.body[i];
+      b.inv_mass = im;
+      // a uniform solid sphere of the grain's actual radius: I = (2/5) m r^2
+      b.inv_inertia = user_inertia ? state.inv_inertia[i] : 2.5f * im / (r * r);
+      const Vec3 v = heat.on && im > 0.0f ? heat.mean + heat.factor * (state.v[i] - heat.mean) : state.v[i];
+      b.v = im > 0.0f ? v + dv : v;
+      b.w = state.w[i];
+      grains.pos[i] = {state.x[i], r};
+      grains.radius[i] = r;
+    });
+  };
+  if (shaped) predict(std::true_type{});
+  else predict(std::false_type{});
 }
 
 void integrate_positions(Simulation& sim, const StepContext& ctx) {

@@ -15,6 +15,8 @@
 // up, per lane; when those pairs carry the same numbers, it computes the same bits
 // (tests/dem/test_materials.py checks both).
 #include <algorithm>
+#include <string>
+#include <vector>
 
 #include "stages.h"
 
@@ -45,6 +47,29 @@ bool MaterialTable::any_cohesion() const {
   return false;
 }
 
+// Cohesion acts through the sphere rows' bounds (cohesion.h), which the shaped grains'
+// contacts (shapes/shape_contacts.cpp) do not carry: a shaped grain of a material with a
+// cohesive pair (with grains, or with a wall of a material) is refused before the step
+// computes anything, rather than stepped without its bonds (ISSUES.md).
+static void refuse_shaped_cohesion(const Simulation& sim) {
+  const State& state = sim.state;
+  if (state.shape.empty()) return;
+  const auto& mats = sim.scratch().materials;
+  std::vector<std::uint8_t> cohesive(static_cast<size_t>(mats.count), 0);
+  for (int a = 0; a < mats.count; ++a) {
+    for (int b = 0; b < mats.count; ++b)
+      if (mats.pairs[static_cast<size_t>(a) * mats.count + b].cohesion.any()) cohesive[static_cast<size_t>(a)] = 1;
+  }
+  for (std::int64_t i = 0; i < sim.size(); ++i) {
+    if (state.shape[static_cast<size_t>(i)] == 0) continue;
+    const int m = mats.table ? state.material_of(i) : 0;
+    if (cohesive[static_cast<size_t>(m)])
+      throw InputError("cohesion with grain shapes is not supported yet: grain " +
+                       std::to_string(state.ids[static_cast<size_t>(i)]) + " has a shape and material " +
+                       std::to_string(m) + ", which has a cohesive pair");
+  }
+}
+
 void resolve_materials(Simulation& sim, const StepContext& ctx) {
   const Model& model = sim.model;
   const MaterialTable& table = model.materials;
@@ -73,6 +98,7 @@ void resolve_materials(Simulation& sim, const StepContext& ctx) {
   // whole of every wall's, make every bond a contact
   mats.reach.assign(mats.cohesive ? static_cast<size_t>(mats.count) : 0, 0.0f);
   if (!mats.cohesive) return;
+  refuse_shaped_cohesion(sim);
   for (int a = 0; a < mats.count; ++a) {
     float& reach = mats.reach[static_cast<size_t>(a)];
     for (int b = 0; b < mats.count; ++b) {

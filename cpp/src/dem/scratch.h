@@ -140,6 +140,23 @@ struct alignas(32) PositionBlock {
   float pair[kLanes];            // 1 for a grain pair, 0 for a wall contact or padding
 };
 
+// A contact of a shaped grain (shapes/shape_contacts.cpp): a point of one body's surface
+// against the other's SDF. b >= 0: a grain; b < 0: wall part -(1 + b). The lever arms are
+// full vectors (a shape's contact point is not along the normal from its centre).
+struct ShapeContact {
+  std::int32_t a, b;
+  Vec3 n;      // unit normal, pointing from b (or the wall) to a
+  Vec3 ra, rb; // the contact point less a's centre, and less b's (a wall's: the point itself)
+  float gap;   // surface separation at detection (negative = overlap)
+};
+
+// The shaped contacts' rows, solved serially (shapes/shape_contacts.cpp).
+struct ShapeRow {
+  Vec3 vb;            // a wall's surface velocity at the point (zero for a pair)
+  float mass_n, bias, vn0, lambda_n, mu, e;
+  Vec3 lambda_t;
+};
+
 // The pair search's filter output (contacts.cpp): consecutive candidate slots from
 // `first`, bit l of `mask` set where slot first + l is within reach.
 struct PartnerGroup {
@@ -254,6 +271,18 @@ struct Scratch {
     std::vector<std::vector<std::int32_t>> colliding, packed;
   } restitution;
 
+  // Shaped grains (shapes/shape_contacts.cpp): the bounding-sphere contacts the pair and
+  // wall searches found for them, moved out of the contact list; the contacts of their
+  // surfaces, each candidate's first contact (CSR) and the rows; each grain's world inverse
+  // inertia. Empty while no grain has a shape.
+  struct Shapes {
+    std::vector<ContactPoint> candidates;
+    std::vector<std::vector<ShapeContact>> chunks;
+    std::vector<ShapeContact> list;
+    std::vector<ShapeRow> rows;
+    std::vector<Mat3> inv_inertia;
+  } shapes;
+
   // accumulate_wall_loads', which commit_step publishes: per wall, and with a table per
   // wall and material of the grains
   std::vector<WallLoad> wall_loads, wall_material_loads;
@@ -273,7 +302,7 @@ struct Scratch {
     std::vector<std::int32_t> rank, wall_count, wall_entry;
     std::vector<Quat> q;
     std::vector<float> inv_mass, scale, inv_inertia;
-    std::vector<std::int32_t> ids;
+    std::vector<std::int32_t> shape, ids;
     std::vector<std::uint8_t> material;
   } commit;
 };

@@ -84,6 +84,7 @@ void Simulation::resize(std::int64_t n) {
   state.scale.assign(un, 1.0f);
   state.inv_inertia.clear();
   state.material.clear();
+  state.shape.clear();
   state.ids.resize(un);
   for (size_t i = 0; i < un; ++i) state.ids[i] = static_cast<std::int32_t>(i);
   forget_warm_starts();
@@ -91,7 +92,8 @@ void Simulation::resize(std::int64_t n) {
 }
 
 void Simulation::append_grains(std::int64_t k, const float* x3, const float* v3, const float* w3,
-                               const float* scales, const float* inv_masses, const std::uint8_t* materials) {
+                               const float* scales, const float* inv_masses, const std::uint8_t* materials,
+                               const std::int32_t* shapes) {
   const std::int64_t n = size();
   if (k < 0) throw InputError("a negative number of grains to add: " + std::to_string(k));
   require_capacity(n + k);
@@ -119,9 +121,32 @@ void Simulation::append_grains(std::int64_t k, const float* x3, const float* v3,
       state.inv_inertia[i] = 2.5f * state.inv_mass[i] / (r * r);
     }
   }
+  bool shaped = !state.shape.empty();
+  for (std::int64_t a = 0; shapes && !shaped && a < k; ++a) shaped = shapes[a] != 0;
+  if (shaped) {
+    state.shape.resize(m, 0);
+    for (std::int64_t a = 0; shapes && a < k; ++a) set_shape(n + a, shapes[a]);
+  }
   auto& start = state.warm.start;
   if (start.size() != static_cast<size_t>(n) + 1) start.assign(static_cast<size_t>(n) + 1, 0);  // none kept
   start.resize(m + 1, start.back());  // no entries of their own
+}
+
+std::int32_t Simulation::add_shape(ShapeSpec spec) {
+  model.shapes.push_back(make_grain_shape(std::move(spec)));
+  return static_cast<std::int32_t>(model.shapes.size());
+}
+
+void Simulation::set_shape(std::int64_t i, std::int32_t id) {
+  const std::int32_t old = shape_of(i);
+  if (old == id) return;
+  if (state.shape.empty()) state.shape.assign(state.x.size(), 0);
+  // the stored orientation is the principal frame's: q_tree = q * conj(principal)
+  const auto principal = [&](std::int32_t s) { return s == 0 ? Quat{} : model.shape(s).principal; };
+  const Quat p_old = principal(old), p_new = principal(id);
+  Quat& q = state.q[static_cast<size_t>(i)];
+  q = qmul(qmul(q, Quat{-p_old.x, -p_old.y, -p_old.z, p_old.w}), p_new);
+  state.shape[static_cast<size_t>(i)] = id;
 }
 
 std::vector<std::int32_t> Simulation::remove_grains(const std::uint8_t* gone) {
@@ -165,6 +190,7 @@ std::vector<std::int32_t> Simulation::remove_grains(const std::uint8_t* gone) {
   };
   compact(state.x), compact(state.v), compact(state.w), compact(state.q);
   compact(state.inv_mass), compact(state.scale), compact(state.inv_inertia), compact(state.material);
+  compact(state.shape);
   for (size_t i = 0; i < n; ++i)
     if (slot[i] >= 0) state.ids[static_cast<size_t>(slot[i])] = user[static_cast<size_t>(state.ids[i])];
   state.ids.resize(static_cast<size_t>(kept));

@@ -37,6 +37,13 @@ void check_state(Simulation& sim, const StepContext& ctx);             // checks
 void commit_step(Simulation& sim, const StepContext& ctx);             // commit.cpp
 void remove_leaving_grains(Simulation& sim, const StepContext& ctx);   // outlets.cpp
 
+// The shaped grains' parts of the stages above (shapes/shape_contacts.cpp); each returns
+// at once when no grain has a shape.
+void find_shape_contacts(Simulation& sim, const StepContext& ctx);   // after find_wall_contacts
+void solve_shape_velocities(Simulation& sim, const StepContext& ctx);  // after solve_velocities
+void solve_shape_positions(Simulation& sim, const StepContext& ctx);   // after solve_positions
+void add_shape_wall_loads(Simulation& sim, const StepContext& ctx);    // after accumulate_wall_loads
+
 // Parts of the stages above that another stage runs.
 void partition_slabs(Simulation& sim);        // partition.cpp, from build_cell_grid
 void bin_wall_blocks(Simulation& sim);        // walls.cpp, from build_cell_grid

@@ -9,12 +9,17 @@
 //                          beside it their wall-search blocks           (walls.cpp)
 //   find_particle_contacts grain pairs within the margin, canonical     (contacts.cpp)
 //   find_wall_contacts     grains against each wall part                (walls.cpp)
+//   find_shape_contacts    shaped grains' surfaces (their bounding-     (shapes/shape_contacts.cpp)
+//                          sphere contacts taken out of the list)
 //   match_warm_starts      each contact's impulses from the last step   (warm_starts.cpp)
 //   partition_contacts     slabs of contacts for parallel Gauss-Seidel  (partition.cpp)
 //   solve_velocities       warm start, relax sweeps, restitution        (velocity_solver.cpp)
+//   solve_shape_velocities the same for shaped contacts, serially      (shapes/shape_contacts.cpp)
 //   integrate_positions    x' = x + v dt                                (integrate.cpp)
 //   solve_positions        overlap projection, velocities untouched     (position_solver.cpp)
+//   solve_shape_positions  the same for shaped contacts                 (shapes/shape_contacts.cpp)
 //   accumulate_wall_loads  force and moment grains put on each wall     (walls.cpp)
+//   add_shape_wall_loads   and those of shaped grains' contacts         (shapes/shape_contacts.cpp)
 //   check_state            refuse non-finite or escaped grains          (checks.cpp)
 //   commit_step            the new state in spatial order, warm starts  (commit.cpp)
 //   remove_leaving_grains  grains in an outlet, or escaped, removed     (outlets.cpp)
@@ -56,18 +61,22 @@ void run_stages(Simulation& sim, const StepContext& ctx) {
   find_particle_contacts(sim, ctx);
   timer.lap(kStageParticleContacts);
   find_wall_contacts(sim, ctx);
+  find_shape_contacts(sim, ctx);
   timer.lap(kStageWallContacts);
   match_warm_starts(sim, ctx);
   timer.lap(kStageWarmStartMatch);
   partition_contacts(sim, ctx);
   timer.lap(kStagePartition);
   solve_velocities(sim, ctx);
+  solve_shape_velocities(sim, ctx);
   timer.lap(kStageVelocitySolve);
   integrate_positions(sim, ctx);
   timer.lap(kStageIntegrate);
   solve_positions(sim, ctx);
+  solve_shape_positions(sim, ctx);
   timer.lap(kStagePositionSolve);
   accumulate_wall_loads(sim, ctx);
+  add_shape_wall_loads(sim, ctx);
   timer.lap(kStageWallLoads);
   check_state(sim, ctx);
   commit_step(sim, ctx);

@@ -12,6 +12,7 @@ from peclet._validate import (F32_MAX, at_least, finite_float, flag, float_array
 from peclet.core.geom.mesh import check_wall_scale
 from peclet.dem import _advice
 from peclet.dem._materials import MaterialsMixin
+from peclet.dem._shapes import ShapeMethods
 from peclet.dem.outlets import RemovalCounts, RemovedGrains, region_tree
 
 # Limits of the compiled core: grains are indexed by int32; sweeps and threads are plain
@@ -105,8 +106,9 @@ def _check_radii(base: float, global_scale: float, scales: np.ndarray) -> None:
                          "(1.1e-19 < radius < 1.8e19 expected)")
 
 
-class Simulation(MaterialsMixin):
-    """Grains (spheres) and analytic CSG walls, stepped by a deterministic position-based DEM.
+class Simulation(MaterialsMixin, ShapeMethods):
+    """Grains (spheres, or rigid bodies of any CSG shape) and analytic CSG walls, stepped by
+    a deterministic position-based DEM.
 
     Parameters
     ----------
@@ -122,7 +124,8 @@ class Simulation(MaterialsMixin):
     ``set_inv_inertia`` says otherwise. The
     particle order the user gives never changes. A step that would produce non-finite
     values or move a grain outside the domain raises :class:`StepError` and leaves the
-    state as it was (see docs/solver.md).
+    state as it was (see docs/solver.md). Grain shapes other than the sphere:
+    :meth:`add_grain_shape` and :meth:`set_grain_shapes` (docs/shapes.md).
     """
 
     def __init__(self, capacity: int):
@@ -300,15 +303,18 @@ class Simulation(MaterialsMixin):
         self._sim.set_positions(pos)
         self._placement_checked = False
 
-    def add_grains(self, positions, velocities=None, radii=None, inv_mass=None, material=0) -> np.ndarray:
+    def add_grains(self, positions, velocities=None, radii=None, inv_mass=None, material=0,
+                   shapes=None) -> np.ndarray:
         """Append grains (K, 3) and return their indices, ``num_particles`` on.
 
         ``velocities`` (K, 3) default to zero, ``radii`` (K,) to the base radius times the
-        global scale, ``inv_mass`` (K,) to 1, ``material`` (one id, or (K,) ids) to 0;
-        spins start at zero. Every grain already there
-        keeps its state and its warm starts, so a resting bed stays at rest (set_positions
-        with a new count would reset them all). Refused like set_positions: over the
-        capacity, or outside the domain.
+        global scale, ``inv_mass`` (K,) to 1, ``material`` (one id, or (K,) ids) to 0,
+        ``shapes`` (K,) to 0 (spheres; a shaped grain's "radius" sets its scale factor as a
+        sphere's does: scale = radius / (base radius * global scale)); spins start at zero,
+        orientations at the identity. Every grain already there keeps its state and its warm
+        starts, so a resting bed stays at rest (set_positions with a new count would reset
+        them all). Refused like set_positions: over the capacity, or outside the domain; and
+        a shape id that names no shape, or a shape too large for the domain.
         """
         pos = float_array("positions", positions, (None, 3))
         k, n = len(pos), self._sim.num_particles
@@ -322,7 +328,9 @@ class Simulation(MaterialsMixin):
         at_least("inv_mass", im, 0.0, strict=False)
         mat = int_array("material", np.broadcast_to(material, (k,)) if np.ndim(material) == 0 else material, (k,))
         self._check_ids("material", mat)
-        self._sim.add_grains(pos, vel, np.zeros((k, 3), np.float32), scales, im, mat.astype(np.uint8))
+        ids = np.zeros(k, np.int32) if shapes is None else self._shape_ids("shapes", shapes, k)
+        self._check_shape_sizes(ids, scales, first=n)
+        self._sim.add_grains(pos, vel, np.zeros((k, 3), np.float32), scales, im, mat.astype(np.uint8), ids)
         self._masses_set |= inv_mass is not None
         self._placement_checked = False
         return np.arange(n, n + k)
@@ -364,7 +372,8 @@ class Simulation(MaterialsMixin):
         return self._sim.get_angular_velocities()
 
     def get_orientations(self) -> np.ndarray:
-        """Grain orientations (N, 4), quaternions x, y, z, w integrated from the spin."""
+        """Grain orientations (N, 4), quaternions x, y, z, w integrated from the spin: for a
+        shaped grain, the orientation of its tree's frame as drawn."""
         return self._sim.get_orientations()
 
     def set_inv_mass(self, inv_mass) -> None:
@@ -372,7 +381,8 @@ class Simulation(MaterialsMixin):
 
         Every grain has unit mass until this is called, whatever its radius;
         set_density gives a material's masses. The moment of inertia
-        follows the mass and radius as a solid sphere's unless set_inv_inertia is called."""
+        follows the mass and radius as a solid sphere's unless set_inv_inertia is called;
+        a shaped grain's follows its mass, size and shape."""
         im = self._per_grain("inv_mass", inv_mass)
         at_least("inv_mass", im, 0.0, strict=False)
         self._sim.set_inv_mass(im)
@@ -380,17 +390,23 @@ class Simulation(MaterialsMixin):
         self._placement_checked = False
 
     def set_density(self, density: float) -> None:
-        """Inverse masses of solid spheres of this material density at the current radii:
-        1 / (density * 4/3 pi r^3) for every grain. Radii changed later do not change the
-        masses; call it again after set_radii or add_grains."""
+        """Inverse masses of solid grains of this material density at the current sizes:
+        1 / (density * 4/3 pi r^3) for a sphere, 1 / (density * V k^3) for a grain of a shape
+        of volume V (shape_properties) at size factor k = global scale * scale. Sizes changed
+        later do not change the masses; call it again after set_radii or add_grains."""
         rho = finite_float("density", density, minimum=0.0, strict_minimum=True)
         r = self._sim.get_radii().astype(np.float64)
+        volume = (4.0 / 3.0) * np.pi * r ** 3
+        ids = self._sim.get_grain_shapes()
+        for sid in np.unique(ids[ids > 0]):
+            k = float(self._sim.global_scale) * self._sim.get_scales()[ids == sid].astype(np.float64)
+            volume[ids == sid] = self._sim.shape_properties(int(sid))["volume"] * k ** 3
         with np.errstate(over="ignore", under="ignore", divide="ignore"):
-            im = 1.0 / (rho * (4.0 / 3.0) * np.pi * r ** 3)
+            im = 1.0 / (rho * volume)
             held = (im <= F32_MAX) & (im.astype(np.float32) > 0)   # 0 would make a grain kinematic
         if not held.all():
             i = int(np.flatnonzero(~held)[0])
-            raise ValueError(f"density {rho:g} gives grain {i} (radius {float(r[i]):g}) an inverse mass of "
+            raise ValueError(f"density {rho:g} gives grain {i} (volume {float(volume[i]):g}) an inverse mass of "
                              f"{float(im[i]):g}, which float32 cannot hold as a positive number")
         self.set_inv_mass(im.astype(np.float32))
 
@@ -398,7 +414,10 @@ class Simulation(MaterialsMixin):
         return self._sim.get_inv_mass()
 
     def set_inv_inertia(self, inv_inertia=None) -> None:
-        """Inverse moments of inertia (N,), or None for solid spheres of the actual radius."""
+        """Inverse moments of inertia (N,), or None for solid spheres of the actual radius.
+
+        Spheres only: a shaped grain's inertia follows its shape and mass, and its entry
+        here is ignored (get_principal_inv_inertia reads a shape's three)."""
         if inv_inertia is None:
             self._sim.set_inv_inertia(None)
             return
@@ -407,6 +426,8 @@ class Simulation(MaterialsMixin):
         self._sim.set_inv_inertia(ii)
 
     def get_inv_inertia(self) -> np.ndarray:
+        """Inverse moments of inertia (N,): a sphere's, and for a shaped grain the mean of
+        its three principal ones (get_principal_inv_inertia)."""
         return self._sim.get_inv_inertia()
 
     def set_scales(self, scales) -> None:
@@ -414,6 +435,7 @@ class Simulation(MaterialsMixin):
         sc = self._per_grain("scales", scales)
         at_least("scales", sc, 0.0, strict=True)
         _check_radii(self._sim.base_radius, self._sim.global_scale, sc)
+        self._check_shape_sizes(self._sim.get_grain_shapes(), sc)
         self._sim.set_scales(sc)
 
     def get_scales(self) -> np.ndarray:
@@ -424,7 +446,9 @@ class Simulation(MaterialsMixin):
 
         A later set_sphere_shape or set_global_scale rescales every radius set here (the
         scales stay). Masses do not follow the radii: see set_inv_mass."""
-        self._sim.set_scales(self._scales_of("radii", self._per_grain("radii", radii)))
+        sc = self._scales_of("radii", self._per_grain("radii", radii))
+        self._check_shape_sizes(self._sim.get_grain_shapes(), sc)
+        self._sim.set_scales(sc)
 
     def _scales_of(self, name: str, r: np.ndarray) -> np.ndarray:
         """Radii as the scales of the base radius the core keeps, refused if not positive or

@@ -17,7 +17,7 @@ struct CheckpointError : InputError {
   using InputError::InputError;
 };
 
-constexpr std::uint32_t kCheckpointVersion = 5;
+constexpr std::uint32_t kCheckpointVersion = 6;
 
 // Everything a resumed run needs to continue bit for bit, as one byte string.
 std::string save_checkpoint(const Simulation& sim);

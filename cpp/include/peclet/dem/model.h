@@ -3,15 +3,16 @@
 //
 // The domain and its periodic axes, gravity, the grains' radius scales, the material and
 // the table of pair materials (materials.h), the thermostat, the solver's sweep counts,
-// the default time step, and the walls: their trees, poses, surface velocities and
-// materials. A new setting of the physics (a contact model's parameters, a grain shape's
-// description) is a field here, set through the bindings and written by the checkpoint's
-// model sections (checkpoint.cpp).
+// the default time step, the walls (their trees, poses, surface velocities and
+// materials) and the grain shapes (shape.h). A new setting of the physics (a contact
+// model's parameters) is a field here, set through the bindings and written by the
+// checkpoint's model sections (checkpoint.cpp).
 //
 // Derived data is kept beside what it is derived from, and rebuilt from it, never
-// stored on its own: a wall keeps its tree as given (node_ints, node_reals, root,
-// invert) and, compiled from it, the whole tree (`full`, what wall_sdf evaluates) and its
-// parts (what the narrow phase evaluates, walls.cpp). Compilation is deterministic and a
+// stored on its own: a shape keeps its spec and what make_grain_shape derives from it; a
+// wall keeps its tree as given (node_ints, node_reals, root, invert) and, compiled from
+// it, the whole tree (`full`, what wall_sdf evaluates) and its parts (what the narrow
+// phase evaluates, walls.cpp). Compilation is deterministic and a
 // pose is absolute, so add_wall() and set_wall_transform() on the stored tree and pose
 // rebuild exactly the same programs; that is how a checkpoint restores them.
 //
@@ -30,6 +31,7 @@
 
 #include "peclet/core/vec3.h"
 #include "peclet/dem/materials.h"
+#include "peclet/dem/shape.h"
 #include "peclet/geom/csg.h"
 
 namespace peclet::dem {
@@ -108,8 +110,11 @@ struct Model {
   std::uint64_t placements = 0;  // the last WallPart::placement handed out
   std::vector<Outlet> outlets;
   EscapePolicy on_escape = EscapePolicy::kRefuse;
+  // the registered grain shapes: shape id k >= 1 is shapes[k - 1]; id 0 is the sphere
+  std::vector<GrainShape> shapes;
 
   float radius(float scale) const { return base_radius * global_scale * scale; }
+  const GrainShape& shape(std::int32_t id) const { return shapes[static_cast<size_t>(id - 1)]; }
 
   // A wall from the user's node arrays (kNodeInts and kNodeReals per node), compiled and
   // split into parts; returns its index. Throws geom::GeomError for a malformed tree.

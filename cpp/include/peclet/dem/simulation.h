@@ -184,13 +184,18 @@ class Simulation {
   void require_capacity(std::int64_t n) const;  // InputError if n grains would not fit
   void resize(std::int64_t n);
   // k more grains (user indices n .. n + k - 1) from user arrays: positions, velocities
-  // and spins (3 floats each), scales, inverse masses and material ids (null: material
-  // 0); every other grain keeps its state and its warm starts, and the last step's
-  // contacts stay valid (simulation.cpp)
+  // and spins (3 floats each), scales, inverse masses, material ids (null: material 0)
+  // and shape ids (null: spheres); every other grain keeps its state and its warm starts,
+  // and the last step's contacts stay valid (simulation.cpp)
   void append_grains(std::int64_t k, const float* x3, const float* v3, const float* w3, const float* scales,
-                     const float* inv_masses, const std::uint8_t* materials);
+                     const float* inv_masses, const std::uint8_t* materials, const std::int32_t* shapes = nullptr);
   // The grains' material ids, from a user array (n ids, defined ones); all 0 keeps none.
   void set_materials(const std::uint8_t* user_ids);
+  // Registers a grain shape (shape.h) and returns its id (1, 2, ...).
+  std::int32_t add_shape(ShapeSpec spec);
+  // Gives grain i (storage index) shape `id`, keeping the orientation of its tree frame.
+  void set_shape(std::int64_t i, std::int32_t id);
+  std::int32_t shape_of(std::int64_t i) const { return state.shape.empty() ? 0 : state.shape[static_cast<size_t>(i)]; }
   // the grains whose user index i has gone[i] != 0 leave; the others keep their state,
   // their storage order and their warm starts with each other and with the walls, and
   // their user indices close up in order. Returns each stored grain's new storage index

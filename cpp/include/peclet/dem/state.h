@@ -3,11 +3,11 @@
 // continuation that is bit-identical to a run never interrupted.
 //
 // Storage order. The grain arrays (positions, velocities, spins, orientations, inverse
-// masses, scales, inverse inertias, material ids) are flat and in *storage order*, which
-// is spatial: every step ends by permuting the grains into that step's cell order
-// (commit_step, commit.cpp), so grains that touch are close in memory and every stage
-// after the cell sort reads memory nearly in order. ids[i] is the user's index of stored
-// grain i; the bindings translate at the boundary, so users only ever see their own order.
+// masses, scales, inverse inertias, material ids, shape ids) are flat and in *storage
+// order*, which is spatial: every step ends by permuting the grains into that step's cell
+// order (commit_step, commit.cpp), so grains that touch are close in memory and every
+// stage after the cell sort reads memory nearly in order. ids[i] is the user's index of
+// stored grain i; the bindings translate at the boundary, so users only ever see their own order.
 //
 // The warm-start memory is state, not scratch: a step's impulses start from the last
 // step's, so a continuation that lost them would take a different path. It is kept CSR
@@ -80,6 +80,7 @@ struct State {
   std::vector<float> inv_mass, scale;
   std::vector<float> inv_inertia;  // explicit values, or empty: solid spheres of the real radius
   std::vector<std::uint8_t> material;  // material ids (materials.h), or empty: every grain is material 0
+  std::vector<std::int32_t> shape;  // each grain's shape id (Model::shapes), or empty: all spheres
   std::vector<std::int32_t> ids;   // ids[i]: the user's index of stored grain i
   double time = 0.0;
   WarmStartMemory warm;
