@@ -18,6 +18,7 @@ find_package(pybind11 CONFIG REQUIRED)
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cpp/cmake")
 include(PecletOpenMP)
 include(PecletSimd)
+include(PecletMPI)
 
 add_subdirectory(cpp)
 
@@ -26,7 +27,19 @@ pybind11_add_module(_peclet MODULE
   cpp/bindings/bind_geom.cpp
   cpp/bindings/bind_dem.cpp
   cpp/bindings/bind_materials.cpp
-  cpp/bindings/bind_checkpoint.cpp)
+  cpp/bindings/bind_checkpoint.cpp
+  cpp/bindings/bind_distributed.cpp)
 target_link_libraries(_peclet PRIVATE peclet_core)
 target_compile_definitions(_peclet PRIVATE PECLET_VERSION="${SKBUILD_PROJECT_VERSION}")
 install(TARGETS _peclet LIBRARY DESTINATION peclet)
+
+# The MPI transport of a distributed simulation (cpp/mpi/module.cpp): a module of its own,
+# so that _peclet never links MPI. It needs only the Transport interface's header.
+if(PECLET_HAS_MPI)
+  pybind11_add_module(_peclet_mpi MODULE cpp/mpi/module.cpp)
+  target_include_directories(_peclet_mpi PRIVATE cpp/include "${PECLET_MPI4PY_INCLUDE}")
+  target_link_libraries(_peclet_mpi PRIVATE MPI::MPI_CXX)
+  # find the libmpi it was built with (an older system one may share its soname)
+  set_target_properties(_peclet_mpi PROPERTIES INSTALL_RPATH_USE_LINK_PATH TRUE)
+  install(TARGETS _peclet_mpi LIBRARY DESTINATION peclet)
+endif()

@@ -26,7 +26,11 @@ add_library(peclet_core STATIC
   src/dem/shapes/mass_properties.cpp
   src/dem/shapes/rotation.cpp
   src/dem/shapes/shape_contacts.cpp
-  src/dem/shapes/surface_samples.cpp)
+  src/dem/shapes/surface_samples.cpp
+  src/dem/distributed/decompose.cpp
+  src/dem/distributed/halo.cpp
+  src/dem/distributed/agreement.cpp
+  src/dem/distributed/grains.cpp)
 target_include_directories(peclet_core PUBLIC include PRIVATE src)
 
 # Determinism: no fast-math, no FMA contraction (it differs between compilers and flags).

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "peclet/dem/checkpoint.h"
+#include "peclet/dem/distributed.h"
 
 namespace py = pybind11;
 using peclet::dem::Simulation;
@@ -22,7 +23,10 @@ void bind_checkpoint(py::module_& m) {
         std::string bytes;
         {
           py::gil_scoped_release release;
-          bytes = peclet::dem::save_checkpoint(sim);
+          // a distributed simulation's checkpoint is the one-process simulation it computes
+          // (collective: every rank gathers it)
+          bytes = sim.dist ? peclet::dem::save_checkpoint(*peclet::dem::gather_simulation(sim))
+                           : peclet::dem::save_checkpoint(sim);
         }
         return py::bytes(bytes);
       },

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "arrays.h"
+#include "peclet/dem/distributed.h"
 #include "peclet/dem/simulation.h"
 #include "peclet/geom/closest_point.h"
 
@@ -28,18 +29,28 @@ using V3 = std::array<float, 3>;
 inline Vec3 vec(const V3& a) { return {a[0], a[1], a[2]}; }
 
 // Per-grain arrays are stored in spatial order (simulation.h); users see their own order:
-// stored grain i is user grain ids[i].
+// stored grain i is user grain ids[i]. A rank of a distributed simulation holds some of
+// the grains: its getters gather every rank's rows (a collective call), and its setters
+// take the user's whole array and keep their own grains' rows.
 template <class T>
 CArray<float> to_user(const Simulation& sim, const std::vector<T>& v, py::ssize_t cols) {
   constexpr size_t width = sizeof(T) / sizeof(float);
-  std::vector<py::ssize_t> shape{static_cast<py::ssize_t>(v.size())};
+  std::vector<py::ssize_t> shape{static_cast<py::ssize_t>(peclet::dem::global_grains(sim))};
   if (cols > 0) shape.push_back(cols);
   CArray<float> out(shape);
   float* o = out.mutable_data();
+  if (sim.dist) {
+    const std::vector<char> all = peclet::dem::gather_by_user(sim, v.data(), sizeof(T));
+    if (!all.empty()) std::memcpy(o, all.data(), all.size());
+    return out;
+  }
   const auto& ids = sim.state.ids;
   for (size_t i = 0; i < v.size(); ++i) std::memcpy(o + width * static_cast<size_t>(ids[i]), &v[i], sizeof(T));
   return out;
 }
+
+std::int64_t grains_of(const Simulation& sim) { return peclet::dem::global_grains(sim); }
+
 
 template <class T>
 void from_user(const Simulation& sim, std::vector<T>& dst, const float* a) {
@@ -51,7 +62,7 @@ void from_user(const Simulation& sim, std::vector<T>& dst, const float* a) {
 CArray<float> rows3(const Simulation& sim, const std::vector<Vec3>& v) { return to_user(sim, v, 3); }
 
 void set_rows3(Simulation& sim, std::vector<Vec3>& dst, const CArray<float>& a, const char* name) {
-  require_shape(a, name, sim.size(), 3);
+  require_shape(a, name, grains_of(sim), 3);
   from_user(sim, dst, a.data());
 }
 
@@ -216,6 +227,7 @@ const peclet::dem::WallLoad& wall_load(const Simulation& sim, int wall, int mate
 }  // namespace
 
 void bind_materials(py::class_<Simulation>& cls);  // bind_materials.cpp
+void bind_distributed(py::class_<Simulation>& cls);  // bind_distributed.cpp
 
 void bind_dem(py::module_& m) {
   register_step_error(m);
@@ -327,13 +339,17 @@ void bind_dem(py::module_& m) {
       .def_property(
           "num_threads", [](const Simulation& sim) { return sim.threads.num_threads; },
           [](Simulation& sim, int n) { sim.threads.num_threads = n; })
-      .def_property_readonly("num_particles", &Simulation::size)
+      .def_property_readonly("num_particles", &grains_of)
       .def("set_positions",
            [](Simulation& sim, const CArray<float>& a) {
              require_shape(a, "positions", -1, 3);
              const std::int64_t n = a.shape(0);
-             if (n != sim.size()) sim.resize(n);  // which forgets the warm starts too
-             else sim.forget_warm_starts();
+             if (n != grains_of(sim)) {  // which forgets the warm starts too
+               if (sim.dist) peclet::dem::resize_across_ranks(sim, n);
+               else sim.resize(n);
+             } else {
+               sim.forget_warm_starts();
+             }
              from_user(sim, sim.state.x, a.data());
            })
       .def("add_grains",
@@ -353,13 +369,17 @@ void bind_dem(py::module_& m) {
              require_shape(shapes, "shapes", k, -1);
              for (std::int64_t a = 0; a < k; ++a)
                if (shapes.data()[a] != 0) check_shape(sim, shapes.data()[a]);
-             sim.append_grains(k, x.data(), v.data(), w.data(), scales.data(), inv_mass.data(), materials.data(),
-                               shapes.data());
+             // (a distributed simulation's grains are all material 0 and spheres: peclet.dem._distributed
+             // refuses others)
+             if (sim.dist) peclet::dem::append_across_ranks(sim, k, x.data(), v.data(), w.data(), scales.data(), inv_mass.data());
+             else sim.append_grains(k, x.data(), v.data(), w.data(), scales.data(), inv_mass.data(), materials.data(),
+                                    shapes.data());
            })
       .def("remove_grains",
            [](Simulation& sim, const CArray<std::uint8_t>& gone) {
-             require_shape(gone, "removed", sim.size(), -1);
-             sim.remove_grains(gone.data());
+             require_shape(gone, "removed", grains_of(sim), -1);
+             if (sim.dist) peclet::dem::remove_across_ranks(sim, gone.data());
+             else sim.remove_grains(gone.data());
            })
       .def("get_positions", [](const Simulation& sim) { return rows3(sim, sim.state.x); })
       .def("get_velocities", [](const Simulation& sim) { return rows3(sim, sim.state.v); })
@@ -417,13 +437,13 @@ void bind_dem(py::module_& m) {
            })
       .def("set_inv_mass",
            [](Simulation& sim, const CArray<float>& a) {
-             require_shape(a, "inv_mass", sim.size(), -1);
+             require_shape(a, "inv_mass", grains_of(sim), -1);
              from_user(sim, sim.state.inv_mass, a.data());
            })
       .def("get_inv_mass", [](const Simulation& sim) { return column(sim, sim.state.inv_mass); })
       .def("set_scales",
            [](Simulation& sim, const CArray<float>& a) {
-             require_shape(a, "scales", sim.size(), -1);
+             require_shape(a, "scales", grains_of(sim), -1);
              from_user(sim, sim.state.scale, a.data());
            })
       .def("get_scales", [](const Simulation& sim) { return column(sim, sim.state.scale); })
@@ -437,12 +457,14 @@ void bind_dem(py::module_& m) {
            [](Simulation& sim, py::object a) {
              if (a.is_none()) {
                sim.state.inv_inertia.clear();
+               peclet::dem::set_user_inertia(sim, false);
                return;
              }
              auto arr = a.cast<CArray<float>>();
-             require_shape(arr, "inv_inertia", sim.size(), -1);
+             require_shape(arr, "inv_inertia", grains_of(sim), -1);
              sim.state.inv_inertia.resize(static_cast<size_t>(sim.size()));
              from_user(sim, sim.state.inv_inertia, arr.data());
+             peclet::dem::set_user_inertia(sim, true);
            })
       .def("get_inv_inertia",
            [](const Simulation& sim) {
@@ -618,7 +640,7 @@ void bind_dem(py::module_& m) {
                                       : "no contacts of the last step: it was refused or of dt = 0, or grains were "
                                         "replaced or removed or a wall added since, or the state was loaded from "
                                         "a checkpoint; take a step of dt > 0");
-             const ContactReport r = sim.last_contacts();
+             const ContactReport r = sim.dist ? peclet::dem::gather_contacts(sim) : sim.last_contacts();
              py::dict d;
              d["i"] = as_array(r.i), d["j"] = as_array(r.j), d["wall"] = as_array(r.wall);
              d["wall_node"] = as_array(r.node);
@@ -673,7 +695,18 @@ void bind_dem(py::module_& m) {
         d["warm_starts"] = sim.warm_started_contacts();
         d["margin"] = sim.contact_margin();
         d["cell_size"] = sim.cell_size();
+        if (sim.dist) {  // the counts above are every rank's (agreed at the step's end)
+          const peclet::dem::DistributedStats ds = peclet::dem::distributed_stats(sim);
+          d["warm_starts"] = ds.warm_starts;
+          d["halo_bytes"] = ds.halo_bytes;
+          d["halo_messages"] = ds.halo_messages;
+          d["migrated"] = ds.migrated;
+          d["ghosts"] = ds.ghosts;
+          d["rank_grains"] = ds.own_grains;
+          d["rank_slabs"] = py::make_tuple(ds.first_slab, ds.end_slab);
+        }
         return d;
       });
   bind_materials(cls);
+  bind_distributed(cls);
 }

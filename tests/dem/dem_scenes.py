@@ -142,10 +142,11 @@ def impeller_tree(c=COLUMN):
     return b, root
 
 
-def column_scene(threads=None, c=COLUMN, seed=7):
+def column_scene(threads=None, c=COLUMN, seed=7, comm=None):
     """The page's reduced column before settling: (sim, column wall, impeller wall); `seed`
-    jitters the lattice fill (the page's is 7)."""
-    sim = dem.Simulation(20000)
+    jitters the lattice fill (the page's is 7); spread over the ranks of `comm` if given
+    (tests/distributed)."""
+    sim = dem.Simulation(20000, comm=comm)
     if threads is not None:
         sim.set_num_threads(threads)
     sim.set_domain((-c.R_COL - 4, -4.0, -c.R_COL - 4), (c.R_COL + 4, c.H_COL + 4, c.R_COL + 4))
@@ -184,9 +185,9 @@ def stir_step(sim, w_imp, theta, c=COLUMN) -> float:
     return theta
 
 
-def column_digest_run(threads, settle_steps, stir_steps) -> str:
+def column_digest_run(threads, settle_steps, stir_steps, comm=None) -> str:
     """Digest of the reduced column after settle_steps still and stir_steps stirred."""
-    sim, _, w_imp = column_scene(threads)
+    sim, _, w_imp = column_scene(threads, comm=comm)
     for _ in range(settle_steps):
         sim.step(COLUMN.DT)
     theta = 0.0
@@ -195,11 +196,11 @@ def column_digest_run(threads, settle_steps, stir_steps) -> str:
     return state_digest(sim)
 
 
-def periodic_box_scene(threads=None, n_side=11, spacing=1.05, radius=0.5, seed=3):
+def periodic_box_scene(threads=None, n_side=11, spacing=1.05, radius=0.5, seed=3, comm=None):
     """A fully periodic box of grains with random velocities and no walls or gravity,
     dense enough that contacts cross the periodic faces every step."""
     ext = n_side * spacing
-    sim = dem.Simulation(n_side ** 3)
+    sim = dem.Simulation(n_side ** 3, comm=comm)
     if threads is not None:
         sim.set_num_threads(threads)
     sim.set_domain((0.0, 0.0, 0.0), (ext, ext, ext))

@@ -17,6 +17,9 @@
 #include <initializer_list>
 #include <string>
 
+#include "distributed/rank.h"
+#include "grid.h"
+#include "periodic.h"
 #include "stages.h"
 
 namespace peclet::dem {
@@ -29,6 +32,34 @@ constexpr double kMaxCellsPerGrain = 8.0;
 constexpr double kMinCellBudget = 65536.0;
 
 }  // namespace
+
+GridGeometry grid_geometry(const Model& model, float r_max, float margin, std::int64_t n) {
+  const float range_pad = 2.0f * margin;
+  const Vec3 ext = model.domain_hi - model.domain_lo;
+  const float range = 2.0f * r_max + range_pad;
+  const float extents[3] = {ext.x, ext.y, ext.z};
+  for (int d = 0; d < 3; ++d)
+    if (model.periodic[d] && extents[d] < 2.0f * range)
+      throw StepError("a periodic axis of the domain is shorter than two interaction ranges (" +
+                      std::to_string(2.0f * range) + "): grains would meet their own images");
+  float cell = range;
+  const double budget = std::max(kMaxCellsPerGrain * static_cast<double>(n), kMinCellBudget);
+  for (;;) {
+    double cells = 1.0;
+    for (int d = 0; d < 3; ++d) cells *= std::max(1.0, std::ceil(static_cast<double>(extents[d]) / cell));
+    if (cells <= budget) break;
+    cell *= 1.25f;
+  }
+  GridGeometry g;
+  g.cell = cell;
+  for (int d = 0; d < 3; ++d) {
+    const int cells = static_cast<int>(model.periodic[d] ? std::floor(extents[d] / cell) : std::ceil(extents[d] / cell));
+    g.dims[d] = std::max(1, cells);
+  }
+  // periodic axes: cells tile the period exactly (slightly wider than `cell`)
+  for (int d = 0; d < 3; ++d) g.cs[d] = model.periodic[d] ? extents[d] / g.dims[d] : cell;
+  return g;
+}
 
 void build_cell_grid(Simulation& sim, const StepContext& ctx) {
   const Model& model = sim.model;
@@ -53,7 +84,7 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
       const float r = grains.radius[i];
       const float speed = shaped && sim.state.shape[i] != 0 ? length(grains.body[i].v) + r * length(grains.body[i].w)
                                                             : length(grains.body[i].v);
-      float m = std::min(travel * speed + 0.025f * r, r);
+      float m = grain_reach(travel, speed, r);
       if (!bond_reach.empty()) m = std::max(m, bond_reach[static_cast<size_t>(sim.state.material_of(i))]);
       grid.reach[i] = m;
       r_max = std::max(r_max, r);
@@ -67,51 +98,31 @@ void build_cell_grid(Simulation& sim, const StepContext& ctx) {
     r_max = std::max(r_max, block_r[b]);
     m_max = std::max(m_max, block_m[b]);
   }
-  grid.margin = m_max > 0.0f ? m_max : 1e-6f;
-  const float range_pad = 2.0f * grid.margin;
-
-  const Vec3 ext = model.domain_hi - model.domain_lo;
-  const float range = 2.0f * r_max + range_pad;
-  const float extents[3] = {ext.x, ext.y, ext.z};
-  for (int d = 0; d < 3; ++d)
-    if (model.periodic[d] && extents[d] < 2.0f * range)
-      throw StepError("a periodic axis of the domain is shorter than two interaction ranges (" +
-                          std::to_string(2.0f * range) + "): grains would meet their own images",
-                      "periodic_axis_too_short");
-  float cell = range;
-  const double budget = std::max(kMaxCellsPerGrain * static_cast<double>(n), kMinCellBudget);
-  for (;;) {
-    double cells = 1.0;
-    for (int d = 0; d < 3; ++d) cells *= std::max(1.0, std::ceil(static_cast<double>(extents[d]) / cell));
-    if (cells <= budget) break;
-    cell *= 1.25f;
-  }
-  grid.cell = cell;
+  // A rank of a distributed simulation takes the grid its decomposition agreed on with the
+  // others (distributed/decompose.cpp: from every rank's grains) and sorts only its window
+  // of it: its own layers and the layer of ghosts above them, where z does not wrap.
+  const Decomposition* layout = sim.dist ? &sim.dist->layout : nullptr;
+  grid.margin = layout ? layout->margin : m_max > 0.0f ? m_max : 1e-6f;
+  const GridGeometry geometry = layout ? layout->geometry : grid_geometry(model, r_max, grid.margin, n);
+  grid.cell = geometry.cell;
   grid.lo = model.domain_lo;
+  grid.half = uses_half_stencil(model, geometry.dims);
   for (int d = 0; d < 3; ++d) {
-    const int cells = static_cast<int>(model.periodic[d] ? std::floor(extents[d] / cell) : std::ceil(extents[d] / cell));
-    grid.dims[d] = std::max(1, cells);
+    grid.dims[d] = geometry.dims[d];
+    grid.periodic[d] = model.periodic[d];
   }
-  // periodic axes: cells tile the period exactly (slightly wider than `cell`)
-  float cs[3];
-  for (int d = 0; d < 3; ++d) cs[d] = model.periodic[d] ? extents[d] / grid.dims[d] : cell;
+  const std::int32_t* window = layout && !layout->whole ? layout->window_of_layer.data() : nullptr;
+  if (window) {
+    grid.dims[2] = layout->window_layers;
+    grid.periodic[2] = false;
+  }
 
   const std::int64_t n_cells = static_cast<std::int64_t>(grid.dims[0]) * grid.dims[1] * grid.dims[2];
   grid.cell_of.resize(static_cast<size_t>(n));
   parallel_for(sim.threads, n, [&](std::int64_t i) {
-    const Vec3 p = grains.pos[i].x - grid.lo;
-    const float c[3] = {p.x / cs[0], p.y / cs[1], p.z / cs[2]};
     int idx[3];
-    for (int d = 0; d < 3; ++d) {
-      int k = static_cast<int>(std::floor(c[d]));
-      if (model.periodic[d]) {
-        k %= grid.dims[d];
-        if (k < 0) k += grid.dims[d];
-      } else {
-        k = std::min(std::max(k, 0), grid.dims[d] - 1);
-      }
-      idx[d] = k;
-    }
+    cell_coordinates(model, geometry, grains.pos[i].x, idx);
+    if (window) idx[2] = window[idx[2]];
     const std::int64_t cell = idx[0] + grid.dims[0] * (idx[1] + static_cast<std::int64_t>(grid.dims[1]) * idx[2]);
     grid.cell_of[i] = static_cast<std::int32_t>(cell);
   });

@@ -24,24 +24,6 @@ namespace peclet::dem {
 
 namespace {
 
-std::string describe(const Simulation& sim, std::int64_t i) {
-  const Vec3 p = sim.scratch().grains.pos[i].x;
-  return "grain " + std::to_string(sim.state.ids[i]) + " at (" + std::to_string(p.x) + ", " + std::to_string(p.y) +
-         ", " + std::to_string(p.z) + ")";
-}
-
-// The error refusing the step for stored grain i, with its positions before and after.
-StepError refusal(const Simulation& sim, const std::string& message, const char* reason, std::int64_t i,
-                  std::int64_t count) {
-  StepError e(message, reason);
-  e.grain = sim.state.ids[i];
-  e.count = count;
-  e.has_positions = true;
-  e.position_before = sim.state.x[i];
-  e.position_after = sim.scratch().grains.pos[i].x;
-  return e;
-}
-
 inline bool finite3(Vec3 a) { return std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z); }
 
 // Whether the grains [i0, i1) certainly pass: every float of their records finite (the
@@ -83,10 +65,22 @@ std::pair<F8, F8> record_bounds(const Model& model) {
 
 }  // namespace
 
+void refuse_non_finite(std::int64_t user_index) {
+  throw StepError("the step produced a non-finite position or velocity for grain " + std::to_string(user_index) +
+                  " (dt too large, or non-finite input?); the state is unchanged");
+}
+
+void refuse_escape(std::int64_t count, std::int64_t user_index, Vec3 at) {
+  throw StepError("the step would move " + std::to_string(count) + " grain(s) outside the domain, first grain " +
+                  std::to_string(user_index) + " at (" + std::to_string(at.x) + ", " + std::to_string(at.y) + ", " +
+                  std::to_string(at.z) +
+                  "); the state is unchanged (enlarge set_domain, or make the axis periodic)");
+}
+
 void check_state(Simulation& sim, const StepContext& ctx) {
   const Model& model = sim.model;
   auto& grains = sim.scratch().grains;
-  const std::int64_t n = sim.size();
+  const std::int64_t n = owned_grains(sim);  // a distributed simulation's ghosts are their own rank's to check
   const float lo[3] = {model.domain_lo.x, model.domain_lo.y, model.domain_lo.z};
   const float hi[3] = {model.domain_hi.x, model.domain_hi.y, model.domain_hi.z};
   // per fixed block: the non-finite grain and the refused escaped grain of lowest user
@@ -137,19 +131,15 @@ void check_state(Simulation& sim, const StepContext& ctx) {
     n_outside += count_out[b];
     n_passed += count_passed[b];
   }
-  if (bad_value >= 0)
-    throw refusal(sim,
-                  "the step produced a non-finite position or velocity for grain " +
-                      std::to_string(sim.state.ids[bad_value]) +
-                      " (dt too large, or non-finite input?); the state is unchanged",
-                  "non_finite", bad_value, n_bad);
-  if (outside >= 0)
-    throw refusal(sim,
-                  "the step would move " + std::to_string(n_outside) + " grain(s) outside the domain, first " +
-                      describe(sim, outside) +
-                      "; the state is unchanged (enlarge set_domain, make the axis periodic, or let grains "
-                      "leave: set_domain(..., on_escape=\"remove\") or an outlet)",
-                  "outside_domain", outside, n_outside);
+  if (sim.dist) {  // every rank refuses the step, for the same grain, or none does
+    LocalRefusal mine;
+    if (bad_value >= 0) mine.non_finite = sim.state.ids[bad_value];
+    if (outside >= 0) mine = {mine.non_finite, sim.state.ids[outside], n_outside, grains.pos[outside].x};
+    agree_on_step(sim, mine);
+  } else {
+    if (bad_value >= 0) refuse_non_finite(sim.state.ids[bad_value]);
+    if (outside >= 0) refuse_escape(n_outside, sim.state.ids[outside], grains.pos[outside].x);
+  }
   sim.scratch().removal.escaped = n_passed;
   // wrap periodic axes
   if (any_periodic(model))

@@ -112,6 +112,9 @@ void write_warm_memory(Simulation& sim) {
   WarmStartMemory& warm = sim.state.warm;
   const std::int64_t n = sim.size();
   const auto& rank = s.commit.rank;
+  // partners by their new storage index; a rank of a distributed simulation keeps its
+  // grains' partners by their new key (distributed/rank.h)
+  const auto& partner_number = sim.dist ? sim.dist->committed_key : rank;
   auto& wall_count = s.commit.wall_count;
   const auto& contacts = s.contacts.list;
   const std::int64_t n_pairs = s.contacts.n_pairs;
@@ -142,7 +145,8 @@ void write_warm_memory(Simulation& sim) {
     for (std::int64_t j = lo; j < hi; ++j) {
       std::int32_t entry = pair_first[j] + walls;
       warm.start[j] = entry;
-      for (std::int32_t k = pair_first[j]; k < pair_first[j + 1]; ++k) write_entry(k, entry++, rank[contacts[k].b]);
+      for (std::int32_t k = pair_first[j]; k < pair_first[j + 1]; ++k)
+        write_entry(k, entry++, partner_number[contacts[k].b]);
       walls += wall_count[j];
     }
   });
@@ -168,15 +172,18 @@ void write_warm_memory(Simulation& sim) {
 void commit_step(Simulation& sim, const StepContext& ctx) {
   Scratch& s = sim.scratch();
   State& state = sim.state;
-  sim.results.max_overlap = measure_overlap(sim);
+  // (a distributed simulation's ranks agreed on the overlap of all their rows)
+  sim.results.max_overlap = sim.dist ? sim.dist->max_overlap : measure_overlap(sim);
   sim.results.wall_loads.swap(s.wall_loads);
   sim.results.wall_material_loads.swap(s.wall_material_loads);
   sim.results.load_materials = s.materials.table ? s.materials.count : 0;
   if (!ctx.dynamics) {
     parallel_for(sim.threads, sim.size(), [&](std::int64_t i) { state.x[i] = s.grains.pos[i].x; });
+    if (sim.dist) drop_ghosts(sim);
     return;
   }
   write_grains(sim, ctx);
+  if (sim.dist) number_committed_grains(sim);
   write_warm_memory(sim);
   auto& g = s.commit;
   state.q.swap(g.q);
@@ -184,6 +191,7 @@ void commit_step(Simulation& sim, const StepContext& ctx) {
   state.shape.swap(g.shape);
   state.ids.swap(g.ids);
   state.material.swap(g.material);
+  if (sim.dist) keep_own_grains(sim);
   state.warm.dt = ctx.dt;
   state.time += ctx.dt;
   sim.stats.steps += 1;
@@ -199,6 +207,11 @@ ContactReport Simulation::last_contacts() const {
   const auto& rank = s.commit.rank;  // contacts hold last step's storage indices (-1: removed)
   const auto n_pairs = s.contacts.n_pairs;
   const bool cohesive = !s.contacts.bond.empty();
+  // a new index past the grains is a ghost of a distributed simulation's rank (the
+  // partner of a pair across the cut above it)
+  const auto user_index = [&](std::int32_t j) {
+    return j < size() ? state.ids[j] : dist->ghost_ids[static_cast<size_t>(j - size())];
+  };
   for (std::int64_t k = 0; k < static_cast<std::int64_t>(contacts.size()); ++k) {
     const ContactPoint& c = contacts[k];
     const WarmStart& impulse = s.contacts.impulse[k];
@@ -211,8 +224,9 @@ ContactReport Simulation::last_contacts() const {
     const std::int32_t a = rank[c.a];
     const bool pair = k < n_pairs;
     if (a < 0 || (pair && rank[c.b] < 0)) continue;  // of a grain removed at the end of the step (outlets.cpp)
+    r.order.push_back(pair ? -1 : dist ? dist->step_keys[c.a] : c.a);
     r.i.push_back(state.ids[a]);
-    r.j.push_back(pair ? state.ids[rank[c.b]] : -1);
+    r.j.push_back(pair ? user_index(rank[c.b]) : -1);
     const WallPart* part = pair ? nullptr : &model.parts[static_cast<size_t>(-1 - c.b)];
     r.wall.push_back(part ? part->wall : -1);
     r.node.push_back(part ? part->node : -1);

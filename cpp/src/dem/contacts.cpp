@@ -209,9 +209,9 @@ class ChunkFilter {
 // Adjacent cells join into one contiguous range. Recomputed when the visited cell changes.
 class NeighbourRanges {
  public:
-  NeighbourRanges(const Model& model, const Scratch::Grid& grid)
-      : dims_(grid.dims), periodic_(model.periodic), cell_start_(grid.cell_start.data()),
-        half_(uses_half_stencil(model, grid.dims)), row_stride_(grid.dims[0]),
+  explicit NeighbourRanges(const Scratch::Grid& grid)
+      : dims_(grid.dims), periodic_(grid.periodic), cell_start_(grid.cell_start.data()), half_(grid.half),
+        row_stride_(grid.dims[0]),
         layer_stride_(static_cast<std::int64_t>(grid.dims[0]) * grid.dims[1]) {}
 
   bool half() const { return half_; }
@@ -341,10 +341,9 @@ std::int32_t filter_grain(ChunkFilter& filter, const NeighbourRanges& ranges, co
 
 // The first pass over the chunk of slots [lo, hi): each slot's partner groups into the
 // chunk's list and their count into pair_first; returns the chunk's number of pairs.
-std::int32_t filter_chunk(const Candidates& cand, const Model& model, const Scratch::Grid& grid,
-                          std::vector<PartnerGroup>& groups, std::int32_t* pair_first, std::int64_t lo,
-                          std::int64_t hi) {
-  NeighbourRanges ranges(model, grid);
+std::int32_t filter_chunk(const Candidates& cand, const Scratch::Grid& grid, std::vector<PartnerGroup>& groups,
+                          std::int32_t* pair_first, std::int64_t lo, std::int64_t hi) {
+  NeighbourRanges ranges(grid);
   ChunkFilter filter(cand, groups);
   std::int32_t current = -1;
   for (std::int64_t slot = lo; slot < hi; ++slot) {
@@ -387,7 +386,10 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   auto& grid = sim.scratch().grid;
   auto& contacts = sim.scratch().contacts;
   const std::int64_t n = sim.size();
-  const std::int64_t n_chunks = (n + kPairChunk - 1) / kPairChunk;
+  // A rank of a distributed simulation searches from its own grains only: the ghosts
+  // above them, in its last slots (distributed/decompose.cpp), are partners, never a.
+  const std::int64_t searched = owned_grains(sim);
+  const std::int64_t n_chunks = (searched + kPairChunk - 1) / kPairChunk;
   if (contacts.pair_groups.size() < static_cast<size_t>(n_chunks))
     contacts.pair_groups.resize(static_cast<size_t>(n_chunks));
   // padding: a group read from a range's last slot stays in bounds
@@ -401,20 +403,20 @@ void find_particle_contacts(Simulation& sim, const StepContext& ctx) {
   // the filter; chunk_start[c + 1] gets chunk c's number of pairs, and the prefix sum
   // below makes it each chunk's first pair
   std::vector<std::int32_t> chunk_start(static_cast<size_t>(n_chunks) + 1, 0);
-  parallel_blocks(sim.threads, n, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
+  parallel_blocks(sim.threads, searched, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
     chunk_start[chunk + 1] =
-        filter_chunk(cand, sim.model, grid, contacts.pair_groups[static_cast<size_t>(chunk)], pair_first, lo, hi);
+        filter_chunk(cand, grid, contacts.pair_groups[static_cast<size_t>(chunk)], pair_first, lo, hi);
   });
   (void)ctx;
   for (std::int64_t c = 0; c < n_chunks; ++c) chunk_start[c + 1] += chunk_start[c];
   contacts.n_pairs = chunk_start[n_chunks];
   contacts.list.resize(static_cast<size_t>(contacts.n_pairs));
   // the arithmetic: every contact in its place
-  parallel_blocks(sim.threads, n, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
+  parallel_blocks(sim.threads, searched, kPairChunk, [&](std::int64_t chunk, std::int64_t lo, std::int64_t hi) {
     write_chunk_contacts(cand, sim.model, contacts.pair_groups[static_cast<size_t>(chunk)].data(), pair_first,
                          contacts.list.data(), chunk_start[chunk], lo, hi);
   });
-  pair_first[n] = static_cast<std::int32_t>(contacts.n_pairs);
+  std::fill(pair_first + searched, pair_first + n + 1, static_cast<std::int32_t>(contacts.n_pairs));
   sim.stats.particle_contacts = contacts.n_pairs;
 }
 

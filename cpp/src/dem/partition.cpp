@@ -42,6 +42,7 @@
 #include <cstdint>
 #include <utility>
 
+#include "distributed/rank.h"
 #include "pack_blocks.h"
 #include "periodic.h"
 #include "slab_schedule.h"
@@ -55,28 +56,45 @@ constexpr int kMaxSlabs = 64;
 
 }  // namespace
 
-void partition_slabs(Simulation& sim) {
-  const auto& grid = sim.scratch().grid;
-  auto& partition = sim.scratch().partition;
-  const int layers = grid.dims[2];
-  const std::int64_t per_layer = static_cast<std::int64_t>(grid.dims[0]) * grid.dims[1];
-  const bool periodic_z = sim.model.periodic[2];
-  const bool half = uses_half_stencil(sim.model, grid.dims);
+void cut_slabs(const Model& model, const int (&dims)[3], std::int64_t n, const std::int64_t* below,
+               std::vector<std::int32_t>& slab_layer) {
+  const int layers = dims[2];
+  const bool periodic_z = model.periodic[2];
+  const bool half = uses_half_stencil(model, dims);
   int n_slabs = std::min(kMaxSlabs, layers);
   if (periodic_z) n_slabs -= n_slabs % 2;
   if (!half || n_slabs < 2 || (periodic_z && layers < 4)) n_slabs = 1;
   // cut layers at equal shares of the grains, each slab at least one layer
-  const std::int64_t n = sim.size();
-  partition.slab_layer.assign(static_cast<size_t>(n_slabs) + 1, layers);
-  partition.slab_layer[0] = 0;
+  slab_layer.assign(static_cast<size_t>(n_slabs) + 1, layers);
+  slab_layer[0] = 0;
   int layer = 0;
   for (int k = 1; k < n_slabs; ++k) {
     const std::int64_t target = n * k / n_slabs;
-    layer = std::max(layer + 1, static_cast<int>(partition.slab_layer[k - 1]) + 1);
-    while (layer < layers - (n_slabs - k) && grid.cell_start[layer * per_layer] < target) ++layer;
-    partition.slab_layer[k] = layer;
+    layer = std::max(layer + 1, static_cast<int>(slab_layer[k - 1]) + 1);
+    while (layer < layers - (n_slabs - k) && below[layer] < target) ++layer;
+    slab_layer[k] = layer;
   }
-  sim.stats.slabs = n_slabs;
+}
+
+void partition_slabs(Simulation& sim) {
+  auto& partition = sim.scratch().partition;
+  if (sim.dist) {  // this rank's slabs of the decomposition's cut, in its window's layers
+    const Decomposition& layout = sim.dist->layout;
+    const int z0 = layout.slab_layer[layout.slab_lo];
+    partition.slab_layer.clear();
+    for (int k = layout.slab_lo; k <= layout.slab_hi; ++k) partition.slab_layer.push_back(layout.slab_layer[k] - z0);
+    partition.parity_shift = layout.slab_lo % 2;
+    sim.stats.slabs = static_cast<std::int32_t>(layout.slab_layer.size()) - 1;
+    return;
+  }
+  const auto& grid = sim.scratch().grid;
+  const int layers = grid.dims[2];
+  const std::int64_t per_layer = static_cast<std::int64_t>(grid.dims[0]) * grid.dims[1];
+  std::vector<std::int64_t> below(static_cast<size_t>(layers) + 1);
+  for (int z = 0; z <= layers; ++z) below[z] = grid.cell_start[z * per_layer];
+  cut_slabs(sim.model, grid.dims, sim.size(), below.data(), partition.slab_layer);
+  partition.parity_shift = 0;
+  sim.stats.slabs = static_cast<std::int32_t>(partition.slab_layer.size()) - 1;
 }
 
 void partition_contacts(Simulation& sim, const StepContext& ctx) {
@@ -87,7 +105,7 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
   const auto n_contacts = static_cast<std::int64_t>(contacts.list.size());
   const std::int32_t per_layer = grid.dims[0] * grid.dims[1];  // cell indices are 32-bit: so is their division
   // slab of each layer
-  std::vector<std::int32_t> slab_of_layer(static_cast<size_t>(grid.dims[2]));
+  std::vector<std::int32_t> slab_of_layer(static_cast<size_t>(grid.dims[2]), 0);
   for (int k = 0; k < n_slabs; ++k)
     for (int z = partition.slab_layer[k]; z < partition.slab_layer[k + 1]; ++z) slab_of_layer[z] = k;
   // The contacts of each slab: its grain pairs, then its wall contacts, in canonical
@@ -102,6 +120,7 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
     pair_start[k] = contacts.pair_first[grid.cell_start[static_cast<std::int64_t>(partition.slab_layer[k]) * per_layer]];
   for (std::int64_t k = n_pairs; k < n_contacts; ++k) ++wall_start[slab_of(k) + 1];
   for (int k = 0; k < n_slabs; ++k) wall_start[k + 1] += wall_start[k];
+  partition.slab_walls.assign(wall_start.begin(), wall_start.end());
   auto& walls = partition.walls_by_slab;
   walls.resize(static_cast<size_t>(n_contacts - n_pairs));
   {
@@ -134,11 +153,14 @@ void partition_contacts(Simulation& sim, const StepContext& ctx) {
   partition.next_stamp += stamps;
   auto& packed = partition.packed;
   packed.resize(static_cast<size_t>(n_slabs));
-  partition.n_even_slabs = (n_slabs + 1) / 2;
+  // (even and odd by the slab's number in the whole grid: a rank of a distributed
+  // simulation whose first slab is odd has its even slabs at odd local numbers)
+  const int shift = partition.parity_shift;
+  partition.n_even_slabs = shift == 0 ? (n_slabs + 1) / 2 : n_slabs / 2;
   for (int parity = 0; parity < 2; ++parity) {
-    const int count = parity == 0 ? partition.n_even_slabs : n_slabs / 2;
+    const int count = parity == 0 ? partition.n_even_slabs : n_slabs - partition.n_even_slabs;
     parallel_tasks(sim.threads, count, [&](std::int64_t t) {
-      const int k = parity + 2 * static_cast<int>(t);
+      const int k = (parity ^ shift) + 2 * static_cast<int>(t);
       // the slab's idle contacts forward from its start, the others backward from its end
       // (then reversed): one pass, in order. Each contact's grains are copied beside it as
       // it is placed, so the packer reads them in sweep order from one array instead of

@@ -112,7 +112,7 @@ void project_sweeps(Simulation& sim) {
   sweep_slabs(sim, sim.model.position_iterations, [&](int k) {
     for (std::int64_t blk = rows[k] / kLanes; blk < rows[k + 1] / kLanes; ++blk)
       for (int o = 0; o < kLanes; o += W) project_lanes<CallLanes, Periodic>(pos, blocks[blk], o, sim.model);
-  });
+  }, Halo::kPositions);
 }
 
 template <bool Periodic>

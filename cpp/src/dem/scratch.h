@@ -192,6 +192,11 @@ struct Scratch {
     Vec3 lo;
     float cell = 1.0f;
     int dims[3] = {1, 1, 1};
+    // the axes the pair search wraps (the model's; a rank's window of a distributed grid
+    // does not wrap z, its ghost layer is the next one), and whether it searches half of a
+    // grain's neighbourhood (contacts.cpp; decided on the whole grid)
+    bool periodic[3] = {false, false, false};
+    bool half = true;
     std::vector<std::int32_t> cell_start, cell_of, sorted;  // sorted[slot] = grain, in cell order
     std::vector<float> reach;  // per grain: how far its surface may move this step
     float margin = 0.0f;       // the largest reach
@@ -241,9 +246,13 @@ struct Scratch {
     std::vector<std::int32_t> slab_layer;  // first cell layer (z) of each slab, and the end
     std::vector<std::int32_t> slab_rows;   // row range of each slab, in sweep order (kLanes multiples)
     std::int32_t n_even_slabs = 0;         // sweep order: even slabs, then odd slabs
+    // 1 when the first slab is odd in the whole grid (a rank of a distributed simulation):
+    // even and odd are the slabs' parities there, which is what the two phases share
+    std::int32_t parity_shift = 0;
     // each slab's contacts in sweep order, its wall contacts, and by_slab's grains as the
     // packer reads them
     std::vector<std::int32_t> by_slab, walls_by_slab;
+    std::vector<std::int64_t> slab_walls;  // each slab's range of walls_by_slab, and the end
     std::vector<std::pair<std::int32_t, std::int32_t>> slab_grains;
     std::vector<GrainMark> grain_marks;            // pack_blocks': a grain's latest block
     std::int32_t first_stamp = 0, next_stamp = 0;  // this step's first packing stamp, the next step's
@@ -283,8 +292,10 @@ struct Scratch {
     std::vector<Mat3> inv_inertia;
   } shapes;
 
-  // accumulate_wall_loads', which commit_step publishes: per wall, and with a table per
-  // wall and material of the grains
+  // accumulate_wall_loads': per slab the force and moment summed over the slab's wall
+  // contacts, per wall (and with a table, per wall and material of the grains), and their
+  // sums in slab order, which commit_step publishes
+  std::vector<double> wall_load_slabs;
   std::vector<WallLoad> wall_loads, wall_material_loads;
 
   // What remove_leaving_grains reads (outlets.cpp): how many grains check_state let leave

@@ -10,6 +10,7 @@
 #include <utility>
 #include <vector>
 
+#include "distributed/rank.h"
 #include "scratch.h"
 
 namespace peclet::dem {

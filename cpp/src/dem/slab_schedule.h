@@ -17,6 +17,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "distributed/rank.h"
 #include "peclet/core/parallel.h"
 #include "scratch.h"
 
@@ -24,7 +25,8 @@ namespace peclet::dem {
 
 // The slab at sweep position pos: the even slabs come first, then the odd (partition.cpp).
 inline int slab_at_position(const Scratch::Partition& partition, int pos) {
-  return pos < partition.n_even_slabs ? 2 * pos : 2 * (pos - partition.n_even_slabs) + 1;
+  const int shift = partition.parity_shift;
+  return pos < partition.n_even_slabs ? 2 * pos + shift : 2 * (pos - partition.n_even_slabs) + 1 - shift;
 }
 
 struct OwnedSlabs {
@@ -63,28 +65,46 @@ inline bool sweep_in_parallel(const Simulation& sim, std::int64_t rows) {
 #endif
 }
 
+// Whether the sweeps of this step exchange `halo` between their phases: on a rank of a
+// distributed simulation whose slabs are spread over several ranks (distributed/halo.cpp).
+// Then every rank, even one without slabs, runs every sweep, since the ranks decide
+// together when to stop.
+inline bool exchanges_halo(const Simulation& sim, Halo halo) {
+  return halo != Halo::kNone && sim.dist && sim.dist->layout.spread;
+}
+
 // Runs f(k) for every slab k, `sweeps` times: each sweep solves the even slabs, then the
-// odd slabs; f works through its slab in order on one thread.
+// odd slabs; f works through its slab in order on one thread. On a rank of a distributed
+// simulation the cut layers go where they are read next after each phase (`halo`).
 template <class F>
-void sweep_slabs(const Simulation& sim, int sweeps, F&& f) {
-  const auto& slab_rows = sim.scratch().partition.slab_rows;
-  const int n_slabs = static_cast<int>(slab_rows.size()) - 1;
-  if (n_slabs <= 0 || sweeps <= 0) return;
-  if (sweep_in_parallel(sim, slab_rows.back())) {
+void sweep_slabs(Simulation& sim, int sweeps, F&& f, Halo halo = Halo::kNone) {
+  const auto& partition = sim.scratch().partition;
+  const int n_slabs = static_cast<int>(partition.slab_rows.size()) - 1;
+  const bool shared = exchanges_halo(sim, halo);
+  if ((n_slabs <= 0 && !shared) || sweeps <= 0) return;
+  if (sweep_in_parallel(sim, partition.slab_rows.back())) {
     std::vector<StealableRun> runs(static_cast<size_t>(sim.threads.num_threads));
     run_team(sim.threads, [&](int tid, int threads) {
       const OwnedSlabs own = owned_slabs(sim, tid, threads);
       for (int it = 0; it < sweeps; ++it) {
-        run_and_steal(runs, tid, threads, own.even_lo, own.even_hi, f);
-        team_barrier();
-        run_and_steal(runs, tid, threads, own.odd_lo, own.odd_hi, f);
-        team_barrier();
+        for (int parity = 0; parity < 2; ++parity) {
+          run_and_steal(runs, tid, threads, parity == 0 ? own.even_lo : own.odd_lo,
+                        parity == 0 ? own.even_hi : own.odd_hi, f);
+          team_barrier();
+          if (!shared) continue;
+          if (tid == 0) exchange_halo(sim, halo, parity);
+          team_barrier();
+        }
       }
     });
     return;
   }
-  for (int it = 0; it < sweeps; ++it)
-    for (int k = 0; k < n_slabs; ++k) f(k);
+  for (int it = 0; it < sweeps; ++it) {
+    for (int k = 0; k < partition.n_even_slabs; ++k) f(k);
+    if (shared) exchange_halo(sim, halo, 0);
+    for (int k = partition.n_even_slabs; k < n_slabs; ++k) f(k);
+    if (shared) exchange_halo(sim, halo, 1);
+  }
 }
 
 // Runs f(k) once for every slab k, for passes whose slabs share nothing they write (the
@@ -115,15 +135,20 @@ void for_each_slab(const Simulation& sim, F&& f) {
 // it, so every thread stops at the same sweep: early exit without losing determinism. Two
 // barriers per sweep: the one after the odd slabs also publishes the threads' flags,
 // which alternate between two sets of slots so that a slot is never rewritten while a
-// slower thread may still read it.
+// slower thread may still read it. The ranks of a distributed simulation stop together
+// too: thread 0 asks whether any rank moved (any_rank_moved) behind a third barrier.
 template <class F>
-int sweep_slabs_until(const Simulation& sim, const std::vector<std::int32_t>& rows, int max_sweeps, F&& f) {
+int sweep_slabs_until(Simulation& sim, const std::vector<std::int32_t>& rows, int max_sweeps, F&& f,
+                      Halo halo = Halo::kNone) {
   const int n_slabs = static_cast<int>(rows.size()) - 1;
-  if (n_slabs <= 0 || max_sweeps <= 0) return 0;
+  const int n_even = sim.scratch().partition.n_even_slabs;
+  const bool shared = exchanges_halo(sim, halo);
+  if ((n_slabs <= 0 && !shared) || max_sweeps <= 0) return 0;
   if (sweep_in_parallel(sim, rows.back())) {
     const int max_threads = sim.threads.num_threads;
     std::vector<StealableRun> runs(static_cast<size_t>(max_threads));
     std::vector<char> moved(2 * static_cast<size_t>(max_threads), 0);
+    char any_moved[2] = {0, 0};  // of every rank, per sweep parity
     int done = max_sweeps;
     run_team(sim.threads, [&](int tid, int threads) {
       const OwnedSlabs own = owned_slabs(sim, tid, threads);
@@ -132,11 +157,24 @@ int sweep_slabs_until(const Simulation& sim, const std::vector<std::int32_t>& ro
         const auto g = [&](int k) { m |= f(k); };
         run_and_steal(runs, tid, threads, own.even_lo, own.even_hi, g);
         team_barrier();
+        if (shared) {
+          if (tid == 0) exchange_halo(sim, halo, 0);
+          team_barrier();
+        }
         run_and_steal(runs, tid, threads, own.odd_lo, own.odd_hi, g);
         char* slots = moved.data() + (it % 2) * max_threads;
         slots[tid] = m;
         team_barrier();
-        if (std::find(slots, slots + max_threads, char{1}) == slots + max_threads) {
+        bool go_on = std::find(slots, slots + max_threads, char{1}) != slots + max_threads;
+        if (shared) {
+          if (tid == 0) {
+            exchange_halo(sim, halo, 1);
+            any_moved[it % 2] = any_rank_moved(sim, go_on);
+          }
+          team_barrier();
+          go_on = any_moved[it % 2] != 0;
+        }
+        if (!go_on) {
           if (tid == 0) done = it + 1;
           break;
         }
@@ -146,7 +184,13 @@ int sweep_slabs_until(const Simulation& sim, const std::vector<std::int32_t>& ro
   }
   for (int it = 0; it < max_sweeps; ++it) {
     bool m = false;
-    for (int k = 0; k < n_slabs; ++k) m |= f(k);
+    for (int k = 0; k < n_even; ++k) m |= f(k);
+    if (shared) exchange_halo(sim, halo, 0);
+    for (int k = n_even; k < n_slabs; ++k) m |= f(k);
+    if (shared) {
+      exchange_halo(sim, halo, 1);
+      m = any_rank_moved(sim, m);
+    }
     if (!m) return it + 1;
   }
   return max_sweeps;

@@ -5,7 +5,9 @@
 #pragma once
 
 #include <cstdint>
+#include <vector>
 
+#include "distributed/rank.h"
 #include "peclet/dem/simulation.h"
 #include "scratch.h"
 
@@ -56,6 +58,30 @@ struct ThermostatScale {
   float factor = 1.0f;
 };
 ThermostatScale thermostat_scale(const Simulation& sim, const StepContext& ctx);
+
+// The slab cut of a grid of `dims` cells holding n grains, below[z] of them in the layers
+// under layer z (partition.cpp; the decomposition cuts the whole grid of a distributed
+// simulation with it).
+void cut_slabs(const Model& model, const int (&dims)[3], std::int64_t n, const std::int64_t* below,
+               std::vector<std::int32_t>& slab_layer);
+
+// The StepErrors of a refused step, raised where a check finds the refusal or, in a
+// distributed simulation, where the ranks agree on it (checks.cpp, walls.cpp).
+[[noreturn]] void refuse_non_finite(std::int64_t user_index);
+[[noreturn]] void refuse_escape(std::int64_t count, std::int64_t user_index, Vec3 at);
+[[noreturn]] void refuse_wall_nan(std::int32_t wall, std::int64_t user_index);
+
+// The wall loads' sums per slab (kLoadSums per slab and wall: the force, then the moment
+// about the origin; with a material table then kLoadSums per wall and grain material),
+// added slab after slab into loads and material_loads (walls.cpp).
+constexpr size_t kLoadSums = 6;
+void add_wall_loads(const double* slab_sums, std::int64_t n_slabs, std::vector<WallLoad>& loads,
+                    std::vector<WallLoad>& material_loads);
+
+// The grains this step works for: all of them in one process; a rank of a distributed
+// simulation also holds ghosts, stored after its own grains, which it only reads and
+// hands back (distributed/decompose.cpp).
+inline std::int64_t owned_grains(const Simulation& sim) { return sim.dist ? sim.dist->layout.owned : sim.size(); }
 
 // Whether last step's impulses warm-start this step: a dynamic step after a dynamic step
 // whose memory is in this numbering (match_warm_starts fills the contacts' impulses with

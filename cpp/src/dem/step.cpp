@@ -29,7 +29,9 @@
 // relaxation step: the same contacts and position pass, no velocity change, no time.
 // Every stage before commit_step works in the scratch, so a stage that throws (or
 // check_state refusing the result) leaves the state and the results as they were; the
-// removal after the commit only takes grains out of the committed state.
+// removal after the commit only takes grains out of the committed state. (A rank of a
+// distributed simulation may hold other grains than before a refused step, and the same
+// global state: distributed/decompose.cpp.)
 // Each stage's wall-clock time is accumulated in stats (Simulation.stage_times()).
 #include <chrono>
 #include <cmath>
@@ -54,6 +56,13 @@ struct StageTimer {
 void run_stages(Simulation& sim, const StepContext& ctx) {
   StageTimer timer{sim.stats};
   resolve_materials(sim, ctx);
+  // a rank of a distributed simulation first takes this step's grains: its own, by the
+  // cells every rank agreed on, and the ghosts above them (distributed/decompose.cpp;
+  // timed with the broad phase, whose grid it cuts)
+  if (sim.dist) {
+    distribute_grains(sim, ctx);
+    timer.lap(kStageBroadPhase);
+  }
   predict_velocities(sim, ctx);
   timer.lap(kStagePredict);
   build_cell_grid(sim, ctx);
@@ -93,7 +102,14 @@ void Simulation::step(float step_dt) {
   const StepContext ctx{step_dt, step_dt > 0.0f, 2.0f * step_dt * length(model.gravity)};
   contacts_committed = false;  // the scratch is about to hold this step's, committed or not
   // the stages' kernels run on the simulation's crew (core/parallel.h)
-  with_crew(own_crew(), [&] { run_stages(*this, ctx); });
+  with_crew(own_crew(), [&] {
+    try {
+      run_stages(*this, ctx);
+    } catch (...) {
+      if (dist) drop_ghosts(*this);  // a rank's own grains are the state it had, only moved between ranks
+      throw;
+    }
+  });
 }
 
 }  // namespace peclet::dem

@@ -387,8 +387,8 @@ PECLET_FORCE_INLINE void rolling_warm_starts(const RowBuild& build, const BlockL
         ln = std::max(std::max(ln, C.lo[l]) + C.adh[l], 0.0f);
       }
       const float r_eff = c.b >= 0 ? c.ra * c.rb / (c.ra + c.rb) : c.ra;
-      // kept for a when the entry's partner is b, else for b
-      const float orient = build.memory.partner[entry] == c.b ? 1.0f : -1.0f;
+      // kept for a when the entry is one of a's, else for b
+      const float orient = entry < build.memory.start[c.a + 1] && entry >= build.memory.start[c.a] ? 1.0f : -1.0f;
       const Vec3 kept = build.memory.rolling_of(entry);
       lr = clamp_length((orient * build.warm_scale) * tangential(kept, c.n), mu_r * r_eff * ln);
     }
@@ -749,7 +749,7 @@ void sweep_rows(Simulation& sim, const StepContext& ctx) {
       }
     }
     return moved;
-  });
+  }, Halo::kBodies);
   gather_impacts(sim, ctx);
   const F8 threshold = splat8(ctx.rest_threshold), beta = splat8(sim.model.material.tangential_restitution);
   const auto& impact_rows = s.restitution.slab_rows;
@@ -760,7 +760,7 @@ void sweep_rows(Simulation& sim, const StepContext& ctx) {
           moved |= restitute_block<Cohesive>(s, s.restitution.blocks[blk], s.restitution.impacts[blk],
                                              bounds(s.restitution.cohesion, blk), threshold, beta, tol);
         return moved;
-      });
+      }, Halo::kBodies);
 }
 
 }  // namespace
@@ -785,7 +785,7 @@ void solve_velocities(Simulation& sim, const StepContext& ctx) {
         Bb.w -= Bb.inv_inertia * lr;
       }
     }
-  });
+  }, Halo::kBodies);
   if (s.materials.cohesive) sweep_rows<true>(sim, ctx);
   else sweep_rows<false>(sim, ctx);
   const auto& impact_rows = s.restitution.slab_rows;

@@ -330,7 +330,7 @@ void bin_wall_blocks(Simulation& sim) {
   const Scratch& s = sim.scratch();
   auto& blocks = sim.scratch().wall_blocks;
   const BlockGrid grid = block_grid(sim, blocks.still);
-  const std::int64_t n = sim.size();
+  const std::int64_t n = owned_grains(sim);
   blocks.of_grain.resize(static_cast<size_t>(n));
   blocks.cutoff.assign(static_cast<size_t>(grid.count()), -INFINITY);
   blocks.cutoff_moving.assign(static_cast<size_t>(grid.count()), -INFINITY);
@@ -426,7 +426,7 @@ void gather_chunks(const ThreadPolicy& threads, std::vector<ContactPoint>& dst, 
 void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
   Scratch& s = sim.scratch();
   const auto& parts = sim.model.parts;
-  const std::int64_t n = sim.size();
+  const std::int64_t n = owned_grains(sim);  // a distributed simulation's ghosts touch walls on their own rank
   const std::int64_t n_chunks = (n + kWallChunk - 1) / kWallChunk;
   // per chunk, kept between steps (lists past the count keep their memory)
   auto& chunks = s.contacts.wall_chunks;
@@ -510,25 +510,44 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
     if (lowest_user_index(sim, bad_grain[bad], bad_grain[c]) != bad_grain[bad]) bad = c;
   if (bad_grain[bad] >= 0) {
     const std::int32_t wall = parts[static_cast<size_t>(bad_part[bad])].wall;
-    StepError e("wall " + std::to_string(wall) + " evaluates to NaN at grain " +
-                    std::to_string(sim.state.ids[bad_grain[bad]]) +
-                    " (extreme geometry for float32?); the state is unchanged",
-                "wall_nan");
-    e.grain = sim.state.ids[bad_grain[bad]];
-    e.count = 1;
-    e.wall = wall;
-    throw e;
+    const std::int64_t grain = sim.state.ids[bad_grain[bad]];
+    if (!sim.dist) refuse_wall_nan(wall, grain);
+    // the ranks refuse the step together at its end (distributed/agreement.cpp); the
+    // grain's contact with the wall is left out until then
+    sim.dist->wall_nan_grain = grain;
+    sim.dist->wall_nan_wall = wall;
   }
   gather_chunks(sim.threads, s.contacts.list, static_cast<size_t>(s.contacts.n_pairs), chunks, n_chunks);
   sim.stats.wall_contacts = static_cast<std::int64_t>(s.contacts.list.size()) - s.contacts.n_pairs;
 }
 
-// Blocks of wall contacts whose per-wall partial sums are combined in block order.
-constexpr std::int64_t kLoadBlock = 1024;
-// A partial sum per block and wall (and with a table, per block, wall and grain
-// material): the force, then the moment.
-constexpr size_t kLoadSums = 6;
+void refuse_wall_nan(std::int32_t wall, std::int64_t user_index) {
+  throw StepError("wall " + std::to_string(wall) + " evaluates to NaN at grain " + std::to_string(user_index) +
+                  " (extreme geometry for float32?); the state is unchanged");
+}
 
+void add_wall_loads(const double* slab_sums, std::int64_t n_slabs, std::vector<WallLoad>& loads,
+                    std::vector<WallLoad>& material_loads) {
+  const size_t n_sums = loads.size() + material_loads.size();
+  const auto sum_into = [](WallLoad& load, const double* force) {
+    const double* moment = force + 3;
+    for (int d = 0; d < 3; ++d) {
+      load.force[d] += force[d];
+      load.moment[d] += moment[d];
+    }
+  };
+  for (std::int64_t k = 0; k < n_slabs; ++k) {
+    const double* slab = slab_sums + static_cast<size_t>(k) * n_sums * kLoadSums;
+    for (size_t wall = 0; wall < loads.size(); ++wall) sum_into(loads[wall], slab + wall * kLoadSums);
+    for (size_t w = 0; w < material_loads.size(); ++w)
+      sum_into(material_loads[w], slab + (loads.size() + w) * kLoadSums);
+  }
+}
+
+// The loads are summed slab by slab, each slab's wall contacts in canonical order, and the
+// slabs' sums in slab order: slabs are what the ranks of a distributed simulation divide,
+// so their sums can be added in the same order whichever rank holds which slab
+// (distributed/agreement.cpp), and they are what the threads divide here.
 void accumulate_wall_loads(Simulation& sim, const StepContext& ctx) {
   Scratch& s = sim.scratch();
   const size_t n_walls = sim.model.walls.size();
@@ -536,18 +555,20 @@ void accumulate_wall_loads(Simulation& sim, const StepContext& ctx) {
   const size_t n_materials = s.materials.table ? static_cast<size_t>(s.materials.count) : 0;
   s.wall_loads.assign(n_walls, WallLoad{});
   s.wall_material_loads.assign(n_walls * n_materials, WallLoad{});
-  if (n_walls == 0 || !ctx.dynamics) return;
-  // the wall contacts, in canonical order
-  const std::int64_t first = s.contacts.n_pairs;
-  const auto count = static_cast<std::int64_t>(s.contacts.list.size()) - first;
-  const std::int64_t n_blocks = (count + kLoadBlock - 1) / kLoadBlock;
-  const size_t per_block = n_walls * (1 + n_materials) * kLoadSums;
-  std::vector<double> partial(static_cast<size_t>(n_blocks) * per_block, 0.0);
+  const auto& walls = s.partition.walls_by_slab;  // each slab's wall contacts, in canonical order
+  const auto& slab_walls = s.partition.slab_walls;
+  const auto n_slabs = static_cast<std::int64_t>(slab_walls.size()) - 1;
+  const size_t per_slab = n_walls * (1 + n_materials) * kLoadSums;
+  auto& partial = s.wall_load_slabs;
+  const bool loads = n_walls > 0 && ctx.dynamics;
+  partial.assign(loads ? static_cast<size_t>(n_slabs) * per_slab : 0, 0.0);
+  if (!loads) return;
   const float inv_dt = 1.0f / ctx.dt;
-  parallel_blocks(sim.threads, count, kLoadBlock, [&](std::int64_t blk, std::int64_t lo, std::int64_t hi) {
-    double* acc = &partial[static_cast<size_t>(blk) * per_block];
+  parallel_tasks(sim.threads, n_slabs, [&](std::int64_t slab) {
+    double* acc = &partial[static_cast<size_t>(slab) * per_slab];
     double* by_material = acc + n_walls * kLoadSums;
-    for (std::int64_t k = first + lo; k < first + hi; ++k) {
+    for (std::int64_t i = slab_walls[slab]; i < slab_walls[slab + 1]; ++i) {
+      const std::int32_t k = walls[i];
       const ContactPoint& c = s.contacts.list[k];
       const WarmStart& impulse = s.contacts.impulse[k];
       const size_t wall = static_cast<size_t>(sim.model.parts[static_cast<size_t>(-1 - c.b)].wall);
@@ -565,19 +586,8 @@ void accumulate_wall_loads(Simulation& sim, const StepContext& ctx) {
         add(by_material + (wall * n_materials + static_cast<size_t>(sim.state.material_of(c.a))) * kLoadSums);
     }
   });
-  for (std::int64_t blk = 0; blk < n_blocks; ++blk) {
-    const double* acc = &partial[static_cast<size_t>(blk) * per_block];
-    const auto sum_into = [&](WallLoad& load, const double* force) {
-      const double* moment = force + 3;
-      for (int d = 0; d < 3; ++d) {
-        load.force[d] += force[d];
-        load.moment[d] += moment[d];
-      }
-    };
-    for (size_t wall = 0; wall < n_walls; ++wall) sum_into(s.wall_loads[wall], acc + wall * kLoadSums);
-    for (size_t w = 0; w < n_walls * n_materials; ++w)
-      sum_into(s.wall_material_loads[w], acc + (n_walls + w) * kLoadSums);
-  }
+  // ranks add theirs at the step's end
+  if (!sim.dist) add_wall_loads(partial.data(), n_slabs, s.wall_loads, s.wall_material_loads);
 }
 
 }  // namespace peclet::dem

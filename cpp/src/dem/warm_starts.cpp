@@ -46,12 +46,16 @@ void match_warm_starts(Simulation& sim, const StepContext& ctx) {
       if (partners[e] == partner) return e;
     return std::int32_t{-1};
   };
+  // A partner is kept by its storage index; a rank of a distributed simulation, whose
+  // storage holds only some of the grains, keeps it by its one-process one (its key).
+  const std::int32_t* key = sim.dist ? sim.dist->key.data() : nullptr;
+  const auto kept_as = [&](std::int32_t grain) { return key && grain >= 0 ? key[grain] : grain; };
   parallel_for(sim.threads, n_contacts, [&](std::int64_t k) {
     const ContactPoint& c = contacts.list[k];
-    std::int32_t e = find(c.a, c.b);
+    std::int32_t e = find(c.a, kept_as(c.b));
     float orient = 1.0f;
     if (e < 0 && c.b >= 0) {  // kept under b, oriented for b
-      e = find(c.b, c.a);
+      e = find(c.b, kept_as(c.a));
       orient = -1.0f;
     }
     contacts.impulse[k] =

@@ -139,6 +139,8 @@ struct StepStats {
 // contact that a cohesive bond holds (materials.h) is reported, and marked bonded, even
 // when it carried no impulse.
 struct ContactReport {
+  // a wall row's grain's storage index at the step's start (the wall rows' order), -1 for a pair
+  std::vector<std::int32_t> order;
   std::vector<std::int32_t> i, j, wall;
   std::vector<std::int64_t> node;
   std::vector<Vec3> normal, point, force_t, torque_r;
@@ -146,7 +148,8 @@ struct ContactReport {
   std::vector<std::uint8_t> bonded;
 };
 
-struct Scratch;  // cpp/src/dem/scratch.h
+struct Scratch;      // cpp/src/dem/scratch.h
+struct Distributed;  // cpp/src/dem/distributed/distributed.h
 
 class Simulation {
  public:
@@ -162,6 +165,9 @@ class Simulation {
   // whether the scratch's contacts and impulses are the last committed step's: set by a
   // step of dt > 0, cleared when a step starts and when grains or wall parts are replaced
   bool contacts_committed = false;
+  // this rank's part of a simulation spread over several processes, or null: one process
+  // (cpp/src/dem/distributed/; made by attach_transport)
+  std::unique_ptr<Distributed> dist;
 
   Scratch& scratch() { return *scratch_; }
   const Scratch& scratch() const { return *scratch_; }

@@ -1,0 +1,179 @@
+"""The scenes of the distributed tests: each takes ``comm`` (an mpi4py communicator, or
+None for one process) and returns what the test compares, JSON-friendly. ranks.py runs
+them on every rank under mpiexec; test_distributed.py runs them on one process for the
+reference. Digests are dem_scenes.state_digest: sha256 of positions, velocities, spins,
+orientations (float32) and every wall's force and torque (float64).
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+
+import dem_scenes as ds
+from peclet import dem
+
+
+def column(comm, threads: int, settle: int, stir: int) -> str:
+    """The page's Step 7 column, reduced: settle, then stir with both wall controls."""
+    return ds.column_digest_run(threads, settle, stir, comm=comm)
+
+
+def box(comm, threads: int, steps: int) -> str:
+    """The fully periodic box of random velocities (contacts across every face)."""
+    sim = ds.periodic_box_scene(threads, comm=comm)
+    sim.run(steps, 2e-3)
+    return ds.state_digest(sim)
+
+
+def _stir(sim, w_imp, theta: float, steps: int) -> float:
+    for _ in range(steps):
+        theta = ds.stir_step(sim, w_imp, theta)
+    return theta
+
+
+def checkpoint_save(comm, path: str, settle: int, stir: int) -> str:
+    """Settle, save, stir: the digest after stirring (the saved file is continued by
+    checkpoint_resume)."""
+    sim, _, w_imp = ds.column_scene(1, comm=comm)
+    for _ in range(settle):
+        sim.step(ds.COLUMN.DT)
+    sim.save_checkpoint(path)
+    _stir(sim, w_imp, 0.0, stir)
+    return ds.state_digest(sim)
+
+
+def checkpoint_resume(comm, path: str, stir: int) -> str:
+    """The column of a checkpoint (walls: 0 the column, 1 the impeller), stirred on."""
+    sim = dem.Simulation.load_checkpoint(path, comm=comm)
+    sim.set_num_threads(1)
+    _stir(sim, 1, 0.0, stir)
+    return ds.state_digest(sim)
+
+
+def add_remove(comm, threads: int) -> list:
+    """Grains leave and arrive between steps while the impeller turns."""
+    sim, _, w_imp = ds.column_scene(threads, comm=comm)
+    for _ in range(30):
+        sim.step(ds.COLUMN.DT)
+    digests = []
+    theta = _stir(sim, w_imp, 0.0, 10)
+    sim.remove_grains(np.arange(3, sim.num_particles, 37))
+    theta = _stir(sim, w_imp, theta, 10)
+    digests.append(ds.state_digest(sim))
+    rng = np.random.default_rng(5)
+    new = np.column_stack([rng.uniform(-6.0, 6.0, 40), np.full(40, 8.0), rng.uniform(-6.0, 6.0, 40)])
+    first = sim.add_grains(np.ascontiguousarray(new, np.float32))
+    theta = _stir(sim, w_imp, theta, 10)
+    sim.remove_grains(np.concatenate([[0], first[::3]]))
+    _stir(sim, w_imp, theta, 10)
+    digests.append(ds.state_digest(sim))
+    return digests + [sim.num_particles]
+
+
+def contacts(comm) -> str:
+    """get_contacts after a stirring step: every field, in the solver's order."""
+    sim, _, w_imp = ds.column_scene(1, comm=comm)
+    for _ in range(20):
+        sim.step(ds.COLUMN.DT)
+    _stir(sim, w_imp, 0.0, 5)
+    h = hashlib.sha256()
+    for field, value in sim.get_contacts()._asdict().items():
+        h.update(field.encode())
+        h.update(np.ascontiguousarray(value).tobytes())
+    return h.hexdigest()
+
+
+def conserved(comm, steps: int) -> dict:
+    """The grains every rank holds add up to the simulation's after every step of a run
+    whose grains start in shuffled storage (all of them change rank on the first step)."""
+    sim, _, w_imp = ds.column_scene(1, comm=comm)
+    order = np.random.default_rng(2).permutation(sim.num_particles)
+    sim.set_positions(np.ascontiguousarray(sim.get_positions()[order]))
+    sim.set_inv_mass(np.ones(sim.num_particles, np.float32))
+    held, migrated = [], 0
+    theta = 0.0
+    for _ in range(steps):
+        theta = ds.stir_step(sim, w_imp, theta)
+        st = sim.stats()
+        held.append(comm.allreduce(st["rank_grains"]) if comm is not None else sim.num_particles)
+        migrated = max(migrated, st.get("migrated", 0))
+        ids = sim.local_indices()
+        all_ids = np.sort(np.concatenate(comm.allgather(ids))) if comm is not None else np.sort(ids)
+        assert (all_ids == np.arange(sim.num_particles)).all(), "a grain is held twice or by no rank"
+    return {"held": held, "n": sim.num_particles, "migrated": migrated, "digest": ds.state_digest(sim),
+            "halo_bytes": sim.stats().get("halo_bytes", 0), "halo_messages": sim.stats().get("halo_messages", 0)}
+
+
+def _small_box(comm):
+    sim = dem.Simulation(64, comm=comm)
+    sim.set_domain((0.0, 0.0, 0.0), (8.0, 8.0, 8.0))
+    sim.set_sphere_shape(0.5)
+    g = np.arange(4) * 1.5 + 1.5
+    p = np.array([(x, y, z) for x in g for y in g for z in g[:2]], np.float32)
+    sim.set_positions(p)
+    return sim
+
+
+def refused(comm) -> dict:
+    """A step that would move a grain out of the domain: every rank raises the same
+    StepError, the state is what it was, and the simulation steps on once the cause is
+    gone."""
+    sim = _small_box(comm)
+    sim.step(1e-2)
+    v = np.zeros((sim.num_particles, 3), np.float32)
+    v[7] = (0.0, 0.0, 900.0)  # out through the top in one step
+    v[20] = (0.0, -700.0, 0.0)
+    sim.set_velocities(v)
+    before = ds.state_digest(sim)
+    message = None
+    try:
+        sim.step(1e-2)
+    except dem.StepError as e:
+        message = str(e)
+    v[7] = v[20] = 0.0
+    unchanged_positions = ds.state_digest(sim) == before
+    sim.set_velocities(v)
+    sim.step(1e-2)
+    return {"message": message, "unchanged": unchanged_positions, "after": ds.state_digest(sim)}
+
+
+def bad_input(comm) -> list:
+    """Arguments that one process refuses: every rank raises the same error."""
+    sim = _small_box(comm)
+    out = []
+    for call in (lambda: sim.set_velocities(np.full((sim.num_particles, 3), np.nan, np.float32)),
+                 lambda: sim.set_positions(np.zeros((5, 2), np.float32)),
+                 lambda: sim.step(-1.0),
+                 lambda: sim.remove_grains([sim.num_particles + 3])):
+        try:
+            call()
+            out.append(None)
+        except Exception as e:  # noqa: BLE001 - the type and text are what is compared
+            out.append(f"{type(e).__name__}: {e}")
+    sim.step(1e-2)  # and it still steps
+    out.append(ds.state_digest(sim))
+    return out
+
+
+def mismatched(comm) -> list:
+    """Calls whose arguments differ between ranks, and calls that differ: every rank
+    raises the same ValueError, and the simulation goes on."""
+    rank = comm.Get_rank()
+    sim = _small_box(comm)
+    out = []
+    p = sim.get_positions()
+    p[3, 0] += 0.01 * rank  # a different position on every rank but 0
+    calls = (lambda: sim.set_positions(p),
+             lambda: sim.set_gravity(0.0, -9.81 - rank, 0.0),
+             lambda: sim.set_dt(1e-3) if rank == 0 else sim.step(1e-3))
+    for call in calls:
+        try:
+            call()
+            out.append(None)
+        except ValueError as e:
+            out.append(str(e))
+    sim.step(1e-2)
+    out.append(ds.state_digest(sim))
+    return out
