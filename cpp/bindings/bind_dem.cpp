@@ -702,6 +702,7 @@ void bind_dem(py::module_& m) {
           d["halo_messages"] = ds.halo_messages;
           d["migrated"] = ds.migrated;
           d["ghosts"] = ds.ghosts;
+          d["talk_seconds"] = ds.talk_seconds;
           d["rank_grains"] = ds.own_grains;
           d["rank_slabs"] = py::make_tuple(ds.first_slab, ds.end_slab);
         }

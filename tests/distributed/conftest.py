@@ -41,9 +41,9 @@ def _mpiexec() -> str | None:
     return str(beside) if beside.exists() else shutil.which("mpiexec")
 
 
-def _env() -> dict:
+def _env(base: dict | None = None) -> dict:
     import peclet
-    env = dict(os.environ)
+    env = dict(os.environ if base is None else base)
     # the ranks import the same build of peclet as this process
     roots = [os.path.dirname(os.path.dirname(os.path.abspath(peclet.__file__)))]
     if env.get("PYTHONPATH"):
@@ -57,17 +57,18 @@ def _env() -> dict:
 
 @pytest.fixture(scope="session")
 def mpi_run():
-    """mpi_run(n, scene, *args, timeout=...) runs ranks.py's scene on n ranks and returns
-    every rank's result, in rank order; the test fails if the run hangs or a rank fails."""
+    """mpi_run(n, scene, *args, timeout=...) runs ranks.py's scene on n ranks (or `script`
+    with the arguments scene, *args) and returns every rank's result, in rank order; the
+    test fails if the run hangs or a rank fails."""
     why = _missing()
     if why:
         pytest.skip(why)
 
-    def run(n: int, scene: str, *args, timeout: float = 300):
-        cmd = [_mpiexec(), "--oversubscribe", "-n", str(n), sys.executable, str(HERE / "ranks.py"), scene,
+    def run(n: int, scene: str, *args, timeout: float = 300, script: Path | None = None, env: dict | None = None):
+        cmd = [_mpiexec(), "--oversubscribe", "-n", str(n), sys.executable, str(script or HERE / "ranks.py"), scene,
                *map(str, args)]
         try:
-            proc = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=timeout)
+            proc = subprocess.run(cmd, env=_env(env), capture_output=True, text=True, timeout=timeout)
         except subprocess.TimeoutExpired:
             pytest.fail(f"{scene} on {n} ranks did not finish in {timeout} s (a hang)")
         results = {}

@@ -53,6 +53,7 @@ std::vector<char> allgather_bytes(const Simulation& sim, const void* data, std::
 struct DistributedStats {
   std::int64_t halo_bytes = 0, halo_messages = 0;  // point-to-point, all ranks: migration, ghosts, sweeps
   std::int64_t migrated = 0, ghosts = 0;           // grains that changed rank; ghosts held
+  double talk_seconds = 0.0;  // the slowest rank's in the step's exchanges and collectives, waits included
   std::int64_t warm_starts = 0;
   std::int64_t own_grains = 0;   // this rank's grains now
   std::int32_t first_slab = 0, end_slab = 0;  // this rank's slabs in the last step

@@ -73,7 +73,10 @@ void agree_on_step(Simulation& sim, const LocalRefusal& mine) {
   if (load_bytes > 0) std::memcpy(out.data() + sizeof(Summary), s.wall_load_slabs.data(), load_bytes);
   std::vector<char> all;
   std::vector<size_t> at;
-  d.transport->allgatherv(out.data(), out.size(), all, at);
+  {
+    const TalkTimer timer(d.traffic.seconds);
+    d.transport->allgatherv(out.data(), out.size(), all, at);
+  }
   const int ranks = d.transport->size();
   std::vector<Summary> every(static_cast<size_t>(ranks));
   for (int r = 0; r < ranks; ++r) std::memcpy(&every[r], all.data() + at[r], sizeof(Summary));
@@ -111,6 +114,7 @@ void agree_on_step(Simulation& sim, const LocalRefusal& mine) {
     d.warm_starts += e.warm_starts;
     traffic.bytes += e.traffic.bytes, traffic.messages += e.traffic.messages;
     traffic.migrated += e.traffic.migrated, traffic.ghosts += e.traffic.ghosts;
+    traffic.seconds = std::max(traffic.seconds, e.traffic.seconds);
     std::vector<double> sums(static_cast<size_t>(e.load_slabs) * sums_per_slab);
     if (!sums.empty()) std::memcpy(sums.data(), all.data() + at[r] + sizeof(Summary), sums.size() * sizeof(double));
     add_wall_loads(sums.data(), e.load_slabs, s.wall_loads, s.wall_material_loads);

@@ -323,7 +323,10 @@ void distribute_grains(Simulation& sim, const StepContext& ctx) {
   // the grid of every rank's grains
   const Extremes mine = grain_extremes(sim, ctx);
   float extremes[2] = {mine.r_max, mine.m_max};
-  t.allreduce(extremes, 2, Transport::Op::kMax);
+  {
+    const TalkTimer timer(d.traffic.seconds);
+    t.allreduce(extremes, 2, Transport::Op::kMax);
+  }
   layout.margin = extremes[1] > 0.0f ? extremes[1] : 1e-6f;
   layout.geometry = grid_geometry(model, extremes[0], layout.margin, d.n_global);  // the same StepError everywhere
   const GridGeometry& g = layout.geometry;
@@ -339,7 +342,10 @@ void distribute_grains(Simulation& sim, const StepContext& ctx) {
   const int layers = g.dims[2];
   std::vector<std::int64_t> count(static_cast<size_t>(layers), 0);
   for (std::int64_t i = 0; i < n; ++i) ++count[static_cast<size_t>(cell[i] / per_layer)];
-  t.allreduce(count.data(), layers, Transport::Op::kSum);
+  {
+    const TalkTimer timer(d.traffic.seconds);
+    t.allreduce(count.data(), layers, Transport::Op::kSum);
+  }
   layout.below.assign(static_cast<size_t>(layers) + 1, 0);
   for (int z = 0; z < layers; ++z) layout.below[z + 1] = layout.below[z] + count[z];
   // the one-process slabs, divided between the ranks
@@ -354,6 +360,7 @@ void distribute_grains(Simulation& sim, const StepContext& ctx) {
   for (size_t k = 0; k < owner.size(); ++k) owner[k] = owner_of_slab(layout, static_cast<int>(k));
   for (std::int64_t i = 0; i < n; ++i) dest[i] = owner[slab_of_layer[cell[i] / per_layer]];
   std::vector<std::int32_t> own_cell;
+  const TalkTimer timer(d.traffic.seconds);  // (with the packing of what is sent)
   move_grains(sim, cell, dest, own_cell);
   exchange_ghosts(sim, own_cell);
 }

@@ -301,6 +301,7 @@ DistributedStats distributed_stats(const Simulation& sim) {
   s.halo_messages = d.step_traffic.messages;
   s.migrated = d.step_traffic.migrated;
   s.ghosts = d.step_traffic.ghosts;
+  s.talk_seconds = d.step_traffic.seconds;
   s.warm_starts = d.warm_starts;
   s.own_grains = sim.size();
   s.first_slab = d.layout.slab_lo;

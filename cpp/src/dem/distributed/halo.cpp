@@ -64,7 +64,10 @@ void exchange_halo(Simulation& sim, Halo halo, int parity) {
     else receives[n_receives++] = {up.peer, kTagHalo + up.cut, ghosts, bytes};
   }
   if (n_sends + n_receives == 0) return;
-  d.transport->exchange(sends, n_sends, receives, n_receives);
+  {
+    const TalkTimer timer(d.traffic.seconds);
+    d.transport->exchange(sends, n_sends, receives, n_receives);
+  }
   for (int k = 0; k < n_sends; ++k) d.traffic.bytes += static_cast<std::int64_t>(sends[k].bytes);
   d.traffic.messages += n_sends;
   if (!unpack) return;
@@ -75,6 +78,7 @@ void exchange_halo(Simulation& sim, Halo halo, int parity) {
 
 bool any_rank_moved(Simulation& sim, bool moved) {
   std::int64_t flag = moved ? 1 : 0;
+  const TalkTimer timer(sim.dist->traffic.seconds);
   sim.dist->transport->allreduce(&flag, 1, Transport::Op::kMax);
   return flag != 0;
 }

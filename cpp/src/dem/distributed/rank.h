@@ -11,6 +11,7 @@
 // every sweep. A single process has no Distributed at all (Simulation::dist is null).
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -55,6 +56,17 @@ struct Decomposition {
 // What sweeps exchange between their phases across the cuts (halo.cpp).
 enum class Halo { kNone, kBodies, kPositions };
 
+// Adds the seconds of its lifetime to `seconds`: the time a rank spends talking.
+class TalkTimer {
+ public:
+  explicit TalkTimer(double& seconds) : seconds_(seconds), t0_(std::chrono::steady_clock::now()) {}
+  ~TalkTimer() { seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count(); }
+
+ private:
+  double& seconds_;
+  std::chrono::steady_clock::time_point t0_;
+};
+
 struct Distributed {
   explicit Distributed(Transport* t) : transport(t) {}
 
@@ -77,7 +89,9 @@ struct Distributed {
   struct Traffic {
     std::int64_t bytes = 0, messages = 0;  // point-to-point, sent by this rank
     std::int64_t migrated = 0, ghosts = 0;  // grains arrived from other ranks, ghosts received
-  } traffic, step_traffic;  // this rank's in this step; all ranks' in the last committed step
+    double seconds = 0.0;  // in the step's exchanges and its collective calls, waits included
+  } traffic, step_traffic;  // this rank's in this step; all ranks' in the last committed step (the
+                            // slowest rank's seconds)
   std::int64_t warm_starts = 0;  // all ranks' warm-started contacts of the last step
 
   // exchange buffers, kept between steps
