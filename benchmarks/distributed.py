@@ -91,6 +91,19 @@ def _scene(kind: str, threads: int, grains: int, checkpoint: str, comm):
     return sim, step
 
 
+def _hand_out(comm, line):
+    """Rank 0's command to every rank. The others wait for it asleep, not in a spinning
+    MPI call, which would take the core from the other worker's turn."""
+    import time
+    if comm.Get_rank() == 0:
+        for r in range(1, comm.Get_size()):
+            comm.send(line, dest=r, tag=7)
+        return line
+    while not comm.Iprobe(source=0, tag=7):
+        time.sleep(2e-4)
+    return comm.recv(source=0, tag=7)
+
+
 def worker(kind: str, threads: int, grains: int, checkpoint: str, distributed: bool) -> None:
     """Steps on request: a step count per line on stdin (rank 0's), answered by the steps'
     seconds and the stats; an empty line ends it with the hash."""
@@ -106,7 +119,7 @@ def worker(kind: str, threads: int, grains: int, checkpoint: str, distributed: b
     while True:
         line = sys.stdin.readline() if root else None
         if comm is not None:
-            line = comm.bcast(line, root=0)
+            line = _hand_out(comm, line)
         if not line or not line.strip():
             break
         out = []
@@ -169,7 +182,11 @@ def lockstep(kind: str, a, b, steps: int, turn: int, grains: int, checkpoint: st
         hashes.append(json.loads(w.stdout.readline())["hash"])
         w.wait()
     med = statistics.median
+
+    def p10(r):
+        return sorted(r)[len(r) // 10]
     return {"grains": [n for _, n in workers], "ms_per_step": [1e3 * med(r) for r in runs],
+            "ms_per_step_p10": [1e3 * p10(r) for r in runs],
             "ratio_b_over_a": med([y / x for x, y in zip(runs[0], runs[1])]),
             "halo_bytes_per_step": last[1]["halo_bytes"], "halo_messages_per_step": last[1]["halo_messages"],
             "talk_ms_per_step": 1e3 * last[1]["talk"], "hashes": hashes, "turns": len(runs[0]),
@@ -197,7 +214,8 @@ def main(argv=None) -> int:
         report["page"] = r
         print(f"page's column, {r['grains'][0]} grains: one process x 2 threads {r['ms_per_step'][0]:.2f} ms/step, "
               f"2 ranks x 1 thread {r['ms_per_step'][1]:.2f} ms/step; ranks / one = {r['ratio_b_over_a']:.3f} "
-              f"(target <= 1.25); {r['halo_bytes_per_step']} B and {r['halo_messages_per_step']} messages a step, "
+              f"(target <= 1.25); 10th percentiles {r['ms_per_step_p10'][0]:.2f} and {r['ms_per_step_p10'][1]:.2f}; "
+              f"{r['halo_bytes_per_step']} B and {r['halo_messages_per_step']} messages a step, "
               f"{r['talk_ms_per_step']:.2f} ms of it talking; hashes {r['hashes']}; "
               f"load {r['load_before']} -> {r['load_after']}")
         if r["hashes"][0] != r["hashes"][1]:
@@ -207,7 +225,8 @@ def main(argv=None) -> int:
         report["weak"] = r
         print(f"weak scaling, {args.grains} grains a rank: 1 rank {r['ms_per_step'][0]:.2f} ms/step "
               f"({r['grains'][0]} grains), 2 ranks {r['ms_per_step'][1]:.2f} ms/step ({r['grains'][1]}); "
-              f"per grain-step 2 / 1 = {r['ratio_b_over_a']:.3f} (target <= 1.15); "
+              f"per grain-step 2 / 1 = {r['ratio_b_over_a']:.3f} (target <= 1.15); 10th percentiles "
+              f"{r['ms_per_step_p10'][0]:.2f} and {r['ms_per_step_p10'][1]:.2f}; "
               f"{r['halo_bytes_per_step']} B, {r['halo_messages_per_step']} messages a step; "
               f"load {r['load_before']} -> {r['load_after']}")
     out = _machine.RESULTS / f"{report['machine']['hostname']}-distributed.json"

@@ -105,8 +105,11 @@ void Simulation::step(float step_dt) {
   with_crew(own_crew(), [&] {
     try {
       run_stages(*this, ctx);
-    } catch (...) {
-      if (dist) drop_ghosts(*this);  // a rank's own grains are the state it had, only moved between ranks
+    } catch (const std::exception& e) {
+      // a rank of a distributed simulation raises a StepError only where every rank does
+      // (distributed/agreement.cpp); anything else has this rank alone
+      if (dist && !dynamic_cast<const StepError*>(&e)) abort_ranks(*this, e.what());
+      if (dist) drop_ghosts(*this);  // its own grains are the state it had, only moved between ranks
       throw;
     }
   });

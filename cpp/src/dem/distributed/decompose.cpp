@@ -46,6 +46,7 @@
 // A refused step leaves every rank with its share of this step's grains (the same global
 // state, stored by the same keys), its ghosts dropped.
 #include <algorithm>
+#include <cstdio>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -268,8 +269,8 @@ void exchange_ghosts(Simulation& sim, const std::vector<std::int32_t>& cell) {
       if (cell[i] / per_layer == z0) first.emplace_back(cell[i], static_cast<std::int32_t>(i));
     std::stable_sort(first.begin(), first.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
     if (static_cast<std::int64_t>(first.size()) != layout.down.grains)
-      throw std::logic_error("distributed step: the first layer holds " + std::to_string(first.size()) +
-                             " grains, the layer counts say " + std::to_string(layout.down.grains));
+      abort_ranks(sim, "the first layer holds " + std::to_string(first.size()) + " grains, the layer counts say " +
+                           std::to_string(layout.down.grains));
     ByteWriter w(out);
     w.put(static_cast<std::uint8_t>(!state.warm.rolling.empty()));
     for (const auto& [c, i] : first) write_grain(w, state, i, d.key[i], c, d.user_inertia);
@@ -305,8 +306,8 @@ void exchange_ghosts(Simulation& sim, const std::vector<std::int32_t>& cell) {
   memory.size_entries(memory.impulse.size());
   const std::int64_t ghosts = state.size() - owned;
   if (ghosts != layout.up.grains)
-    throw std::logic_error("distributed step: " + std::to_string(ghosts) + " ghosts arrived, the layer counts say " +
-                           std::to_string(layout.up.grains));
+    abort_ranks(sim, std::to_string(ghosts) + " ghosts arrived, the layer counts say " +
+                         std::to_string(layout.up.grains));
   d.traffic.ghosts += ghosts;
 }
 
@@ -363,6 +364,13 @@ void distribute_grains(Simulation& sim, const StepContext& ctx) {
   const TalkTimer timer(d.traffic.seconds);  // (with the packing of what is sent)
   move_grains(sim, cell, dest, own_cell);
   exchange_ghosts(sim, own_cell);
+}
+
+void abort_ranks(const Simulation& sim, const std::string& what) {
+  const Transport& t = *sim.dist->transport;
+  std::fprintf(stderr, "peclet: rank %d of %d: %s; ending every rank\n", t.rank(), t.size(), what.c_str());
+  std::fflush(stderr);
+  sim.dist->transport->abort(what.c_str());
 }
 
 void drop_ghosts(Simulation& sim) {

@@ -14,6 +14,7 @@
 #include <chrono>
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "../grid.h"
@@ -102,6 +103,9 @@ struct Distributed {
 // left out again (after a refused step; commit_step keeps its own grains itself).
 void distribute_grains(Simulation& sim, const StepContext& ctx);
 void drop_ghosts(Simulation& sim);
+// A failure on this rank alone (a broken invariant, memory refused), which would leave the
+// others waiting in their next exchange: said on stderr, then every rank's process ends.
+[[noreturn]] void abort_ranks(const Simulation& sim, const std::string& what);
 
 // halo.cpp: after the sweep phase of `parity`, the cut layers to the rank that did not
 // write them; whether any rank's rows moved (every rank stops sweeping together).
