@@ -122,15 +122,17 @@ def worker(kind: str, threads: int, grains: int, checkpoint: str, distributed: b
             line = _hand_out(comm, line)
         if not line or not line.strip():
             break
-        out = []
+        out, talk = [], []
         for _ in range(int(line)):
             t0 = time.perf_counter()
             step()
             out.append(time.perf_counter() - t0)
+            talk.append(sim.stats().get("talk_seconds", 0.0))
         st = sim.stats()
         if root:
             print(json.dumps({"seconds": out, "halo_bytes": st.get("halo_bytes", 0),
-                              "halo_messages": st.get("halo_messages", 0), "talk": st.get("talk_seconds", 0.0)}),
+                              "halo_messages": st.get("halo_messages", 0), "ghosts": st.get("ghosts", 0),
+                              "talk": talk}),
                   flush=True)
     digest = _digest(sim)
     if root:
@@ -164,7 +166,7 @@ def lockstep(kind: str, a, b, steps: int, turn: int, grains: int, checkpoint: st
     """Workers a and b (each (threads, ranks or None)) in turn, `turn` steps each."""
     load_before = _machine.load()
     workers = [_start(kind, threads, grains, checkpoint, ranks) for threads, ranks in (a, b)]
-    runs = [[], []]
+    runs, talks = [[], []], [[], []]
     last = [{}, {}]
     while len(runs[0]) < steps:
         for k, (w, _) in enumerate(workers):
@@ -175,6 +177,7 @@ def lockstep(kind: str, a, b, steps: int, turn: int, grains: int, checkpoint: st
                 raise SystemExit("a worker died")
             last[k] = json.loads(line)
             runs[k].append(statistics.median(last[k]["seconds"]))
+            talks[k].append(statistics.median(last[k]["talk"]))
     hashes = []
     for w, _ in workers:
         w.stdin.write("\n")
@@ -189,8 +192,57 @@ def lockstep(kind: str, a, b, steps: int, turn: int, grains: int, checkpoint: st
             "ms_per_step_p10": [1e3 * p10(r) for r in runs],
             "ratio_b_over_a": med([y / x for x, y in zip(runs[0], runs[1])]),
             "halo_bytes_per_step": last[1]["halo_bytes"], "halo_messages_per_step": last[1]["halo_messages"],
-            "talk_ms_per_step": 1e3 * last[1]["talk"], "hashes": hashes, "turns": len(runs[0]),
+            "ghosts_per_step": last[1]["ghosts"], "talk_ms_per_step": 1e3 * med(talks[1]),
+            "talk_share": med([t / x for t, x in zip(talks[1], runs[1])]), "hashes": hashes, "turns": len(runs[0]),
             "load_before": load_before, "load_after": _machine.load()}
+
+
+# The machine the scaling model assumes (docs/distributed.md states the same).
+NODE_RANKS = 32            # ranks per node
+LINK_BYTES_PER_S = 12.5e9  # one 100 Gb/s link per node
+LATENCY_S = 2e-6           # per message across the network
+OFF_NODE = 1 / 3           # of a rank's halo that leaves its node (a node holds 4 x 4 x 2 bricks)
+PHASES, SWEEPS = 8, 13     # brick colours per sweep; sweeps per step (velocity, restitution, position)
+
+
+def model_step(n: float, ranks: int, compute_s: float, bytes_per_ghost: float) -> dict:
+    """Seconds of one step of a rank holding n grains in a cube among `ranks` ranks: its
+    compute, the network time of its node's halo, and the latencies (docs/distributed.md)."""
+    import math
+    side = n ** (1 / 3)
+    ghosts = 3 * side * side + 3 * side + 1
+    node_bytes = NODE_RANKS * ghosts * bytes_per_ghost * OFF_NODE
+    parts = {"compute": compute_s * n, "bandwidth": node_bytes / LINK_BYTES_PER_S,
+             "latency": SWEEPS * (PHASES + math.log2(max(ranks, 2))) * LATENCY_S}
+    parts["step"] = sum(parts.values())
+    return parts
+
+
+def model_table(compute_s: float, bytes_per_ghost: float, total: float = 1e8, per_rank: float = 1e5) -> str:
+    """The Markdown table of the model: strong scaling of `total` grains and weak scaling
+    at `per_rank` grains a rank, from 32 ranks (one node) to 1 024."""
+    rows = ["| ranks | strong: ms/step | strong: efficiency vs 32 ranks | weak: ms/step | weak: efficiency |",
+            "|---:|---:|---:|---:|---:|"]
+    base = model_step(total / NODE_RANKS, NODE_RANKS, compute_s, bytes_per_ghost)["step"] * NODE_RANKS
+    for ranks in (32, 64, 128, 256, 512, 1024):
+        strong = model_step(total / ranks, ranks, compute_s, bytes_per_ghost)
+        weak = model_step(per_rank, ranks, compute_s, bytes_per_ghost)
+        rows.append(f"| {ranks} | {1e3 * strong['step']:.1f} | {base / (ranks * strong['step']):.2f} | "
+                    f"{1e3 * weak['step']:.2f} | {weak['compute'] / weak['step']:.2f} |")
+    return "\n".join(rows)
+
+
+def model_inputs(report: dict) -> tuple[float, float]:
+    """(seconds per grain-step on one thread, halo bytes per ghost grain and step) from a
+    report: the weak part's one rank, and the 2-rank traffic of whichever part ran."""
+    weak, page = report.get("weak"), report.get("page")
+    if weak is None:
+        raise SystemExit("the model needs the weak part (one rank, one thread): run --part weak or all")
+    compute = weak["ms_per_step"][0] * 1e-3 / weak["grains"][0]
+    traffic = page if page is not None and page.get("ghosts_per_step") else weak
+    if not traffic.get("ghosts_per_step"):
+        raise SystemExit("the report has no ghost count (an older benchmarks/distributed.py): rerun it")
+    return compute, traffic["halo_bytes_per_step"] / traffic["ghosts_per_step"]
 
 
 def main(argv=None) -> int:
@@ -199,6 +251,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=400, help="timed steps per worker")
     ap.add_argument("--turn", type=int, default=4, help="steps per worker per turn")
     ap.add_argument("--grains", type=int, default=20000, help="grains per rank (weak)")
+    ap.add_argument("--model", metavar="REPORT", help="print the scaling model from a saved report and stop")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--threads", type=int, default=1, help=argparse.SUPPRESS)
     ap.add_argument("--distributed", action="store_true", help=argparse.SUPPRESS)
@@ -206,6 +259,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.worker:
         worker(args.worker, args.threads, args.grains, args.checkpoint, args.distributed)
+        return 0
+    if args.model:
+        compute, per_ghost = model_inputs(json.loads(Path(args.model).read_text()))
+        print(f"inputs: {1e6 * compute:.3f} us per grain-step (one thread), {per_ghost:.0f} B per ghost and step\n")
+        print(model_table(compute, per_ghost))
         return 0
     report = {"machine": _machine.machine()}
     turns = args.steps // args.turn
@@ -216,7 +274,7 @@ def main(argv=None) -> int:
               f"2 ranks x 1 thread {r['ms_per_step'][1]:.2f} ms/step; ranks / one = {r['ratio_b_over_a']:.3f} "
               f"(target <= 1.25); 10th percentiles {r['ms_per_step_p10'][0]:.2f} and {r['ms_per_step_p10'][1]:.2f}; "
               f"{r['halo_bytes_per_step']} B and {r['halo_messages_per_step']} messages a step, "
-              f"{r['talk_ms_per_step']:.2f} ms of it talking; hashes {r['hashes']}; "
+              f"{r['talk_ms_per_step']:.2f} ms of it talking ({100 * r['talk_share']:.0f} %); hashes {r['hashes']}; "
               f"load {r['load_before']} -> {r['load_after']}")
         if r["hashes"][0] != r["hashes"][1]:
             print("  THE TWO DIVERGED: the distributed run is not the one-process run")
@@ -232,6 +290,10 @@ def main(argv=None) -> int:
     out = _machine.RESULTS / f"{report['machine']['hostname']}-distributed.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(report, indent=1))
+    if "weak" in report:
+        compute, per_ghost = model_inputs(report)
+        print(f"scaling model (docs/distributed.md) from {1e6 * compute:.3f} us per grain-step and "
+              f"{per_ghost:.0f} B per ghost:\n{model_table(compute, per_ghost)}")
     return 0
 
 
