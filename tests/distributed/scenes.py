@@ -177,3 +177,49 @@ def mismatched(comm) -> list:
     sim.step(1e-2)
     out.append(ds.state_digest(sim))
     return out
+
+
+def run_log(comm, path: str) -> dict:
+    """dem.run with a CSV run log: every rank computes the rows (the getters gather), one
+    writes the file; then a log that cannot be written (its directory is a file)."""
+    sim, _, w_imp = ds.column_scene(1, comm=comm)
+    dem.run(sim, 20, ds.COLUMN.DT, every=5, progress=False, log=path)
+    with open(path, "rb") as fh:
+        written = hashlib.sha256(fh.read()).hexdigest()
+    failure = None
+    try:
+        dem.run(sim, 5, ds.COLUMN.DT, every=5, progress=False, log=path + "/under_a_file.csv")
+    except OSError as e:
+        failure = type(e).__name__
+    return {"log": written, "unwritable": failure, "digest": ds.state_digest(sim)}
+
+
+def mesh_blade(comm, threads: int, steps: int) -> str:
+    """A triangle-mesh blade (an STL-like box of 12 triangles) turning through a bed in a
+    box cup: a mesh wall moved with both wall controls before every step."""
+    import trimesh
+    from peclet.core import geom
+    sim = dem.Simulation(600, comm=comm)
+    sim.set_num_threads(threads)
+    sim.set_domain((-4, -1, -4), (4, 6, 4))
+    sim.set_gravity(0.0, -ds.G, 0.0)
+    sim.set_sphere_shape(0.18)
+    cup = geom.SceneBuilder()
+    ds.add_wall(sim, cup, cup.add_leaf("box", [3.5, 3.0, 3.5], translation=(0.0, 3.0, 0.0)), True, 0.2, 0.5)
+    blade_mesh = trimesh.creation.box(extents=(3.0, 0.4, 0.6))
+    blade_mesh.apply_translation((1.5, 0.0, 0.0))
+    blade = geom.SceneBuilder()
+    root = blade.add_mesh(np.asarray(blade_mesh.vertices), np.asarray(blade_mesh.faces), translation=(0.0, 0.6, 0.0))
+    w = ds.add_wall(sim, blade, root, False, 0.2, 0.5)
+    g = np.arange(-3.0, 3.01, 0.4)
+    X, Y, Z = np.meshgrid(g, 1.2 + 0.4 * np.arange(4), g, indexing="ij")
+    sim.set_positions(np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])[:600].astype(np.float32))
+    sim.set_inv_mass(np.ones(sim.num_particles, np.float32))
+    theta = 0.0
+    for _ in range(steps):
+        theta += 2.0 * 2e-3
+        sim.set_wall_transform(w, (0, 0, 0), ds.quat_axis_angle((0, 1, 0), theta))
+        sim.set_wall_velocity(w, (0, 0, 0), (0, 2.0, 0), (0, 0, 0))
+        sim.step(2e-3)
+    assert sim.stats()["wall_contacts"] > 0
+    return ds.state_digest(sim)

@@ -144,3 +144,14 @@ def test_page_code_runs_on_two_ranks(mpi_run):
     expected = [ln for ln in one.stdout.splitlines() if ln.startswith("RESULT ")][-1]
     ranks = mpi_run(2, "mpi", timeout=900, env=env, script=page)
     assert all(r == json.loads(expected[len("RESULT "):])["result"] for r in ranks)
+
+
+def test_run_log_written_once_as_one_process_writes_it(mpi_run, tmp_path):
+    expected = scenes.run_log(None, str(tmp_path / "one.csv"))
+    assert expected["unwritable"] is not None
+    assert mpi_run(2, "run_log", str(tmp_path / "ranks.csv")) == [expected] * 2
+
+
+def test_moving_mesh_wall_bit_identical_to_one_process(mpi_run):
+    pytest.importorskip("trimesh")
+    _every_rank(mpi_run(2, "mesh_blade", 1, 120), scenes.mesh_blade(None, 1, 120), "a mesh blade on 2 ranks")

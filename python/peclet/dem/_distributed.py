@@ -145,20 +145,25 @@ class DistributedSimulation(Simulation):
                                 "where every wall's SDF is >= 0, or make them kinematic with inv_mass 0)")
         self._placement_checked = True
 
+    def _on_one_rank(self, write) -> None:
+        """Collective: rank 0 calls write() (a file every rank would write alike: a
+        checkpoint, a run log's rows); if it raises, every rank raises the same error."""
+        failure = None
+        if self._comm.Get_rank() == 0:
+            try:
+                write()
+            except Exception as e:  # noqa: BLE001 - handed to every rank, then raised
+                failure = e
+        failure = self._comm.bcast(failure, root=0)
+        if failure is not None:
+            raise failure
+
     def save_checkpoint(self, path) -> None:
         """Collective: the checkpoint of the one-process simulation this one computes,
         written by rank 0 (so it loads in one process as in any number of ranks). An error
         writing it is raised on every rank."""
         data = _core.checkpoint_dumps(self._sim)
-        failure = None
-        if self._comm.Get_rank() == 0:
-            try:
-                Simulation._write_checkpoint(data, path)
-            except OSError as e:
-                failure = (e.errno, e.strerror, e.filename)
-        failure = self._comm.bcast(failure, root=0)
-        if failure is not None:
-            raise OSError(*failure)
+        self._on_one_rank(lambda: Simulation._write_checkpoint(data, path))
 
     @classmethod
     def load_checkpoint(cls, path, comm=None) -> "DistributedSimulation":

@@ -105,30 +105,43 @@ class RunLog:
         self.rows: list[list] = []   # Parquet: held until close
         self._file = None
         self._csv = None
+        self._once = _here  # how the file is written (sample takes it from the simulation)
 
     def sample(self, sim) -> None:
+        # a simulation over MPI ranks: every rank computes the row (its getters are
+        # collective), one writes the file, and a failure to write raises on every rank
+        self._once = getattr(sim, "_on_one_rank", _here)
         row: dict = {}
         for name in self.columns:
             row.update(COLUMNS[name](sim))
         if self.header is None:
             self.header = list(row)
             if self.format == "csv":
-                self.path.parent.mkdir(parents=True, exist_ok=True)
-                self._file = open(self.path, "w", newline="", encoding="utf-8")
-                self._csv = csv.writer(self._file)
-                self._csv.writerow(self.header)
+                self._once(self._open_csv)
         elif list(row) != self.header:
             raise ValueError(f"the log's columns changed during the run (a wall or an outlet added?): "
                              f"{self.header} "
                              f"became {list(row)}; start a new log")
         values = [int(v) if isinstance(v, numbers.Integral) else float(v) for v in row.values()]
         if self.format == "csv":
-            self._csv.writerow([repr(v) for v in values])   # repr: every digit of a float
-            self._file.flush()
+            self._once(lambda: self._write_csv(values))
         else:
             self.rows.append(values)
 
+    def _open_csv(self) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, "w", newline="", encoding="utf-8")
+        self._csv = csv.writer(self._file)
+        self._csv.writerow(self.header)
+
+    def _write_csv(self, values) -> None:
+        self._csv.writerow([repr(v) for v in values])   # repr: every digit of a float
+        self._file.flush()
+
     def close(self) -> None:
+        self._once(self._close)
+
+    def _close(self) -> None:
         if self.format == "csv":
             if self._file is not None:
                 self._file.close()
@@ -141,6 +154,10 @@ class RunLog:
         table = pa.table({name: [r[k] for r in self.rows] for k, name in enumerate(self.header)})
         self.path.parent.mkdir(parents=True, exist_ok=True)
         pq.write_table(table, self.path)
+
+
+def _here(write: Callable) -> None:
+    write()
 
 
 def read_log(path):

@@ -120,7 +120,7 @@ def run(sim, n_steps: int, dt: float | None = None, every: int = 100,
     else:
         run_log = None
 
-    bar = _progress_bar(n, bool(progress), desc)
+    bar = _progress_bar(n, bool(progress) and getattr(sim, "rank", 0) == 0, desc)  # over MPI: rank 0's
     done = 0
     stopped = False
     committed_before = sim.stats()["steps"]
