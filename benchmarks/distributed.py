@@ -27,7 +27,6 @@ whose two cores are shared with other work, the ranks wait for each other's time
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import shutil
@@ -37,16 +36,8 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
+sys.path[:0] = [str(HERE), str(HERE.parent / "tools" / "perf")]
 import _machine  # noqa: E402
-
-
-def _digest(sim) -> str:
-    import numpy as np
-    h = hashlib.sha256()
-    for a in (sim.get_positions(), sim.get_velocities(), sim.get_angular_velocities()):
-        h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()[:16]
 
 
 def stirred_checkpoint() -> Path:
@@ -134,7 +125,8 @@ def worker(kind: str, threads: int, grains: int, checkpoint: str, distributed: b
                               "halo_messages": st.get("halo_messages", 0), "ghosts": st.get("ghosts", 0),
                               "talk": talk}),
                   flush=True)
-    digest = _digest(sim)
+    from peclet.dem import state_digest
+    digest = state_digest(sim)[:16]
     if root:
         print(json.dumps({"hash": digest}), flush=True)
 
