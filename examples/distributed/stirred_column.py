@@ -12,7 +12,6 @@ repeats the run on its own and says whether the two states are the same bits.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import math
 import time
 
@@ -54,13 +53,6 @@ def run(comm, settle: int, stir: int, fill_top: float):
     return sim, w_imp
 
 
-def digest(sim) -> str:
-    h = hashlib.sha256()
-    for a in (sim.get_positions(), sim.get_velocities(), sim.get_angular_velocities()):  # collective
-        h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()[:16]
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--settle", type=int, default=300)
@@ -72,11 +64,12 @@ def main() -> None:
     t0 = time.perf_counter()
     sim, w_imp = run(comm, args.settle, args.stir, args.fill_top)
     seconds = time.perf_counter() - t0
-    # a rank's own grains, read without communication, reduced with mpi4py
+    # a rank's own grains, read without communication, reduced with mpi4py (this sum's
+    # last bits depend on how the grains are shared between the ranks; peclet's do not)
     height = comm.allreduce(float(sim.local_positions()[:, 1].sum())) / sim.num_particles
     held = comm.gather(len(sim.local_indices()))
     st = sim.stats()
-    state = digest(sim)
+    state = dem.state_digest(sim)  # collective: it gathers the grains
     if comm.Get_rank() == 0:
         torque = sim.get_wall_torque(w_imp, (0.0, 0.0, 0.0))[1]
         revs = args.stir * OMEGA * DT / (2 * math.pi)
@@ -84,10 +77,10 @@ def main() -> None:
               f"steps ({revs:.2f} revolutions) in {seconds:.1f} s")
         print(f"mean height {height:.3f}, shaft torque {torque:.4g}; last step: {st['halo_bytes']} bytes in "
               f"{st['halo_messages']} messages between ranks, {st['migrated']} grains changed rank")
-        print(f"state {state}")
+        print(f"state {state[:16]}")
         if args.check:
             one, _ = run(None, args.settle, args.stir, args.fill_top)
-            same = digest(one) == state
+            same = dem.state_digest(one) == state
             print("one process: " + ("the same bits" if same else "DIFFERENT bits"))
 
 

@@ -55,6 +55,25 @@ def _env(base: dict | None = None) -> dict:
     return env
 
 
+def launch(n: int, script: Path, *args, timeout: float = 300, env: dict | None = None):
+    """``mpiexec -n n python script args...``: the finished process; the test fails if the
+    run hangs."""
+    cmd = [_mpiexec(), "--oversubscribe", "-n", str(n), sys.executable, str(script), *map(str, args)]
+    try:
+        return subprocess.run(cmd, env=_env(env), capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"{script.name} {' '.join(map(str, args))} on {n} ranks did not finish in {timeout} s (a hang)")
+
+
+@pytest.fixture(scope="session")
+def mpi_launch():
+    """launch (above), skipping where mpi4py, peclet's MPI transport or mpiexec is missing."""
+    why = _missing()
+    if why:
+        pytest.skip(why)
+    return launch
+
+
 @pytest.fixture(scope="session")
 def mpi_run():
     """mpi_run(n, scene, *args, timeout=...) runs ranks.py's scene on n ranks (or `script`
@@ -65,12 +84,7 @@ def mpi_run():
         pytest.skip(why)
 
     def run(n: int, scene: str, *args, timeout: float = 300, script: Path | None = None, env: dict | None = None):
-        cmd = [_mpiexec(), "--oversubscribe", "-n", str(n), sys.executable, str(script or HERE / "ranks.py"), scene,
-               *map(str, args)]
-        try:
-            proc = subprocess.run(cmd, env=_env(env), capture_output=True, text=True, timeout=timeout)
-        except subprocess.TimeoutExpired:
-            pytest.fail(f"{scene} on {n} ranks did not finish in {timeout} s (a hang)")
+        proc = launch(n, script or HERE / "ranks.py", scene, *args, timeout=timeout, env=env)
         results = {}
         for line in proc.stdout.splitlines():
             if line.startswith("RESULT "):

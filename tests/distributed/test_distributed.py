@@ -155,3 +155,13 @@ def test_run_log_written_once_as_one_process_writes_it(mpi_run, tmp_path):
 def test_moving_mesh_wall_bit_identical_to_one_process(mpi_run):
     pytest.importorskip("trimesh")
     _every_rank(mpi_run(2, "mesh_blade", 1, 120), scenes.mesh_blade(None, 1, 120), "a mesh blade on 2 ranks")
+
+
+def test_example_script_on_two_ranks_is_one_process(mpi_launch):
+    """examples/distributed/stirred_column.py, reduced, with --check: rank 0 repeats the
+    run alone and compares the state's digest."""
+    from pathlib import Path
+    script = Path(__file__).resolve().parents[2] / "examples" / "distributed" / "stirred_column.py"
+    proc = mpi_launch(2, script, "--settle", 20, "--stir", 20, "--fill-top", 2.5, "--check")
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert "on 2 ranks" in proc.stdout and "one process: the same bits" in proc.stdout, proc.stdout
