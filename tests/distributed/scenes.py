@@ -8,11 +8,13 @@ orientations (float32) and every wall's force and torque (float64).
 from __future__ import annotations
 
 import hashlib
+import json
 
 import numpy as np
 
 import dem_scenes as ds
 from peclet import dem
+from peclet.dem._simulation import STEP_ERROR_FIELDS
 
 
 def column(comm, threads: int, settle: int, stir: int) -> str:
@@ -127,16 +129,17 @@ def refused(comm) -> dict:
     v[20] = (0.0, -700.0, 0.0)
     sim.set_velocities(v)
     before = ds.state_digest(sim)
-    message = None
+    message = fields = None
     try:
         sim.step(1e-2)
     except dem.StepError as e:
         message = str(e)
+        fields = json.loads(json.dumps({name: getattr(e, name) for name in STEP_ERROR_FIELDS}))
     v[7] = v[20] = 0.0
     unchanged_positions = ds.state_digest(sim) == before
     sim.set_velocities(v)
     sim.step(1e-2)
-    return {"message": message, "unchanged": unchanged_positions, "after": ds.state_digest(sim)}
+    return {"message": message, "fields": fields, "unchanged": unchanged_positions, "after": ds.state_digest(sim)}
 
 
 def bad_input(comm) -> list:
@@ -223,3 +226,30 @@ def mesh_blade(comm, threads: int, steps: int) -> str:
         sim.step(2e-3)
     assert sim.stats()["wall_contacts"] > 0
     return ds.state_digest(sim)
+
+
+def walls_switched(comm) -> dict:
+    """The impeller switched off and on while it turns, then removed; and the calls that
+    would remove grains inside a step, which a distributed simulation refuses."""
+    sim, w_col, w_imp = ds.column_scene(1, comm=comm)
+    for _ in range(30):
+        sim.step(ds.COLUMN.DT)
+    theta = _stir(sim, w_imp, 0.0, 10)
+    sim.set_wall_enabled(w_imp, False)
+    theta = _stir(sim, w_imp, theta, 10)
+    sim.set_wall_enabled(w_imp, True)
+    _stir(sim, w_imp, theta, 10)
+    sim.remove_wall(w_imp)
+    for _ in range(10):
+        sim.step(ds.COLUMN.DT)
+    h = hashlib.sha256(ds.state_digest(sim, walls=False).encode())
+    h.update(np.asarray(sim.get_wall_force(w_col), np.float64).tobytes())
+    refused = []
+    for call in (lambda: sim.add_outlet(dem.HalfSpace((0.0, 0.0, 0.0), (0.0, -1.0, 0.0))),
+                 lambda: sim.set_domain(*sim.get_domain(), on_escape="remove")):
+        try:
+            call()
+            refused.append(None)
+        except NotImplementedError as e:
+            refused.append(str(e))
+    return {"digest": h.hexdigest(), "refused": refused if comm is not None else None}

@@ -92,6 +92,7 @@ def test_migration_conserves_every_grain(mpi_run):
 def test_refused_step_raises_on_every_rank(mpi_run):
     expected = scenes.refused(None)
     assert expected["message"] and "outside the domain" in expected["message"] and expected["unchanged"]
+    assert expected["fields"]["reason"] == "outside_domain" and expected["fields"]["count"] == 2
     for r in mpi_run(3, "refused"):
         assert r == expected
 
@@ -165,3 +166,10 @@ def test_example_script_on_two_ranks_is_one_process(mpi_launch):
     proc = mpi_launch(2, script, "--settle", 20, "--stir", 20, "--fill-top", 2.5, "--check")
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     assert "on 2 ranks" in proc.stdout and "one process: the same bits" in proc.stdout, proc.stdout
+
+
+def test_walls_switched_and_removed_across_ranks_and_removal_in_a_step_refused(mpi_run):
+    expected = scenes.walls_switched(None)
+    for r in mpi_run(2, "walls_switched"):
+        assert r["digest"] == expected["digest"]
+        assert all(m is not None and "does not remove grains inside a step" in m for m in r["refused"]), r["refused"]

@@ -41,7 +41,8 @@ GridGeometry grid_geometry(const Model& model, float r_max, float margin, std::i
   for (int d = 0; d < 3; ++d)
     if (model.periodic[d] && extents[d] < 2.0f * range)
       throw StepError("a periodic axis of the domain is shorter than two interaction ranges (" +
-                      std::to_string(2.0f * range) + "): grains would meet their own images");
+                          std::to_string(2.0f * range) + "): grains would meet their own images",
+                      "periodic_axis_too_short");
   float cell = range;
   const double budget = std::max(kMaxCellsPerGrain * static_cast<double>(n), kMinCellBudget);
   for (;;) {

@@ -65,16 +65,34 @@ std::pair<F8, F8> record_bounds(const Model& model) {
 
 }  // namespace
 
-void refuse_non_finite(std::int64_t user_index) {
-  throw StepError("the step produced a non-finite position or velocity for grain " + std::to_string(user_index) +
-                  " (dt too large, or non-finite input?); the state is unchanged");
+namespace {
+
+StepError refusal(const std::string& message, const char* reason, const GrainRefusal& r) {
+  StepError e(message, reason);
+  e.grain = r.grain;
+  e.count = r.count;
+  e.has_positions = true;
+  e.position_before = r.before;
+  e.position_after = r.after;
+  return e;
 }
 
-void refuse_escape(std::int64_t count, std::int64_t user_index, Vec3 at) {
-  throw StepError("the step would move " + std::to_string(count) + " grain(s) outside the domain, first grain " +
-                  std::to_string(user_index) + " at (" + std::to_string(at.x) + ", " + std::to_string(at.y) + ", " +
-                  std::to_string(at.z) +
-                  "); the state is unchanged (enlarge set_domain, or make the axis periodic)");
+}  // namespace
+
+void refuse_non_finite(const GrainRefusal& r) {
+  throw refusal("the step produced a non-finite position or velocity for grain " + std::to_string(r.grain) +
+                    " (dt too large, or non-finite input?); the state is unchanged",
+                "non_finite", r);
+}
+
+void refuse_escape(const GrainRefusal& r) {
+  const Vec3 p = r.after;
+  throw refusal("the step would move " + std::to_string(r.count) + " grain(s) outside the domain, first grain " +
+                    std::to_string(r.grain) + " at (" + std::to_string(p.x) + ", " + std::to_string(p.y) + ", " +
+                    std::to_string(p.z) +
+                    "); the state is unchanged (enlarge set_domain, make the axis periodic, or let grains "
+                    "leave: set_domain(..., on_escape=\"remove\") or an outlet)",
+                "outside_domain", r);
 }
 
 void check_state(Simulation& sim, const StepContext& ctx) {
@@ -131,14 +149,17 @@ void check_state(Simulation& sim, const StepContext& ctx) {
     n_outside += count_out[b];
     n_passed += count_passed[b];
   }
+  GrainRefusal non_finite, escaped;
+  const auto found = [&](std::int64_t i, std::int64_t count) {
+    return GrainRefusal{sim.state.ids[i], count, sim.state.x[i], grains.pos[i].x};
+  };
+  if (bad_value >= 0) non_finite = found(bad_value, n_bad);
+  if (outside >= 0) escaped = found(outside, n_outside);
   if (sim.dist) {  // every rank refuses the step, for the same grain, or none does
-    LocalRefusal mine;
-    if (bad_value >= 0) mine.non_finite = sim.state.ids[bad_value];
-    if (outside >= 0) mine = {mine.non_finite, sim.state.ids[outside], n_outside, grains.pos[outside].x};
-    agree_on_step(sim, mine);
+    agree_on_step(sim, LocalRefusal{non_finite, escaped});
   } else {
-    if (bad_value >= 0) refuse_non_finite(sim.state.ids[bad_value]);
-    if (outside >= 0) refuse_escape(n_outside, sim.state.ids[outside], grains.pos[outside].x);
+    if (non_finite.grain >= 0) refuse_non_finite(non_finite);
+    if (escaped.grain >= 0) refuse_escape(escaped);
   }
   sim.scratch().removal.escaped = n_passed;
   // wrap periodic axes

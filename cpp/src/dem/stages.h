@@ -66,9 +66,11 @@ void cut_slabs(const Model& model, const int (&dims)[3], std::int64_t n, const s
                std::vector<std::int32_t>& slab_layer);
 
 // The StepErrors of a refused step, raised where a check finds the refusal or, in a
-// distributed simulation, where the ranks agree on it (checks.cpp, walls.cpp).
-[[noreturn]] void refuse_non_finite(std::int64_t user_index);
-[[noreturn]] void refuse_escape(std::int64_t count, std::int64_t user_index, Vec3 at);
+// distributed simulation, where the ranks agree on it (checks.cpp, walls.cpp): the first
+// offending grain (user index, -1: none), how many offended, and where the grain was
+// before the step and would be after it (GrainRefusal, distributed/rank.h).
+[[noreturn]] void refuse_non_finite(const GrainRefusal& r);
+[[noreturn]] void refuse_escape(const GrainRefusal& r);
 [[noreturn]] void refuse_wall_nan(std::int32_t wall, std::int64_t user_index);
 
 // The wall loads' sums per slab (kLoadSums per slab and wall: the force, then the moment

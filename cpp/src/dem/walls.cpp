@@ -522,8 +522,13 @@ void find_wall_contacts(Simulation& sim, const StepContext& ctx) {
 }
 
 void refuse_wall_nan(std::int32_t wall, std::int64_t user_index) {
-  throw StepError("wall " + std::to_string(wall) + " evaluates to NaN at grain " + std::to_string(user_index) +
-                  " (extreme geometry for float32?); the state is unchanged");
+  StepError e("wall " + std::to_string(wall) + " evaluates to NaN at grain " + std::to_string(user_index) +
+                  " (extreme geometry for float32?); the state is unchanged",
+              "wall_nan");
+  e.grain = user_index;
+  e.count = 1;
+  e.wall = wall;
+  throw e;
 }
 
 void add_wall_loads(const double* slab_sums, std::int64_t n_slabs, std::vector<WallLoad>& loads,

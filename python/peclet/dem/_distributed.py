@@ -28,7 +28,7 @@ import os
 
 import numpy as np
 
-from peclet.dem._simulation import Simulation, StepError, _core
+from peclet.dem._simulation import Simulation, _core, _inside_wall
 
 _MISSING = ("a distributed Simulation needs mpi4py and peclet's MPI transport (peclet._peclet_mpi), "
             "which is built when mpi4py and an MPI are installed before peclet: "
@@ -69,6 +69,15 @@ def _fingerprint(h, value) -> None:
 
 
 _NAME_BYTES = 24  # of the method's name in the exchanged record, beside its 16-byte digest
+
+
+def _not_yet(what: str) -> NotImplementedError:
+    """Removing grains inside a step (outlets, the "remove" escape policy) is one process's
+    alone so far: the ranks would have to agree on the removed grains, their counts and the
+    renumbering, which is not built (ISSUES.md)."""
+    return NotImplementedError(f"{what}: a distributed Simulation does not remove grains inside a step yet "
+                               "(outlets and on_escape=\"remove\" run in one process, comm=None; "
+                               "remove_grains between steps works on any number of ranks)")
 
 
 class DistributedSimulation(Simulation):
@@ -127,6 +136,8 @@ class DistributedSimulation(Simulation):
         ids = self._sim.local_ids()
         mobile = np.flatnonzero(np.asarray(self._sim.local_inv_mass()) > 0)
         for w in range(self._sim.num_walls):
+            if not self._sim.get_wall_enabled(w):
+                continue  # a disabled or removed wall makes no contacts
             found = None
             if len(mobile):
                 sdf = np.asarray(self._sim.wall_sdf_at(w, np.ascontiguousarray(pos[mobile])))
@@ -137,13 +148,19 @@ class DistributedSimulation(Simulation):
                              float(sdf[k]))
             every = [f for f in self._comm.allgather(found) if f is not None]
             if every:
-                count = sum(f[0] for f in every)
                 _, i, at, value = min(every, key=lambda f: f[1])
-                raise StepError(f"the step would start with {count} grain centre(s) inside the solid "
-                                f"of wall {w}, first grain {i} at {at} "
-                                f"(wall SDF {value:.6g}); the state is unchanged (place grains "
-                                "where every wall's SDF is >= 0, or make them kinematic with inv_mass 0)")
+                raise _inside_wall(w, sum(f[0] for f in every), i, at, value)
         self._placement_checked = True
+
+    # -- what a distributed simulation does not do yet (ISSUES.md) ----------------------
+
+    def set_domain(self, lo, hi, on_escape: str = "refuse") -> None:
+        if on_escape == "remove":
+            raise _not_yet('set_domain(..., on_escape="remove")')
+        super().set_domain(lo, hi, on_escape)
+
+    def add_outlet(self, region) -> int:
+        raise _not_yet("add_outlet()")
 
     def _on_one_rank(self, write) -> None:
         """Collective: rank 0 calls write() (a file every rank would write alike: a
@@ -183,6 +200,8 @@ class DistributedSimulation(Simulation):
             raise OSError(*failure)
         data = comm.bcast(data, root=0)
         core = _core.checkpoint_loads(data)  # a bad file: the same ValueError on every rank
+        if core.num_outlets or core.get_escape_removes():
+            raise _not_yet("a checkpoint with outlets or the \"remove\" escape policy")
         sim = cls(core.capacity, comm)
         sim._sim = core
         core.attach_transport(sim._transport)
@@ -199,7 +218,7 @@ _COLLECTIVE = (
     "get_positions", "get_velocities", "get_angular_velocities", "get_orientations", "get_inv_mass",
     "get_inv_inertia", "get_scales", "get_radii", "get_contacts",
     "step", "run", "_run_steps", "add_analytic_wall", "set_wall_material", "set_wall_transform",
-    "set_wall_velocity", "save_checkpoint",
+    "set_wall_velocity", "remove_wall", "set_wall_enabled", "add_outlet", "save_checkpoint",
 )
 
 

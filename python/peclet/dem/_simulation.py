@@ -56,6 +56,16 @@ def refused_in_run(step: int, of: int, reason) -> StepError:
                       **fields)
 
 
+def _inside_wall(wall: int, count: int, grain: int, at: tuple, sdf: float) -> StepError:
+    """_check_placement's refusal: `count` grains inside the wall's solid, the first (of
+    lowest user index) at `at`, where the wall's SDF is `sdf`."""
+    return step_error(
+        f"the step would start with {count} grain centre(s) inside the solid of wall {wall}, first grain "
+        f"{grain} at {at} (wall SDF {sdf:.6g}); the state is unchanged (place grains where every wall's SDF "
+        "is >= 0, or make them kinematic with inv_mass 0)", reason="inside_wall", grain=grain, count=count,
+        wall=wall, position_before=at, position_after=at)
+
+
 class Contacts(NamedTuple):
     """The contacts of the last step that carried a force (:meth:`Simulation.get_contacts`).
 
@@ -522,13 +532,7 @@ class Simulation(MaterialsMixin, ShapeMethods):
                 inside = np.flatnonzero(sdf < 0)
                 if len(inside):
                     i, k = int(mobile[inside[0]]), int(inside[0])
-                    at = tuple(float(c) for c in pos[i])
-                    raise step_error(
-                        f"the step would start with {len(inside)} grain centre(s) inside the solid "
-                        f"of wall {w}, first grain {i} at {at} (wall SDF {float(sdf[k]):.6g}); the state is "
-                        "unchanged (place grains where every wall's SDF is >= 0, or make them kinematic with "
-                        "inv_mass 0)", reason="inside_wall", grain=i, count=len(inside), wall=w,
-                        position_before=at, position_after=at)
+                    raise _inside_wall(w, len(inside), i, tuple(float(c) for c in pos[i]), float(sdf[k]))
         self._placement_checked = True
 
     def step(self, dt: float = 0.0) -> None:

@@ -30,8 +30,7 @@ struct Summary {
   std::int64_t owned;
   std::int64_t wall_nan_grain;
   std::int32_t wall_nan_wall;
-  std::int64_t non_finite, escaped, escaped_count;
-  Vec3 escaped_at;
+  GrainRefusal non_finite, escaped;
   float max_overlap;
   std::int64_t particle_contacts, wall_contacts, rows, warm_starts;
   Distributed::Traffic traffic;
@@ -55,8 +54,6 @@ void agree_on_step(Simulation& sim, const LocalRefusal& mine) {
   m.wall_nan_wall = d.wall_nan_wall;
   m.non_finite = mine.non_finite;
   m.escaped = mine.escaped;
-  m.escaped_count = mine.escaped_count;
-  m.escaped_at = mine.escaped_at;
   m.max_overlap = measure_overlap(sim);
   m.particle_contacts = sim.stats.particle_contacts;
   m.wall_contacts = sim.stats.wall_contacts;
@@ -92,13 +89,23 @@ void agree_on_step(Simulation& sim, const LocalRefusal& mine) {
       if (every[r].*field >= 0 && (best < 0 || every[r].*field < every[best].*field)) best = r;
     return best;
   };
+  // the first grain over all ranks, the count of all ranks' (as one process counts them)
+  const auto first_of_all = [&](GrainRefusal Summary::*field) {
+    GrainRefusal first;
+    for (const Summary& e : every) {
+      const GrainRefusal& f = e.*field;
+      if (f.grain >= 0 && (first.grain < 0 || f.grain < first.grain)) {
+        first.grain = f.grain;
+        first.before = f.before;
+        first.after = f.after;
+      }
+      first.count += f.count;
+    }
+    return first;
+  };
   if (const int r = lowest(&Summary::wall_nan_grain); r >= 0) refuse_wall_nan(every[r].wall_nan_wall, every[r].wall_nan_grain);
-  if (const int r = lowest(&Summary::non_finite); r >= 0) refuse_non_finite(every[r].non_finite);
-  if (const int r = lowest(&Summary::escaped); r >= 0) {
-    std::int64_t count = 0;
-    for (const Summary& e : every) count += e.escaped_count;
-    refuse_escape(count, every[r].escaped, every[r].escaped_at);
-  }
+  if (const GrainRefusal f = first_of_all(&Summary::non_finite); f.grain >= 0) refuse_non_finite(f);
+  if (const GrainRefusal f = first_of_all(&Summary::escaped); f.grain >= 0) refuse_escape(f);
   // the step stands: its results and counts over all ranks
   d.max_overlap = 0.0f;
   Distributed::Traffic traffic;

@@ -115,11 +115,15 @@ bool any_rank_moved(Simulation& sim, bool moved);
 // agreement.cpp: at the end of the step's computation, every rank learns every rank's
 // refusals (and raises the same StepError), the largest overlap, the wall loads summed
 // slab by slab in slab order, and the step's counts.
+// A refusal of check_state: the first offending grain (user index, -1: none), how many
+// offended, and where the grain was before the step and would be after it.
+struct GrainRefusal {
+  std::int64_t grain = -1;
+  std::int64_t count = 0;
+  Vec3 before, after;
+};
 struct LocalRefusal {
-  std::int64_t non_finite = -1;  // lowest user index with a non-finite value, or -1
-  std::int64_t escaped = -1;     // lowest user index outside the domain, or -1
-  std::int64_t escaped_count = 0;
-  Vec3 escaped_at;
+  GrainRefusal non_finite, escaped;  // of this rank's grains
 };
 void agree_on_step(Simulation& sim, const LocalRefusal& mine);
 
