@@ -392,7 +392,7 @@ void bind_dem(py::module_& m) {
            [](const Simulation& sim) { return to_user(sim, drawn_orientations(sim), 4); })
       .def("set_orientations",
            [](Simulation& sim, const CArray<float>& a) {
-             require_shape(a, "orientations", sim.size(), 4);
+             require_shape(a, "orientations", grains_of(sim), 4);
              from_user(sim, sim.state.q, a.data());
              for (size_t i = 0; i < sim.state.shape.size(); ++i) {  // to the principal frames
                const std::int32_t id = sim.state.shape[i];

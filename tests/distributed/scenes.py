@@ -14,6 +14,7 @@ import numpy as np
 
 import dem_scenes as ds
 from peclet import dem
+from peclet.core import geom
 from peclet.dem._simulation import STEP_ERROR_FIELDS
 
 
@@ -180,6 +181,109 @@ def mismatched(comm) -> list:
     sim.step(1e-2)
     out.append(ds.state_digest(sim))
     return out
+
+
+# What a distributed simulation refuses of materials (peclet.dem._distributed._one_material),
+# each a call on a simulation of the default material; the checkpoints are one process's,
+# written by one_material_checkpoints.
+ONE_MATERIAL_REFUSED = (
+    ("set_material_ids", lambda sim: sim.set_material_ids(np.ones(sim.num_particles, np.int64))),
+    ("add_grains", lambda sim: sim.add_grains([(6.5, 6.5, 6.5)], material=1)),
+    ("set_pair_material", lambda sim: sim.set_pair_material(0, 1, 0.5, 0.3)),
+    ("liquid bridge", lambda sim: sim.set_pair_material(0, 0, 0.1, 0.3,
+                                                       cohesion=dem.LiquidBridge(0.07, 20.0, 1e-3))),
+    ("adhesion", lambda sim: sim.set_pair_material(0, 0, 0.1, 0.3, cohesion=dem.Adhesion(pull_off_force=0.01))),
+    ("set_wall_material_id", lambda sim: sim.set_wall_material_id(0, 0)),
+    ("set_thermostat", lambda sim: sim.set_thermostat(0.5, 0.1)),
+)
+# ... and of grain shapes (peclet.dem._distributed._spheres_only)
+SHAPES_REFUSED = (
+    ("add_grain_shape", lambda sim: sim.add_grain_shape(*_box_shape())),
+    ("set_grain_shapes", lambda sim: sim.set_grain_shapes(np.ones(sim.num_particles, np.int32))),
+    ("add_grains shapes", lambda sim: sim.add_grains([(6.5, 6.5, 6.5)], shapes=[1])),
+    ("initialize_shape", lambda sim: sim.initialize_shape("cylinder", 0.4, 0.6)),
+    ("set_sdf_shape", lambda sim: sim.set_sdf_shape(_ball_sdf(), 6, 6, 6, (-0.5, -0.5, -0.5), 0.2)),
+)
+ONE_MATERIAL_CHECKPOINTS = ("material_ids", "pair_material", "cohesion", "wall_material", "thermostat", "shapes")
+
+
+def _box_shape():
+    """A cube of half-side 0.3 as add_grain_shape's (node ints, node reals, root)."""
+    b = geom.SceneBuilder()
+    root = b.add_leaf("box", [0.3, 0.3, 0.3])
+    return (*b.encode()[:2], root)
+
+
+def _ball_sdf() -> np.ndarray:
+    """A ball of radius 0.4 sampled on 6^3 points 0.2 apart from (-0.5, -0.5, -0.5), x fastest."""
+    g = np.linspace(-0.5, 0.5, 6)
+    x, y, z = np.meshgrid(g, g, g, indexing="ij")
+    return (np.sqrt(x * x + y * y + z * z) - 0.4).ravel(order="F")
+
+
+def _with_floor(sim) -> int:
+    """The small box with a floor at y = 0, below every grain."""
+    return ds.add_wall(sim, *ds.floor_tree("half_space"), False, 0.2, 0.5)
+
+
+def one_material_checkpoints(directory: str) -> list:
+    """One process's checkpoints of the small box, each with one of what a distributed
+    simulation refuses (materials, cohesion, the thermostat, shapes)."""
+    paths = []
+    for what in ONE_MATERIAL_CHECKPOINTS:
+        sim = _small_box(None)
+        wall = _with_floor(sim)
+        if what == "material_ids":
+            sim.set_pair_material(1, 1, 0.5, 0.3)
+            ids = np.zeros(sim.num_particles, np.int64)
+            ids[5] = 1
+            sim.set_material_ids(ids)
+        elif what == "pair_material":
+            sim.set_pair_material(0, 0, 0.5, 0.3)
+        elif what == "cohesion":
+            sim.set_pair_material(0, 0, 0.1, 0.3, cohesion=dem.Adhesion(pull_off_force=0.01))
+        elif what == "wall_material":
+            sim.set_pair_material(1, 1, 0.5, 0.3)
+            sim.set_wall_material_id(wall, 1)
+        elif what == "thermostat":
+            sim.set_thermostat(0.5, 0.1)
+        else:
+            sim.initialize_shape("cylinder", 0.4, 0.6)
+        sim.step(1e-2)
+        paths.append(f"{directory}/{what}.ckpt")
+        sim.save_checkpoint(paths[-1])
+    return paths
+
+
+def one_material(comm, directory: str) -> dict:
+    """Every call and checkpoint that a distributed simulation refuses (of materials,
+    cohesion, the thermostat and grain shapes): the error each raises, or None; then the
+    accepted calls of the default material and of spheres, and the digest of a step after
+    all of them."""
+    sim = _small_box(comm)
+    _with_floor(sim)
+    errors = {}
+
+    def attempt(name, call):
+        try:
+            call()
+            errors[name] = None
+        except Exception as e:  # noqa: BLE001 - its type and message are compared
+            errors[name] = f"{type(e).__name__}: {e}"
+
+    for name, call in ONE_MATERIAL_REFUSED + SHAPES_REFUSED:
+        attempt(name, lambda: call(sim))
+    for what in ONE_MATERIAL_CHECKPOINTS:
+        attempt(f"checkpoint {what}", lambda: dem.Simulation.load_checkpoint(f"{directory}/{what}.ckpt", comm=comm))
+    sim.set_material_ids(np.zeros(sim.num_particles, np.int64))
+    sim.set_wall_material_id(0, None)
+    sim.set_thermostat(None)
+    sim.set_grain_shapes(np.zeros(sim.num_particles, np.int32))
+    sim.initialize_shape("sphere", 0.5)
+    sim.add_grains([(6.5, 6.5, 6.5)], material=0, shapes=[0])
+    ids = sim.get_material_ids().tolist() + sim.get_grain_shapes().tolist()
+    sim.step(1e-2)
+    return {"errors": errors, "ids": ids, "digest": ds.state_digest(sim)}
 
 
 def run_log(comm, path: str) -> dict:

@@ -15,6 +15,7 @@ import json
 import pytest
 
 import scenes
+from peclet import dem
 
 SETTLE, STIR = 60, 60
 BOX_STEPS = 120
@@ -173,3 +174,34 @@ def test_walls_switched_and_removed_across_ranks_and_removal_in_a_step_refused(m
     for r in mpi_run(2, "walls_switched"):
         assert r["digest"] == expected["digest"]
         assert all(m is not None and "does not remove grains inside a step" in m for m in r["refused"]), r["refused"]
+
+
+def test_materials_cohesion_thermostat_and_shapes_refused_on_every_rank(mpi_run, tmp_path):
+    paths = scenes.one_material_checkpoints(str(tmp_path))
+    # one process takes every call and loads every checkpoint
+    sim = scenes._small_box(None)
+    scenes._with_floor(sim)
+    sim.set_pair_material(1, 1, 0.5, 0.3)
+    sim.add_grain_shape(*scenes._box_shape())  # shape 1, which the refused set_grain_shapes names
+    for _, call in scenes.ONE_MATERIAL_REFUSED + scenes.SHAPES_REFUSED:
+        call(sim)
+    for path in paths:
+        dem.Simulation.load_checkpoint(path)
+    # the same calls and files on 2 ranks: the same NotImplementedError on both, no hang,
+    # and the simulation of the default material and spheres steps on as one process's
+    expected = scenes._small_box(None)
+    scenes._with_floor(expected)
+    expected.add_grains([(6.5, 6.5, 6.5)])
+    expected.step(1e-2)
+    results = mpi_run(2, "one_material", str(tmp_path), timeout=240)
+    assert results[0] == results[1], "the ranks raised different errors"
+    errors = results[0]["errors"]
+    assert len(errors) == (len(scenes.ONE_MATERIAL_REFUSED) + len(scenes.SHAPES_REFUSED)
+                           + len(scenes.ONE_MATERIAL_CHECKPOINTS))
+    for name, message in errors.items():
+        assert message is not None and message.startswith("NotImplementedError: "), f"{name}: {message}"
+        assert ("runs the default material only" in message) != ("runs spherical grains only" in message), \
+            f"{name}: {message}"
+        assert ("spherical" in message) == ("shape" in name), f"{name}: {message}"
+    assert results[0]["ids"] == [0] * (2 * expected.num_particles)
+    assert results[0]["digest"] == scenes.ds.state_digest(expected)

@@ -28,6 +28,7 @@ import os
 
 import numpy as np
 
+from peclet._validate import int_array
 from peclet.dem._simulation import Simulation, _core, _inside_wall
 
 _MISSING = ("a distributed Simulation needs mpi4py and peclet's MPI transport (peclet._peclet_mpi), "
@@ -78,6 +79,26 @@ def _not_yet(what: str) -> NotImplementedError:
     return NotImplementedError(f"{what}: a distributed Simulation does not remove grains inside a step yet "
                                "(outlets and on_escape=\"remove\" run in one process, comm=None; "
                                "remove_grains between steps works on any number of ranks)")
+
+
+def _one_material(what: str) -> NotImplementedError:
+    """Materials beyond the default one, cohesion and the thermostat are one process's alone
+    so far: the ranks would have to carry each grain's material id and each contact's bond
+    through migration, ghosts and checkpoints, and sum the thermostat's energy over all
+    ranks in a fixed order, which is not built (ISSUES.md). Everything they add is empty
+    while unused, so the default material runs on any number of ranks."""
+    return NotImplementedError(f"{what}: a distributed Simulation runs the default material only so far "
+                               "(material ids other than 0, pair materials, cohesion, wall material ids and "
+                               "the thermostat run in one process, comm=None)")
+
+
+def _spheres_only(what: str) -> NotImplementedError:
+    """Grain shapes are one process's alone so far: a shaped grain's id, its contacts (arm
+    vectors, passes of their own) and its world inertia would have to travel with
+    migration and ghosts, which is not built (ISSUES.md). Without shapes every per-grain
+    shape array is empty, so spheres run on any number of ranks."""
+    return NotImplementedError(f"{what}: a distributed Simulation runs spherical grains only so far "
+                               "(grain shapes run in one process, comm=None)")
 
 
 class DistributedSimulation(Simulation):
@@ -162,6 +183,60 @@ class DistributedSimulation(Simulation):
     def add_outlet(self, region) -> int:
         raise _not_yet("add_outlet()")
 
+    def add_grains(self, positions, velocities=None, radii=None, inv_mass=None, material=0,
+                   shapes=None) -> np.ndarray:
+        if np.any(np.asarray(material) != 0):
+            raise _one_material("add_grains(material=...) other than 0")
+        if shapes is not None and np.any(np.asarray(shapes) != 0):
+            raise _spheres_only("add_grains(shapes=...) other than 0")
+        return super().add_grains(positions, velocities, radii, inv_mass, material)
+
+    def add_grain_shape(self, node_ints, node_reals, root: int, *, sample_spacing: float | None = None,
+                        shell=None, inv_inertia=None) -> int:
+        raise _spheres_only("add_grain_shape()")
+
+    def set_grain_shapes(self, shape_ids) -> None:
+        """Every grain is a sphere on a distributed Simulation: ids of all 0 change nothing,
+        any other id is refused."""
+        if np.any(int_array("shape_ids", shape_ids, (self._sim.num_particles,)) != 0):
+            raise _spheres_only("set_grain_shapes() with an id other than 0")
+        self._placement_checked = False
+
+    def get_grain_shapes(self) -> np.ndarray:
+        return np.zeros(self._sim.num_particles, dtype=np.int32)  # set_grain_shapes keeps every grain a sphere
+
+    def initialize_shape(self, kind: str, radius: float, height: float = 0.0, thickness: float = 0.0) -> int:
+        if kind != "sphere":
+            raise _spheres_only(f"initialize_shape({kind!r})")
+        return super().initialize_shape(kind, radius, height, thickness)
+
+    def set_sdf_shape(self, grid, nx: int, ny: int, nz: int, origin, spacing: float, shell=None,
+                      inv_inertia=None, bounding_radius: float | None = None) -> int:
+        raise _spheres_only("set_sdf_shape()")
+
+    def set_material_ids(self, ids) -> None:
+        """Every grain is material 0 on a distributed Simulation: ids of all 0 change
+        nothing, any other id is refused."""
+        if np.any(int_array("ids", ids, (self._sim.num_particles,)) != 0):
+            raise _one_material("set_material_ids() with an id other than 0")
+
+    def get_material_ids(self) -> np.ndarray:
+        return np.zeros(self._sim.num_particles, dtype=np.uint8)  # set_material_ids keeps every grain at 0
+
+    def set_pair_material(self, a: int, b: int, restitution: float, friction: float, rolling_friction: float = 0.0,
+                          cohesion=0.0) -> None:
+        raise _one_material("set_pair_material() (and with it cohesion)")
+
+    def set_wall_material_id(self, wall: int, material: int | None) -> None:
+        if material is not None:
+            raise _one_material("set_wall_material_id()")
+        super().set_wall_material_id(wall, material)
+
+    def set_thermostat(self, temperature: float | None, coupling_time: float | None = None) -> None:
+        if temperature is not None:
+            raise _one_material("set_thermostat()")
+        super().set_thermostat(temperature, coupling_time)
+
     def _on_one_rank(self, write) -> None:
         """Collective: rank 0 calls write() (a file every rank would write alike: a
         checkpoint, a run log's rows); if it raises, every rank raises the same error."""
@@ -202,10 +277,16 @@ class DistributedSimulation(Simulation):
         core = _core.checkpoint_loads(data)  # a bad file: the same ValueError on every rank
         if core.num_outlets or core.get_escape_removes():
             raise _not_yet("a checkpoint with outlets or the \"remove\" escape policy")
+        if (core.num_materials > 1 or core.get_pair_material(0, 0)[0] or np.any(core.get_material_ids() != 0)
+                or any(core.get_wall_material_id(w) >= 0 for w in range(core.num_walls)) or core.get_thermostat()[0]):
+            raise _one_material("a checkpoint with pair materials, material ids, wall material ids or the thermostat")
+        if core.num_shapes:
+            raise _spheres_only("a checkpoint with grain shapes")
         sim = cls(core.capacity, comm)
         sim._sim = core
         core.attach_transport(sim._transport)
         sim._placement_checked = False
+        sim._masses_set = True  # as Simulation.load_checkpoint: the file holds the masses
         return sim
 
 
@@ -219,6 +300,9 @@ _COLLECTIVE = (
     "get_inv_inertia", "get_scales", "get_radii", "get_contacts",
     "step", "run", "_run_steps", "add_analytic_wall", "set_wall_material", "set_wall_transform",
     "set_wall_velocity", "remove_wall", "set_wall_enabled", "add_outlet", "save_checkpoint",
+    "set_material_ids", "get_material_ids", "set_pair_material", "set_wall_material_id", "set_thermostat",
+    "add_grain_shape", "set_grain_shapes", "get_grain_shapes", "initialize_shape", "set_sdf_shape",
+    "set_orientations", "get_principal_inv_inertia",
 )
 
 
