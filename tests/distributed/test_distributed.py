@@ -5,7 +5,9 @@ timeout, and compares each rank's digest of the state (positions, velocities, sp
 orientations, every wall's force and torque) with the same scene run here, in one process,
 by the same build. The contract's scenes are the page's Step 7 column (settle, then stir
 with set_wall_transform and set_wall_velocity before every step) and a fully periodic box,
-at 2 and 3 ranks with 1 and 2 threads per rank; 4 ranks are in the slow tests.
+at 2 and 3 ranks with 1 and 2 threads per rank; 4 ranks are in the slow tests. Every
+launch costs a second or two, so the fast tier keeps one (the column on 2 ranks) and
+`make test` runs them all.
 """
 
 from __future__ import annotations
@@ -33,12 +35,13 @@ def _every_rank(results, expected, what):
         f"; one process: {str(expected)[:12]}"
 
 
-@pytest.mark.parametrize("ranks,threads", [(2, 1), (2, 2), (3, 1), (3, 2)])
+@pytest.mark.parametrize("ranks,threads", [(2, 1)] + [pytest.param(r, t, marks=pytest.mark.slow) for r, t in ((2, 2), (3, 1), (3, 2))])
 def test_column_bit_identical_to_one_process(mpi_run, one_process, ranks, threads):
     _every_rank(mpi_run(ranks, "column", threads, SETTLE, STIR), one_process["column"],
                 f"column on {ranks} ranks x {threads} threads")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ranks,threads", [(2, 1), (3, 2)])
 def test_periodic_box_bit_identical_to_one_process(mpi_run, one_process, ranks, threads):
     _every_rank(mpi_run(ranks, "box", threads, BOX_STEPS), one_process["box"],
@@ -52,10 +55,12 @@ def test_four_ranks_bit_identical_to_one_process(mpi_run, one_process, threads):
     _every_rank(mpi_run(4, "box", threads, BOX_STEPS), one_process["box"], f"box on 4 ranks x {threads}")
 
 
+@pytest.mark.slow
 def test_one_rank_is_one_process(mpi_run, one_process):
     _every_rank(mpi_run(1, "column", 1, SETTLE, STIR), one_process["column"], "column on 1 rank")
 
 
+@pytest.mark.slow
 def test_checkpoints_cross_between_ranks_and_one_process(mpi_run, tmp_path):
     settle, stir = 30, 30
     uninterrupted = scenes.column(None, 1, settle, stir)
@@ -71,15 +76,18 @@ def test_checkpoints_cross_between_ranks_and_one_process(mpi_run, tmp_path):
     assert by_ranks.read_bytes() == by_one.read_bytes(), "the ranks' checkpoint is not one process's"
 
 
+@pytest.mark.slow
 def test_grains_added_and_removed_across_ranks(mpi_run):
     expected = scenes.add_remove(None, 1)
     _every_rank(mpi_run(3, "add_remove", 2), expected, "add_grains / remove_grains on 3 ranks")
 
 
+@pytest.mark.slow
 def test_contacts_gathered_in_one_process_order(mpi_run):
     _every_rank(mpi_run(2, "contacts"), scenes.contacts(None), "get_contacts on 2 ranks")
 
 
+@pytest.mark.slow
 def test_migration_conserves_every_grain(mpi_run):
     steps = 25
     expected = scenes.conserved(None, steps)
@@ -90,6 +98,7 @@ def test_migration_conserves_every_grain(mpi_run):
         assert r["halo_bytes"] > 0 and r["halo_messages"] > 0
 
 
+@pytest.mark.slow
 def test_refused_step_raises_on_every_rank(mpi_run):
     expected = scenes.refused(None)
     assert expected["message"] and "outside the domain" in expected["message"] and expected["unchanged"]
@@ -98,6 +107,7 @@ def test_refused_step_raises_on_every_rank(mpi_run):
         assert r == expected
 
 
+@pytest.mark.slow
 def test_bad_input_raises_on_every_rank(mpi_run):
     expected = scenes.bad_input(None)
     assert all(m is not None for m in expected[:-1])
@@ -105,6 +115,7 @@ def test_bad_input_raises_on_every_rank(mpi_run):
         assert r == expected
 
 
+@pytest.mark.slow
 def test_arguments_that_differ_between_ranks_raise_on_every_rank(mpi_run):
     results = mpi_run(3, "mismatched")
     assert all(r == results[0] for r in results), "the ranks raised different errors"
@@ -118,6 +129,7 @@ def test_arguments_that_differ_between_ranks_raise_on_every_rank(mpi_run):
     assert digest == scenes.ds.state_digest(sim)
 
 
+@pytest.mark.slow
 def test_peclet_runs_without_mpi(tmp_path):
     """Without mpi4py, peclet imports and steps, and comm= says what to install."""
     import subprocess
@@ -148,17 +160,20 @@ def test_page_code_runs_on_two_ranks(mpi_run):
     assert all(r == json.loads(expected[len("RESULT "):])["result"] for r in ranks)
 
 
+@pytest.mark.slow
 def test_run_log_written_once_as_one_process_writes_it(mpi_run, tmp_path):
     expected = scenes.run_log(None, str(tmp_path / "one.csv"))
     assert expected["unwritable"] is not None
     assert mpi_run(2, "run_log", str(tmp_path / "ranks.csv")) == [expected] * 2
 
 
+@pytest.mark.slow
 def test_moving_mesh_wall_bit_identical_to_one_process(mpi_run):
     pytest.importorskip("trimesh")
     _every_rank(mpi_run(2, "mesh_blade", 1, 120), scenes.mesh_blade(None, 1, 120), "a mesh blade on 2 ranks")
 
 
+@pytest.mark.slow
 def test_example_script_on_two_ranks_is_one_process(mpi_launch):
     """examples/distributed/stirred_column.py, reduced, with --check: rank 0 repeats the
     run alone and compares the state's digest."""
@@ -169,6 +184,7 @@ def test_example_script_on_two_ranks_is_one_process(mpi_launch):
     assert "on 2 ranks" in proc.stdout and "one process: the same bits" in proc.stdout, proc.stdout
 
 
+@pytest.mark.slow
 def test_walls_switched_and_removed_across_ranks_and_removal_in_a_step_refused(mpi_run):
     expected = scenes.walls_switched(None)
     for r in mpi_run(2, "walls_switched"):
@@ -176,6 +192,7 @@ def test_walls_switched_and_removed_across_ranks_and_removal_in_a_step_refused(m
         assert all(m is not None and "does not remove grains inside a step" in m for m in r["refused"]), r["refused"]
 
 
+@pytest.mark.slow
 def test_materials_cohesion_thermostat_and_shapes_refused_on_every_rank(mpi_run, tmp_path):
     paths = scenes.one_material_checkpoints(str(tmp_path))
     # one process takes every call and loads every checkpoint

@@ -47,6 +47,7 @@ def _executions(log: Path) -> int:
 
 # -- on a LocalCluster of 2 workers ---------------------------------------------------------------
 
+@pytest.mark.slow
 def test_default_local_cluster_of_two_workers_runs_every_row(tmp_path):
     params = [{**p, "pause": 0.3} for p in _heights(8)]
     df = ensemble.sweep(er.free_fall, params, n_workers=2, progress=False)

@@ -127,6 +127,7 @@ def test_compiled_program_matches_reference(tree, seed):
         assert (v[~below] >= cutoff).all()
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(trees, st.integers(0, 2**32 - 1))
 def test_gradient_matches_reference_differences(tree, seed):

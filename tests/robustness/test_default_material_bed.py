@@ -61,6 +61,7 @@ def _worst(samples, key):
     return min(s[key] for s in samples)
 
 
+@pytest.mark.slow
 def test_the_material_is_the_default_and_the_bed_is_deep(bed):
     assert bed.material == (0.0, 0.0, 0.0)
     assert bed.n == 3810

@@ -30,6 +30,7 @@ def turns():
     return revolutions(120, steps_per_rev=100, dt=0.02)
 
 
+@pytest.mark.slow
 def test_many_revolutions_leave_no_pose_drift(turns):
     assert turns["theta_error"] < 1e-9  # the user's accumulated angle, not the library
     assert turns["drift"] <= 1e-5, f"wall SDF after whole turns differs by {turns['drift']:.3g}"
@@ -49,12 +50,14 @@ def test_the_grains_are_really_stirred(turns):
     assert turns["max_peak_speed"] < 3.0 * turns["tip_speed"]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(sanitized(), reason="RSS is meaningless under AddressSanitizer")
 def test_creating_and_destroying_simulations_keeps_memory_flat():
     m = create_destroy(1000)
     assert m["growth_kib"] < CREATE_DESTROY_BOUND_KIB, m
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(sanitized(), reason="RSS is meaningless under AddressSanitizer")
 def test_stepping_keeps_memory_flat():
     m = step_many(100_000)
