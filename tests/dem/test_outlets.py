@@ -77,6 +77,7 @@ def digest(sim) -> str:
     return h.hexdigest()
 
 
+@pytest.mark.slow
 def test_silo_counts_are_the_grains_that_left_and_conserve_every_step():
     sim, outlet = silo()
     n0 = sim.num_particles
@@ -165,6 +166,7 @@ def test_removal_in_the_step_is_remove_grains_after_it_bit_for_bit():
     assert a.stats()["warm_starts"] == b.stats()["warm_starts"] > 0
 
 
+@pytest.mark.slow
 def test_removal_is_bit_identical_across_threads():
     runs = {}
     for threads in (1, 2, 4):
@@ -268,6 +270,7 @@ def test_contacts_stay_reported_after_an_outlet_step():
     assert np.array_equal(ca.force_normal, cb.force_normal[keep])
 
 
+@pytest.mark.slow
 def test_escapes_are_refused_by_default_and_removed_on_request():
     # the domain's floor cuts through the outlet: a grain below it is outside the domain
     for policy in ("refuse", "remove"):
@@ -437,6 +440,7 @@ def test_bad_outlet_regions_and_wall_ids_are_refused_clearly():
         sim.set_wall_enabled(0, "yes")
 
 
+@pytest.mark.slow
 def test_checkpoint_keeps_outlets_policy_and_wall_switches(tmp_path):
     # grains leave the domain below y = -0.3, an outlet takes those at x > 0 above it
     sim, outlet = silo(on_escape="remove", lo=(-1.0, -0.3, -1.0))

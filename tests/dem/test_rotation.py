@@ -67,6 +67,7 @@ def _crossings(t, y):
     return t[k] - y[k] * (t[k + 1] - t[k]) / (y[k + 1] - y[k])
 
 
+@pytest.mark.slow
 def test_a_free_box_flips_about_its_intermediate_axis_and_keeps_its_invariants():
     sim, _ = _box_sim()
     sim.set_angular_velocities([W0])  # the grain starts at the identity: body = world
@@ -118,6 +119,7 @@ def test_a_kinematic_shaped_grain_keeps_its_spin():
     np.testing.assert_allclose(sim.get_angular_velocities()[0], W0, rtol=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("threads", [2, 3])
 def test_tumbling_spins_are_bit_identical_across_thread_counts(threads):
     def run(n_threads):

@@ -41,6 +41,7 @@ def _up_in_body(sim, i=0):
     # a box rests on one of its faces: the half extent along the axis that ends up vertical
     ("box", "box", [0.3, 0.2, 0.1], {0: 0.3, 1: 0.2, 2: 0.1}),
 ])
+@pytest.mark.slow
 def test_a_dropped_flat_body_comes_to_rest_on_a_face(name, leaf, params, rest_heights):
     sim = _on_floor()
     sim.set_positions([[0.0, 1.0, 0.0]])
@@ -183,6 +184,7 @@ def _ring_on_floor():
     return sim
 
 
+@pytest.mark.slow
 def test_a_sphere_smaller_than_a_rings_hole_falls_through_it_to_the_floor():
     sim = _ring_on_floor()
     r = 0.15
@@ -191,6 +193,7 @@ def test_a_sphere_smaller_than_a_rings_hole_falls_through_it_to_the_floor():
     np.testing.assert_allclose(sim.get_positions()[1], [0.0, r, 0.0], atol=2e-3)
 
 
+@pytest.mark.slow
 def test_a_sphere_larger_than_a_rings_hole_rests_on_its_inner_rim():
     # a ball on a circular rim of radius a at height h: centre at h + sqrt(R^2 - a^2)
     sim = _ring_on_floor()
@@ -204,6 +207,7 @@ def test_a_sphere_larger_than_a_rings_hole_rests_on_its_inner_rim():
 SPHERE_OF_CYLINDER = 0.5 * 1.5 ** (1.0 / 3.0)  # radius of the sphere of a unit cylinder's volume
 
 
+@pytest.mark.slow
 def test_a_rod_passes_through_a_rings_hole_to_the_floor():
     # concave against convex, shape against shape: the rod (radius 0.1) fits the hole (0.3)
     sim = _ring_on_floor()

@@ -226,6 +226,7 @@ def test_add_and_remove_grains_keep_the_shapes(tmp_path):
         assert sim.shape_samples(s)[0].tobytes() == got.shape_samples(s)[0].tobytes()
 
 
+@pytest.mark.slow
 def test_upstream_spellings():
     sim = dem.Simulation(4)
     _two_grains(sim)

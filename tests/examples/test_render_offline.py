@@ -95,6 +95,7 @@ def rendered(tmp_path_factory):
     return res["html"]
 
 
+@pytest.mark.slow
 def test_the_html_fetches_nothing_from_elsewhere(rendered):
     html = rendered.read_text(encoding="utf-8")
     assert remote_references(html) == []
@@ -104,6 +105,7 @@ def test_the_html_fetches_nothing_from_elsewhere(rendered):
     assert html.count("<math") == 8
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(chromium() is None, reason="chromium is not installed (apt-get install chromium; .ci/run does)")
 def test_chromium_offline_shows_mathml_and_images(rendered):
     seen = load_in_chromium(rendered)

@@ -231,6 +231,7 @@ def _vs_reference(tree, n=16, seed=5, box=4.0):
     return check_against_reference(tree, p)
 
 
+@pytest.mark.slow
 def test_inside_a_cylinder_whose_nearest_wall_is_open():
     # grains inside a cylinder joined to a box void that opens part of its side: for points
     # facing the opening the cylinder's nearest point lies in the box void, not on the wall
@@ -250,6 +251,7 @@ def test_inside_a_torus_channel_with_a_side_opening():
     _vs_reference(tree)
 
 
+@pytest.mark.slow
 def test_spindle_torus_cusps():
     # a spindle torus (r > R) whose cusps face each other across the axis: from inside, near
     # the axis, the nearest boundary point is a cusp, cut by a half-space
@@ -260,6 +262,7 @@ def test_spindle_torus_cusps():
     _vs_reference(tree)
 
 
+@pytest.mark.slow
 def test_box_corners_and_edges_of_an_intersection():
     # corners where an edge of one leaf pierces a face of another, and where three leaves meet
     cut = ref.Node("half_space", [1.0, 1.0, 1.0, 0.8])
@@ -271,6 +274,7 @@ def test_box_corners_and_edges_of_an_intersection():
     _vs_reference(three)
 
 
+@pytest.mark.slow
 def test_rounded_box_and_capsule_from_inside_a_difference():
     tree = ref.Node("difference", left=ref.Node("rounded_box", [1.2, 0.8, 1.0, 0.3]),
                     right=ref.Node("capsule", [0.4, 0.6], t=(0.5, 0.2, 0.1), q=ref.axis_angle_quat((1, 0, 1), 0.7)))
@@ -315,6 +319,7 @@ def test_exact_distance_is_the_same_at_any_thread_count():
 
 # --- the user's check ----------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_check_finds_the_phantom_lid_of_the_bad_hopper():
     from peclet.validation import hopper as H
     tree = H.cone_tree(6.0, 6.0, 8.0, "cone_difference")

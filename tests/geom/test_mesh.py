@@ -40,7 +40,7 @@ def bumpy_sphere(seed=3):
 
 # -- the nearest-point query -----------------------------------------------------------------
 
-@pytest.mark.parametrize("shape", ["bumpy_sphere", pytest.param("torus", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("shape", ["bumpy_sphere", "torus"])
 def test_query_matches_brute_force(shape):
     if shape == "torus":
         m = trimesh.creation.torus(major_radius=2.0, minor_radius=0.6, major_sections=40, minor_sections=24)
