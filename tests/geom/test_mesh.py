@@ -40,6 +40,7 @@ def bumpy_sphere(seed=3):
 
 # -- the nearest-point query -----------------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shape", ["bumpy_sphere", "torus"])
 def test_query_matches_brute_force(shape):
     if shape == "torus":
